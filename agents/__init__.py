@@ -1,0 +1,1 @@
+"""grr-slam agents: scripted and learned exploration policies."""

@@ -1,0 +1,1 @@
+"""grr-slam Gymnasium environment, worlds, simulation, comparison harness and CLI."""
