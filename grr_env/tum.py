@@ -6,9 +6,9 @@ a planar pose ``(x [m], y [m], theta [rad])`` is written with ``tz = 0`` and the
 (``%.6f``), positions and quaternion components with 12 decimals (picometres), so reading a file
 back reproduces the poses to ~1e-12.
 
-The project's own RMS position error (:func:`rms_position_error`) is the same number as evo's APE
-with ``PoseRelation.translation_part`` (RMSE statistic) on the same trajectory pair; a test checks
-the two agree.
+The project's own RMS position error, ``run_rms(position_errors(est, true))`` of
+:mod:`grr_env.metrics`, is the same number as evo's APE with ``PoseRelation.translation_part``
+(RMSE statistic) on the same trajectory pair; ``tests/test_tum.py`` checks the two agree.
 """
 
 from __future__ import annotations
@@ -64,19 +64,6 @@ def read_tum(path: str | Path) -> tuple[FloatArray, FloatArray]:
     yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
     poses = np.column_stack([rows[:, 1], rows[:, 2], wrap_angle(yaw)])
     return rows[:, 0].copy(), poses
-
-
-def rms_position_error(est: FloatArray, true: FloatArray) -> float:
-    """RMS of the planar position error [m] between ``est (T, 3)`` and ``true (T, 3)`` poses.
-
-    ``sqrt(mean_t |est_xy - true_xy|^2)``; headings are ignored.
-    """
-    e = np.asarray(est, dtype=np.float64)
-    g = np.asarray(true, dtype=np.float64)
-    if e.ndim != 2 or e.shape[1] < 2 or e.shape != g.shape or e.shape[0] == 0:
-        raise ValueError(f"est and true must be equal (T >= 1, 3) arrays, got {e.shape}, {g.shape}")
-    d = e[:, :2] - g[:, :2]
-    return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
 def trace_timestamps(trace: Trace) -> FloatArray:

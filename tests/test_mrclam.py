@@ -9,9 +9,9 @@ import pytest
 
 from filters.motion import unicycle_step, wrap_angle
 from grr_env import mrclam
+from grr_env.metrics import position_errors, run_rms
 from grr_env.mrclam import estimate_noise, interpolate_poses, load_mrclam, read_table
 from grr_env.trace import Trace
-from grr_env.tum import rms_position_error
 
 DATA_ROOT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mrclam"
 DATASET7 = DATA_ROOT / "MRCLAM_Dataset7"
@@ -420,7 +420,7 @@ def test_dataset7_dead_reckoning_is_sane() -> None:
     early = tr.times <= 30.0
     # the commands explain the first 30 s to within 0.3 m and the whole run to a few metres
     assert err[early].max() < 0.3
-    assert 0.5 < rms_position_error(est, tr.true_poses) < 8.0
+    assert 0.5 < run_rms(position_errors(est, tr.true_poses)) < 8.0
     # driving distance from the commands matches Vicon's to 15% (Dataset 7 robot 1: 55.3 vs 51 m)
     commanded = np.sum(np.abs(tr.controls[:, 0]) * tr.dt)
     vicon = np.hypot(*np.diff(tr.true_poses[::10, :2], axis=0).T).sum()
