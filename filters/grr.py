@@ -1,0 +1,175 @@
+"""Geometric relation resampling (GRR), section 3.2 of Kim, Kwak, Lee & Lee.
+
+Idea: if a *group* of neighbouring particles all carry high and similar weights, the robot is
+likely there, so those particles deserve credit beyond their weights. GRR is RSR with a
+geometric bonus:
+
+1. Group the particles by position with a KD tree over ``(x, y)`` (:mod:`filters.kdtree`:
+   median splits, ``x`` at even depth, ``y`` at odd depth, ties by index).
+2. The groups are the cells at depth ``d``: ``depth`` if given, else the depth whose cells hold
+   about ``group_fraction`` of the particles (paper: 20 %, ``d = 2`` for 50 particles).
+3. A group *qualifies* when it has at least ``min_group_size`` members, every member's weight
+   exceeds ``weight_floor`` times the mean weight (``w > weight_floor / N``; paper: the mean),
+   and its weights are even: ``(max - min) / max < evenness`` (paper: 30 %).
+4. Every member of a qualifying group gets ``extra_copies`` reserved slots (the paper's
+   "resampled additionally"); the remaining ``N - reserved`` slots are drawn by RSR
+   (:func:`filters.resampling.rsr`, ``M = N - reserved``) over *all* particles' weights. The
+   particle count stays ``N``.
+5. What was selected is reported as a :class:`filters.belief.GrrSelection`.
+
+Choices the paper leaves open, made here:
+
+* ``min_group_size = 2``: a single particle is not a group of "neighbouring particles"; cells
+  smaller than this (possible at large depth) never qualify.
+* The cap: since every selected particle has ``w > weight_floor / N``, fewer than
+  ``N / weight_floor`` particles can be selected, so with the defaults ``reserved < N`` always.
+  When ``extra_copies * n_selected`` would exceed ``N`` (``extra_copies >= 2`` or
+  ``weight_floor < 1``), slots go to the selected particles in order of decreasing weight (ties
+  by index), ``extra_copies`` each, until all ``N`` are reserved — the last may get fewer — and
+  RSR draws none. ``GrrSelection.selected`` still marks every member of a qualifying group;
+  ``GrrSelection.reserved`` is the number of slots actually reserved.
+* Randomness: GRR draws exactly one uniform per resampling, like RSR; when no group qualifies
+  its indices equal RSR's from the same generator state, bit for bit.
+* GRR is deliberately *biased* (``E[copies]`` exceeds ``N w`` for selected particles); that is
+  its point, not an accident.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from filters.belief import GrrSelection
+from filters.kdtree import MAX_DEPTH, _kd_groups, depth_for_fraction, group_layout
+from filters.resampling import (
+    ResampleResult,
+    _counts_to_indices,
+    _rsr_draw,
+    check_poses,
+    check_rng,
+    check_weights,
+)
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+
+def _real_in(name: str, value: object, lo: float, hi: float, *, lo_open: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
+    v = float(value)
+    ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
+    if not ok:
+        interval = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+    return v
+
+
+def _int_at_least(name: str, value: object, lo: int, hi: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}")
+    v = int(value)
+    if v < lo or (hi is not None and v > hi):
+        rng_txt = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+        raise ValueError(f"{name} must be {rng_txt}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class GrrResampler:
+    """Geometric relation resampling (module docstring); the paper's values are the defaults.
+
+    Args:
+        group_fraction: share of the particles a group should hold, in ``(0, 1]`` (paper 0.2);
+            sets the KD depth via :func:`filters.kdtree.depth_for_fraction`.
+        depth: explicit KD depth in ``[0, 30]``, overriding ``group_fraction``.
+        evenness: a group is even when ``(max w - min w) / max w < evenness``; in ``(0, 1]``
+            (paper 0.3).
+        weight_floor: every member needs ``w > weight_floor * mean(w) = weight_floor / N``;
+            ``>= 0`` (paper 1.0, the mean weight).
+        extra_copies: reserved slots per selected particle, ``>= 0`` (0 makes GRR equal RSR).
+        min_group_size: fewest members a qualifying group has, ``>= 1`` (default 2).
+    """
+
+    group_fraction: float = 0.2
+    depth: int | None = None
+    evenness: float = 0.3
+    weight_floor: float = 1.0
+    extra_copies: int = 1
+    min_group_size: int = 2
+
+    name = "grr"
+    needs_poses = True
+
+    def __post_init__(self) -> None:
+        _real_in("group_fraction", self.group_fraction, 0.0, 1.0, lo_open=True)
+        if self.depth is not None:
+            _int_at_least("depth", self.depth, 0, MAX_DEPTH)
+        _real_in("evenness", self.evenness, 0.0, 1.0, lo_open=True)
+        _real_in("weight_floor", self.weight_floor, 0.0, math.inf, lo_open=False)
+        _int_at_least("extra_copies", self.extra_copies, 0)
+        _int_at_least("min_group_size", self.min_group_size, 1)
+
+    def depth_for(self, n_particles: int) -> int:
+        """KD depth used for ``n_particles``: ``depth`` if set, else from ``group_fraction``."""
+        if self.depth is not None:
+            return int(self.depth)
+        return depth_for_fraction(n_particles, self.group_fraction)
+
+    def select(self, weights: FloatArray, poses: FloatArray) -> GrrSelection:
+        """The groups GRR picks for ``weights (N,)`` and ``poses (N, 3)`` (no randomness)."""
+        w = check_weights(weights)
+        p = check_poses(poses, w.shape[0])
+        return self._select(w, p)[0]
+
+    def _select(self, w: FloatArray, poses: FloatArray) -> tuple[GrrSelection, IntArray]:
+        """Selection and the reserved ancestor per slot (``(reserved,)``)."""
+        n = w.shape[0]
+        depth = self.depth_for(n)
+        cells, order = _kd_groups(poses[:, :2], depth)
+        ids, starts, sizes = group_layout(n, depth)
+        sorted_w = w[order]
+        w_min = np.minimum.reduceat(sorted_w, starts)
+        w_max = np.maximum.reduceat(sorted_w, starts)
+        qualifies = w_min > self.weight_floor / n  # every member above the weight floor
+        qualifies &= w_max - w_min < self.evenness * w_max  # (max - min) / max < evenness
+        qualifies &= sizes >= self.min_group_size
+        selected = np.zeros(n, dtype=bool)
+        if qualifies.any():
+            selected[order] = np.repeat(qualifies, sizes)
+            chosen = np.flatnonzero(selected)
+        else:
+            chosen = np.zeros(0, dtype=np.intp)
+        k = int(self.extra_copies)
+        if k * chosen.shape[0] > n:
+            by_weight = chosen[np.lexsort((chosen, -w[chosen]))]
+            slots = np.repeat(by_weight, k)[:n]
+        else:
+            slots = np.repeat(chosen, k)
+        selection = GrrSelection(
+            selected=selected,
+            cells=cells,
+            depth=depth,
+            qualifying_cells=ids[qualifies],
+            reserved=int(slots.shape[0]),
+        )
+        return selection, slots
+
+    def resample(
+        self, weights: FloatArray, rng: np.random.Generator, poses: FloatArray | None = None
+    ) -> ResampleResult:
+        """``(N,)`` ascending ancestor indices and the :class:`GrrSelection`; needs ``poses``."""
+        w = check_weights(weights)
+        check_rng(rng)
+        p = check_poses(poses, w.shape[0])
+        selection, slots = self._select(w, p)
+        n = w.shape[0]
+        counts = _rsr_draw(w, n - selection.reserved, rng)
+        if selection.reserved:
+            counts += np.bincount(slots, minlength=n)
+        return ResampleResult(_counts_to_indices(counts), grr=selection)
