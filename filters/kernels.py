@@ -1,0 +1,296 @@
+"""Compiled FastSLAM kernels (numba): the hot path of :mod:`filters.fastslam`.
+
+Each kernel runs over all particles × observations of one step in compiled loops — no Python
+loop over particles and none of numpy's per-call overhead, which dominates for the tiny (2×2, 3×3)
+matrices of FastSLAM. Randomness never enters a kernel: the standard-normal draws come from the
+filter's ``numpy.random.Generator`` and are passed in, so results are reproducible bit for bit and
+independent of the compiler.
+
+Conventions: poses ``(N, 3)`` ``(x [m], y [m], theta [rad])``; landmark means ``(N, F, 2)`` and
+covariances ``(N, F, 2, 2)``; observations ``ids (k,)`` with ``z (k, 2)`` ``(range [m], bearing
+[rad])``; ``R`` the ``(2, 2)`` observation covariance; motion ``model`` 0 = bicycle
+(``(V, G)``, wheelbase ``wb``), 1 = unicycle (``(v, omega)``), as in :mod:`filters.motion`.
+The math is spelled out in the :mod:`filters.fastslam` module docstring.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+BICYCLE = 0
+UNICYCLE = 1
+_LOG_2PI = math.log(2.0 * math.pi)
+
+_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+
+
+@_jit  # type: ignore[misc]
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@_jit  # type: ignore[misc]
+def _predict(
+    x: float, y: float, th: float, v: float, g: float, dt: float, wb: float, model: int,
+    out: FloatArray, gu: FloatArray,
+) -> None:
+    """Next pose into ``out (3,)`` and the control Jacobian into ``gu (3, 2)``."""
+    if model == BICYCLE:
+        a = g + th
+        ca, sa = math.cos(a), math.sin(a)
+        out[0] = x + v * dt * ca
+        out[1] = y + v * dt * sa
+        out[2] = _wrap(th + v * dt * math.sin(g) / wb)
+        gu[0, 0] = dt * ca
+        gu[0, 1] = -v * dt * sa
+        gu[1, 0] = dt * sa
+        gu[1, 1] = v * dt * ca
+        gu[2, 0] = dt * math.sin(g) / wb
+        gu[2, 1] = v * dt * math.cos(g) / wb
+    else:
+        mid = th + 0.5 * g * dt
+        cm, sm = math.cos(mid), math.sin(mid)
+        out[0] = x + v * dt * cm
+        out[1] = y + v * dt * sm
+        out[2] = _wrap(th + g * dt)
+        gu[0, 0] = dt * cm
+        gu[0, 1] = -0.5 * v * dt * dt * sm
+        gu[1, 0] = dt * sm
+        gu[1, 1] = 0.5 * v * dt * dt * cm
+        gu[2, 0] = 0.0
+        gu[2, 1] = dt
+
+
+@_jit  # type: ignore[misc]
+def _inv3(m: FloatArray, out: FloatArray) -> None:
+    """Inverse of a symmetric 3×3 matrix by the adjugate."""
+    a, b, c = m[0, 0], 0.5 * (m[0, 1] + m[1, 0]), 0.5 * (m[0, 2] + m[2, 0])
+    d, e, f = m[1, 1], 0.5 * (m[1, 2] + m[2, 1]), m[2, 2]
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    det = a * c00 + b * c01 + c * c02
+    out[0, 0] = c00 / det
+    out[0, 1] = out[1, 0] = c01 / det
+    out[0, 2] = out[2, 0] = c02 / det
+    out[1, 1] = (a * f - c * c) / det
+    out[1, 2] = out[2, 1] = (b * c - a * e) / det
+    out[2, 2] = (a * d - b * b) / det
+
+
+@_jit  # type: ignore[misc]
+def _chol3(m: FloatArray, out: FloatArray) -> None:
+    """Lower Cholesky factor of a symmetric 3×3 matrix (NaN where not positive definite)."""
+    l00 = math.sqrt(m[0, 0]) if m[0, 0] > 0 else math.nan
+    l10 = m[0, 1] / l00
+    l20 = m[0, 2] / l00
+    r = m[1, 1] - l10 * l10
+    l11 = math.sqrt(r) if r > 0 else math.nan
+    l21 = (m[1, 2] - l20 * l10) / l11
+    r = m[2, 2] - l20 * l20 - l21 * l21
+    l22 = math.sqrt(r) if r > 0 else math.nan
+    out[0, 0] = l00
+    out[1, 0] = l10
+    out[2, 0] = l20
+    out[1, 1] = l11
+    out[2, 1] = l21
+    out[2, 2] = l22
+    out[0, 1] = out[0, 2] = out[1, 2] = 0.0
+
+
+@_jit  # type: ignore[misc]
+def _chol3_logpdf(l: FloatArray, d0: float, d1: float, d2: float) -> float:
+    y0 = d0 / l[0, 0]
+    y1 = (d1 - l[1, 0] * y0) / l[1, 1]
+    y2 = (d2 - l[2, 0] * y0 - l[2, 1] * y1) / l[2, 2]
+    return -0.5 * (y0 * y0 + y1 * y1 + y2 * y2) - math.log(l[0, 0] * l[1, 1] * l[2, 2]) - (
+        1.5 * _LOG_2PI
+    )
+
+
+@_jit  # type: ignore[misc]
+def fs2_proposal(
+    poses: FloatArray, u: FloatArray, dt: float, wb: float, model: int, q: FloatArray,
+    floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, z: FloatArray,
+    r: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """FastSLAM 2.0 proposal of every particle: ``(x_pred (N,3), Pv0 (N,3,3), xv (N,3),
+    Pv (N,3,3))``, Jacobians at the predicted pose, observations ``ids`` of mapped landmarks."""
+    n = poses.shape[0]
+    k = ids.shape[0]
+    x_pred = np.empty((n, 3))
+    pv0 = np.empty((n, 3, 3))
+    xv = np.empty((n, 3))
+    pv = np.empty((n, 3, 3))
+    gu = np.empty((3, 2))
+    info = np.empty((3, 3))
+    eta = np.empty(3)
+    hv = np.empty((2, 3))
+    for p in range(n):
+        _predict(poses[p, 0], poses[p, 1], poses[p, 2], u[0], u[1], dt, wb, model,
+                 x_pred[p], gu)
+        for i in range(3):
+            for j in range(3):
+                acc = floor[i, j]
+                for a in range(2):
+                    for b in range(2):
+                        acc += gu[i, a] * q[a, b] * gu[j, b]
+                pv0[p, i, j] = acc
+        if k == 0:
+            xv[p] = x_pred[p]
+            pv[p] = pv0[p]
+            continue
+        _inv3(pv0[p], info)
+        eta[:] = 0.0
+        xp, yp, tp = x_pred[p, 0], x_pred[p, 1], x_pred[p, 2]
+        for o in range(k):
+            lid = ids[o]
+            dx = lm_mean[p, lid, 0] - xp
+            dy = lm_mean[p, lid, 1] - yp
+            d2 = dx * dx + dy * dy
+            d = math.sqrt(d2)
+            f00, f01, f10, f11 = dx / d, dy / d, -dy / d2, dx / d2
+            v0 = z[o, 0] - d
+            v1 = _wrap(z[o, 1] - _wrap(math.atan2(dy, dx) - tp))
+            c = lm_cov[p, lid]
+            pa, pb, pc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
+            m00 = pa * f00 + pb * f01
+            m01 = pa * f10 + pb * f11
+            m10 = pb * f00 + pc * f01
+            m11 = pb * f10 + pc * f11
+            s00 = f00 * m00 + f01 * m10 + r[0, 0]
+            s01 = f00 * m01 + f01 * m11 + 0.5 * (r[0, 1] + r[1, 0])
+            s11 = f10 * m01 + f11 * m11 + r[1, 1]
+            det = s00 * s11 - s01 * s01
+            g00, g01, g11 = s11 / det, -s01 / det, s00 / det
+            hv[0, 0], hv[0, 1], hv[0, 2] = -f00, -f01, 0.0
+            hv[1, 0], hv[1, 1], hv[1, 2] = -f10, -f11, -1.0
+            w0 = g00 * v0 + g01 * v1
+            w1 = g01 * v0 + g11 * v1
+            for i in range(3):
+                gi0 = g00 * hv[0, i] + g01 * hv[1, i]
+                gi1 = g01 * hv[0, i] + g11 * hv[1, i]
+                for j in range(3):
+                    info[i, j] += gi0 * hv[0, j] + gi1 * hv[1, j]
+                eta[i] += hv[0, i] * w0 + hv[1, i] * w1
+        _inv3(info, pv[p])
+        for i in range(3):
+            acc = x_pred[p, i]
+            for j in range(3):
+                acc += pv[p, i, j] * eta[j]
+            xv[p, i] = acc
+        xv[p, 2] = _wrap(xv[p, 2])
+    return x_pred, pv0, xv, pv
+
+
+@_jit  # type: ignore[misc]
+def fs2_sample(
+    x_pred: FloatArray, pv0: FloatArray, xv: FloatArray, pv: FloatArray, eps: FloatArray,
+    weigh: bool,
+) -> tuple[FloatArray, FloatArray]:
+    """Sample ``xs = xv + chol(Pv) eps`` and, if ``weigh``, the log of ``prior / proposal``."""
+    n = xv.shape[0]
+    xs = np.empty((n, 3))
+    corr = np.zeros(n)
+    lp = np.empty((3, 3))
+    l0 = np.empty((3, 3))
+    for p in range(n):
+        _chol3(pv[p], lp)
+        for i in range(3):
+            acc = xv[p, i]
+            for j in range(i + 1):
+                acc += lp[i, j] * eps[p, j]
+            xs[p, i] = acc
+        xs[p, 2] = _wrap(xs[p, 2])
+        if weigh:
+            _chol3(pv0[p], l0)
+            log_prior = _chol3_logpdf(
+                l0, xs[p, 0] - x_pred[p, 0], xs[p, 1] - x_pred[p, 1],
+                _wrap(xs[p, 2] - x_pred[p, 2]),
+            )
+            log_prop = _chol3_logpdf(
+                lp, xs[p, 0] - xv[p, 0], xs[p, 1] - xv[p, 1], _wrap(xs[p, 2] - xv[p, 2])
+            )
+            corr[p] = log_prior - log_prop
+    return xs, corr
+
+
+@_jit  # type: ignore[misc]
+def fuse(
+    poses: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, z: FloatArray,
+    known: NDArray[np.bool_], r: FloatArray,
+) -> FloatArray:
+    """Map update at the sampled poses, in place; returns the log-likelihood ``(N,)``.
+
+    Observations with ``known[o]`` update their landmark by an EKF step
+    (``S = Hf P Hf^T + R``, ``K = P Hf^T S^-1``, ``mu += K v``, ``P -= K S K^T``) and add
+    ``log N(v; 0, S)``; the others initialise it from the inverse observation with covariance
+    ``Gz R Gz^T``. Every id must occur at most once in a call.
+    """
+    n = poses.shape[0]
+    k = ids.shape[0]
+    loglik = np.zeros(n)
+    r01 = 0.5 * (r[0, 1] + r[1, 0])
+    for p in range(n):
+        x, y, th = poses[p, 0], poses[p, 1], poses[p, 2]
+        acc = 0.0
+        for o in range(k):
+            lid = ids[o]
+            if known[o]:
+                dx = lm_mean[p, lid, 0] - x
+                dy = lm_mean[p, lid, 1] - y
+                d2 = dx * dx + dy * dy
+                d = math.sqrt(d2)
+                f00, f01, f10, f11 = dx / d, dy / d, -dy / d2, dx / d2
+                v0 = z[o, 0] - d
+                v1 = _wrap(z[o, 1] - _wrap(math.atan2(dy, dx) - th))
+                c = lm_cov[p, lid]
+                pa, pb, pc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
+                m00 = pa * f00 + pb * f01
+                m01 = pa * f10 + pb * f11
+                m10 = pb * f00 + pc * f01
+                m11 = pb * f10 + pc * f11
+                s00 = f00 * m00 + f01 * m10 + r[0, 0]
+                s01 = f00 * m01 + f01 * m11 + r01
+                s11 = f10 * m01 + f11 * m11 + r[1, 1]
+                det = s00 * s11 - s01 * s01
+                i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+                k00 = m00 * i00 + m01 * i01
+                k01 = m00 * i01 + m01 * i11
+                k10 = m10 * i00 + m11 * i01
+                k11 = m10 * i01 + m11 * i11
+                lm_mean[p, lid, 0] += k00 * v0 + k01 * v1
+                lm_mean[p, lid, 1] += k10 * v0 + k11 * v1
+                n00 = pa - (k00 * m00 + k01 * m01)
+                n01 = pb - (k00 * m10 + k01 * m11)
+                n11 = pc - (k10 * m10 + k11 * m11)
+                c[0, 0] = n00
+                c[0, 1] = n01
+                c[1, 0] = n01
+                c[1, 1] = n11
+                maha = i00 * v0 * v0 + 2.0 * i01 * v0 * v1 + i11 * v1 * v1
+                acc += -0.5 * maha - 0.5 * math.log(det) - _LOG_2PI
+            else:
+                rng_, a = z[o, 0], th + z[o, 1]
+                ca, sa = math.cos(a), math.sin(a)
+                lm_mean[p, lid, 0] = x + rng_ * ca
+                lm_mean[p, lid, 1] = y + rng_ * sa
+                g00, g01, g10, g11 = ca, -rng_ * sa, sa, rng_ * ca
+                t00 = r[0, 0] * g00 + r01 * g01
+                t01 = r[0, 0] * g10 + r01 * g11
+                t10 = r01 * g00 + r[1, 1] * g01
+                t11 = r01 * g10 + r[1, 1] * g11
+                c = lm_cov[p, lid]
+                c[0, 0] = g00 * t00 + g01 * t10
+                c[0, 1] = g00 * t01 + g01 * t11
+                c[1, 0] = c[0, 1]
+                c[1, 1] = g10 * t01 + g11 * t11
+        loglik[p] = acc
+    return loglik

@@ -1,0 +1,108 @@
+"""Input checks shared by the filters: each raises ``ValueError``/``TypeError`` naming the problem."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def _as_float_array(name: str, value: ArrayLike) -> FloatArray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be numeric, got {type(value).__name__}: {exc}") from None
+    return arr
+
+
+def check_positive_int(name: str, value: object) -> int:
+    """``value`` as an ``int`` > 0 (booleans and non-integers rejected)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}")
+    if int(value) <= 0:
+        raise ValueError(f"{name} must be positive, got {value}")
+    return int(value)
+
+
+def check_pose(name: str, value: ArrayLike) -> FloatArray:
+    """A finite ``(3,)`` pose ``(x [m], y [m], theta [rad])`` (copied)."""
+    arr = _as_float_array(name, value)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,) (x, y, theta), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr}")
+    return arr.copy()
+
+
+def check_control(value: ArrayLike) -> FloatArray:
+    """A finite ``(2,)`` control."""
+    arr = _as_float_array("control", value)
+    if arr.shape != (2,):
+        raise ValueError(f"control must have shape (2,), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"control must be finite, got {arr}")
+    return arr
+
+
+def check_dt(value: object) -> float:
+    """A finite step length > 0 [s]."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"dt must be a real number of seconds, got {type(value).__name__}")
+    dt = float(value)
+    if not np.isfinite(dt) or dt <= 0:
+        raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
+    return dt
+
+
+def check_observations(value: ArrayLike, n_landmarks: int) -> FloatArray:
+    """``(k, 3)`` finite rows ``(id, range, bearing)``; ids integral in ``[0, n_landmarks)``,
+    ranges > 0. An empty input gives a ``(0, 3)`` array."""
+    arr = _as_float_array("observations", value)
+    if arr.size == 0:
+        return np.zeros((0, 3))
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(
+            f"observations must have shape (k, 3) rows (landmark_id, range, bearing), "
+            f"got {arr.shape}"
+        )
+    bad = ~np.all(np.isfinite(arr), axis=1)
+    if np.any(bad):
+        row = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"observations row {row} is not finite: {arr[row]}")
+    ids = arr[:, 0]
+    if np.any(ids != np.round(ids)):
+        row = int(np.flatnonzero(ids != np.round(ids))[0])
+        raise ValueError(f"observations row {row}: landmark id {ids[row]} is not an integer")
+    out_of_range = (ids < 0) | (ids >= n_landmarks)
+    if np.any(out_of_range):
+        row = int(np.flatnonzero(out_of_range)[0])
+        raise ValueError(
+            f"observations row {row}: landmark id {int(ids[row])} out of range "
+            f"[0, {n_landmarks})"
+        )
+    if np.any(arr[:, 1] <= 0):
+        row = int(np.flatnonzero(arr[:, 1] <= 0)[0])
+        raise ValueError(f"observations row {row}: range must be > 0, got {arr[row, 1]}")
+    return arr
+
+
+def check_cov(
+    name: str, value: ArrayLike, *, dim: int = 2, strictly_positive: bool = False
+) -> FloatArray:
+    """A finite symmetric positive semi-definite (or definite) ``(dim, dim)`` covariance."""
+    arr = _as_float_array(name, value)
+    if arr.shape != (dim, dim):
+        raise ValueError(f"{name} must have shape ({dim}, {dim}), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    if not np.allclose(arr, arr.T, rtol=1e-9, atol=1e-12):
+        raise ValueError(f"{name} must be symmetric, got {arr.tolist()}")
+    eig = np.linalg.eigvalsh(arr)
+    if strictly_positive and eig.min() <= 0:
+        raise ValueError(f"{name} must be positive definite, eigenvalues {eig.tolist()}")
+    if eig.min() < -1e-12 * max(1.0, float(abs(eig).max())):
+        raise ValueError(f"{name} must be positive semi-definite, eigenvalues {eig.tolist()}")
+    return arr.copy()
