@@ -1,0 +1,281 @@
+"""``grr-slam compare``: the paper's RSR-vs-GRR study (Table III, Figs. 5–7) and more.
+
+Defaults reproduce the paper's study: the ``paper`` world, one ``lap``, FastSLAM 2.0 with known
+association, 50 particles, RSR vs GRR, 50 runs. ``--quick`` runs 10 (unless ``--runs`` is
+given). The same command again resumes: finished runs are skipped. Examples::
+
+    grr-slam compare --out results/paper                 # the full study
+    grr-slam compare --quick --workers 2 --out results/quick
+    grr-slam compare --scheduler tcp://127.0.0.1:8786 --out results/paper
+    grr-slam compare --sweep --quick --out results/sweep
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import Any
+
+QUICK_RUNS = 10
+QUICK_BOOT = 2000
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    return v
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text}")
+    return v
+
+
+def _unit_float(text: str) -> float:
+    v = _positive_float(text)
+    if v > 1:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text}")
+    return v
+
+
+def _names(text: str) -> tuple[str, ...]:
+    names = tuple(s.strip() for s in text.split(",") if s.strip())
+    if not names:
+        raise argparse.ArgumentTypeError("expected a comma-separated list of names")
+    return names
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``compare`` sub-command."""
+    p = subparsers.add_parser(
+        "compare",
+        help="RSR vs GRR (and other resamplers) over seeds: Table III, Figs. 5-7, paired stats",
+        description=(__doc__ or "").split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    g = p.add_argument_group("study")
+    g.add_argument("--world", default="paper", help="built-in world name or world JSON path")
+    g.add_argument("--route", default="lap", help="route of the world")
+    g.add_argument(
+        "--filter",
+        "--filters",
+        dest="filters",
+        type=_names,
+        default=("fastslam2",),
+        help="filter name(s), comma-separated",
+    )
+    g.add_argument(
+        "--resamplers",
+        type=_names,
+        default=("rsr", "grr"),
+        help="resampler names, comma-separated; rsr (else the first) is the paired baseline",
+    )
+    g.add_argument("--particles", type=_positive_int, default=50, help="particles N")
+    g.add_argument("--runs", type=_positive_int, default=None, help="runs (seeds); default 50")
+    g.add_argument("--seed", type=_non_negative_int, default=0, help="study seed")
+    g.add_argument(
+        "--max-steps",
+        type=_positive_int,
+        default=None,
+        help="replay at most this many steps per run",
+    )
+    g.add_argument(
+        "--resample-threshold",
+        type=_unit_float,
+        default=None,
+        help="resample only when ESS < f N (default: every step, the paper)",
+    )
+    g.add_argument(
+        "--group-fraction",
+        type=_unit_float,
+        default=None,
+        help="GRR group fraction (default: GRR's, the paper's 0.2)",
+    )
+    g.add_argument(
+        "--evenness",
+        type=_unit_float,
+        default=None,
+        help="GRR evenness threshold (default: GRR's, the paper's 0.3)",
+    )
+    g.add_argument(
+        "--motion-noise",
+        type=_positive_float,
+        default=1.0,
+        help="scale of the simulated control noise std",
+    )
+    g.add_argument(
+        "--sensor-noise",
+        type=_positive_float,
+        default=1.0,
+        help="scale of the simulated observation noise std",
+    )
+    g.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"{QUICK_RUNS} runs (unless --runs), {QUICK_BOOT} bootstrap draws",
+    )
+    g.add_argument(
+        "--sweep",
+        action="store_true",
+        help="sweep GRR group fraction x evenness, motion x sensor noise",
+    )
+    e = p.add_argument_group("execution and output")
+    e.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="local worker processes (default: the core count)",
+    )
+    e.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="dask.distributed scheduler, e.g. tcp://127.0.0.1:8786",
+    )
+    e.add_argument(
+        "--out",
+        default=os.path.join("results", "compare"),
+        metavar="DIR",
+        help="output folder (records, summary, figures)",
+    )
+    e.add_argument("--no-plots", action="store_true", help="skip the figures")
+    e.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress bar (default: only on a terminal)",
+    )
+    a = p.add_argument_group("analysis (applied when summarising; no re-run needed)")
+    a.add_argument(
+        "--ancestry-k",
+        type=_positive_int,
+        default=10,
+        help="look-back of the unique-ancestor count [steps]",
+    )
+    a.add_argument(
+        "--failure-factor",
+        type=float,
+        default=2.0,
+        help="sudden failure: error above this times its trailing median",
+    )
+    a.add_argument(
+        "--failure-window",
+        type=_positive_float,
+        default=5.0,
+        help="sudden failure: trailing window [s]",
+    )
+    a.add_argument(
+        "--failure-min-error", type=float, default=0.1, help="sudden failure: error floor [m]"
+    )
+    a.add_argument(
+        "--bootstrap",
+        type=_positive_int,
+        default=None,
+        help="bootstrap resamples (default 10000; --quick 2000)",
+    )
+    p.set_defaults(func=lambda args: run(args, p))
+
+
+def build_config(args: argparse.Namespace) -> Any:
+    """The :class:`StudyConfig` of parsed arguments (``ValueError`` on bad values)."""
+    from grr_env.study.config import StudyConfig
+    from grr_env.study.sweep import noise_overrides
+
+    runs = args.runs if args.runs is not None else (QUICK_RUNS if args.quick else 50)
+    grr: dict[str, Any] = {}
+    if args.group_fraction is not None:
+        grr["group_fraction"] = args.group_fraction
+    if args.evenness is not None:
+        grr["evenness"] = args.evenness
+    if grr and "grr" not in args.resamplers:
+        raise ValueError("--group-fraction/--evenness are GRR parameters: add grr to --resamplers")
+    cfg = StudyConfig(
+        world=args.world,
+        route=args.route,
+        filters=args.filters,
+        resamplers=args.resamplers,
+        particles=args.particles,
+        runs=runs,
+        seed=args.seed,
+        resampler_params={"grr": grr} if grr else {},
+        max_steps=args.max_steps,
+        resample_threshold=args.resample_threshold,
+    )
+    if args.motion_noise != 1.0 or args.sensor_noise != 1.0:
+        import dataclasses
+
+        cfg = dataclasses.replace(
+            cfg, sim=noise_overrides(cfg, args.motion_noise, args.sensor_noise)
+        )
+    cfg.validate_names()
+    return cfg
+
+
+def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """Execute ``grr-slam compare``."""
+    from grr_env.study.aggregate import Analysis
+    from grr_env.study.compare import compare
+    from grr_env.study.sweep import run_sweep
+
+    if args.scheduler is not None and args.workers is not None:
+        parser.error("--workers and --scheduler exclude each other")
+    if not args.failure_factor > 1:
+        parser.error(f"--failure-factor must be > 1, got {args.failure_factor}")
+    if args.bootstrap is not None and args.bootstrap < 100:
+        parser.error(f"--bootstrap must be >= 100, got {args.bootstrap}")
+    try:
+        config = build_config(args)
+    except (ValueError, TypeError) as exc:
+        parser.error(str(exc))
+    n_boot = args.bootstrap or (QUICK_BOOT if args.quick else 10_000)
+    analysis = Analysis(
+        ancestry_k=args.ancestry_k,
+        failure_factor=args.failure_factor,
+        failure_window_s=args.failure_window,
+        failure_min_error=args.failure_min_error,
+        n_boot=n_boot,
+    )
+    run_kw = {"workers": args.workers, "scheduler": args.scheduler, "progress": args.progress}
+    if args.sweep:
+        rows = run_sweep(config, args.out, analysis, **run_kw)
+        print(f"sweep: {len(rows)} rows -> {os.path.join(args.out, 'sweep.md')}")
+        return 0
+    res = compare(config, args.out, analysis=analysis, plots=not args.no_plots, **run_kw)
+    total = sum(len(v) for v in res.result.records.values())
+    print(
+        f"compare: {total} runs ({res.result.n_run_now} new) -> {res.summary_md}",
+        file=sys.stdout,
+    )
+    _print_headline(res.rows, config)
+    return 0
+
+
+def _print_headline(rows: Any, config: Any) -> None:
+    base = config.baseline
+    for r in rows:
+        if r.kind == "paired_difference" and r.metric in ("rms_pose_error", "rms_feature_error"):
+            print(
+                f"  {r.filter} {r.metric}: {r.resampler} diff {r.mean:+.4f} m "
+                f"[{r.ci_low:+.4f}, {r.ci_high:+.4f}], change {r.rel_change * 100:+.1f}%, "
+                f"p={r.p_value:.2g} (baseline {base})"
+            )

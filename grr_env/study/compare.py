@@ -1,0 +1,53 @@
+"""The whole comparison in one call: run (or resume) a study, summarise it, draw its figures."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from grr_env.study.aggregate import Analysis, Row, summarize
+from grr_env.study.config import StudyConfig
+from grr_env.study.report import write_summary
+from grr_env.study.runner import StudyResult, run_study
+
+
+@dataclass
+class CompareResult:
+    """What :func:`compare` produced."""
+
+    result: StudyResult
+    rows: list[Row]
+    summary_csv: Path
+    summary_md: Path
+    figures: list[str]
+
+
+def compare(
+    config: StudyConfig,
+    out_dir: str | Path,
+    *,
+    analysis: Analysis | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+    plots: bool = True,
+) -> CompareResult:
+    """Run ``config`` into ``out_dir`` (skipping finished runs), then write ``summary.csv``,
+    ``summary.md`` and (``plots``) the figures there.
+
+    Example::
+
+        from grr_env.study import StudyConfig, compare
+        res = compare(StudyConfig(runs=10), "results/quick", workers=2)
+        print(res.summary_md.read_text())
+    """
+    a = analysis or Analysis()
+    result = run_study(config, out_dir, workers=workers, scheduler=scheduler, progress=progress)
+    rows = summarize(config, result.records, a)
+    figures: list[str] = []
+    if plots:
+        from grr_env.study.plots import study_figures
+
+        figures = study_figures(config, result.records, out_dir, a)
+    csv_path, md_path = write_summary(out_dir, config, rows, a, figures)
+    return CompareResult(result, rows, csv_path, md_path, figures)

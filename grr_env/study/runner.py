@@ -1,0 +1,333 @@
+"""Run a study: simulate each seed's Trace once, replay every (filter, resampler) on it.
+
+The unit of work is one run index (a *seed task*, :func:`run_seed`): it simulates the Trace of
+that run once and replays each pending (filter, resampler) on the identical Trace with the same
+filter seed, returning one record per run. :func:`run_study` dispatches the seed tasks to an
+executor (:mod:`grr_env.study.executors`), writes each record atomically as it arrives
+(:mod:`grr_env.study.store`) and skips the runs already on disk.
+
+A record (:func:`replay`) holds per-step arrays (``T`` replayed steps, ``N`` particles, ``F``
+landmarks; the step-``t`` entries compare the belief after step ``t`` with the true pose after
+it, ``trace.true_poses[t + 1]``):
+
+==================== ============ =====================================================
+key                  shape        meaning
+==================== ============ =====================================================
+``times``            (T,)         elapsed time after each step [s]
+``pose_mean``        (T, 3)       weighted mean pose (the estimate)
+``pose_cov``         (T, 3, 3)    its covariance
+``pose_error``       (T,)         xy distance of the estimate to the truth [m]
+``heading_error``    (T,)         wrapped heading error [rad]
+``nees``             (T,)         pose NEES (3 DOF; NaN: singular covariance)
+``feature_rms``      (T,)         RMS error of the landmarks seen so far [m] (NaN: none)
+``n_seen``           (T,)         landmarks seen so far
+``ess``              (T,)         effective sample size before resampling
+``resampled``        (T,)         the step resampled
+``distinct``         (T,)         distinct ancestors of the step's resampling
+``ancestors``        (T, N)       ancestor indices (``arange(N)`` when not resampled)
+``eep``              (T,)         estimation error potential, eq. 3 (NaN: no resampling)
+``dist_all``         (T,)         mean distance of the particles the resampler saw [m]
+``grr_selected``     (T,)         GRR's selected-particle count (NaN: not GRR / none ran)
+``grr_dist_selected`` (T,)        mean distance of GRR's selected particles [m] (NaN: none)
+``weights_reset``    (T,)         all weights underflowed this step
+``final_feature_errors`` (F,)     per-landmark error at the end [m] (NaN: unseen)
+``diverged_at``      ()           step where the filter diverged (-1: never)
+``step_time``        (T,)         wall time of ``flt.step`` [s] (not deterministic)
+``run_time``         ()           sum of ``step_time`` [s] (not deterministic)
+``frame_*``                       one step's particle cloud for the Fig. 5 frame
+==================== ============ =====================================================
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from filters.motion import wrap_angle
+from grr_env import metrics
+from grr_env.study.config import StudyConfig, run_seeds
+from grr_env.study.store import Record, RunStore
+
+#: Record keys that hold wall-clock measurements (excluded from determinism checks).
+TIMING_KEYS: tuple[str, ...] = ("step_time", "run_time")
+
+
+@dataclass(frozen=True)
+class SeedTask:
+    """One run index and the (filter, resampler, run key) triples still to do on its Trace."""
+
+    config: StudyConfig
+    run_index: int
+    combos: tuple[tuple[str, str, str], ...]
+
+
+def simulate_trace(config: StudyConfig, run_index: int) -> Any:
+    """The Trace of run ``run_index`` (a :class:`grr_env.trace.Trace`)."""
+    from grr_env.simulate import simulate
+
+    sim_seed, _ = run_seeds(config.seed, run_index)
+    return simulate(
+        config.load_world(), route=config.route, seed=sim_seed, config=config.sim_config()
+    )
+
+
+def replay(
+    trace: Any,
+    config: StudyConfig,
+    filter_name: str,
+    resampler: str,
+    filter_seed: int,
+    keep_frame: bool = False,
+) -> Record:
+    """Replay ``trace`` through one filter and collect the per-step record (module docstring)."""
+    import filters
+
+    if trace.true_poses is None:
+        raise ValueError("the study needs a trace with ground truth (true_poses)")
+    t_steps = len(trace) if config.max_steps is None else min(len(trace), config.max_steps)
+    n = config.particles
+    f = trace.n_landmarks
+    true_lm = (
+        np.asarray(trace.landmarks, dtype=np.float64)
+        if trace.landmarks is not None
+        else np.full((f, 2), np.nan)
+    )
+    params = config.params_for(resampler)
+    flt = filters.make(
+        filter_name,
+        resampler=resampler,
+        n_particles=n,
+        seed=filter_seed,
+        resample_threshold=config.resample_threshold,
+        resampler_params=params or None,
+        **trace.filter_params(),
+    )
+    flt.reset(np.asarray(trace.initial_pose, dtype=np.float64))
+    truth = np.asarray(trace.true_poses, dtype=np.float64)[1 : t_steps + 1]
+
+    nan = np.full(t_steps, np.nan)
+    pose_mean = np.full((t_steps, 3), np.nan)
+    pose_cov = np.full((t_steps, 3, 3), np.nan)
+    feature_rms = nan.copy()
+    n_seen = np.zeros(t_steps, dtype=np.int32)
+    ess = nan.copy()
+    resampled = np.zeros(t_steps, dtype=bool)
+    distinct = np.zeros(t_steps, dtype=np.int32)
+    anc_dtype = np.int16 if n < np.iinfo(np.int16).max else np.int32
+    ancestors = np.zeros((t_steps, n), dtype=anc_dtype)
+    eep = nan.copy()
+    dist_all = nan.copy()
+    grr_selected = nan.copy()
+    grr_dist_sel = nan.copy()
+    weights_reset = np.zeros(t_steps, dtype=bool)
+    step_time = nan.copy()
+    final_fe = np.full(f, np.nan)
+    diverged_at = -1
+    frame: dict[str, Any] = {}
+    frame_rank = -1
+    frame_from = t_steps // 2
+
+    for t in range(t_steps):
+        control = trace.controls[t]
+        obs = trace.observations(t)
+        dt = float(trace.dt[t])
+        t0 = time.perf_counter()
+        try:
+            flt.step(control, obs, dt)
+        except filters.FilterDivergedError:
+            diverged_at = t
+            break
+        step_time[t] = time.perf_counter() - t0
+        b = flt.belief()
+        pose_mean[t] = b.pose_mean
+        pose_cov[t] = b.pose_cov
+        feature_rms[t] = metrics.feature_rms(b.landmark_means, true_lm, b.seen)
+        n_seen[t] = int(np.count_nonzero(b.seen))
+        ess[t] = b.ess
+        resampled[t] = b.resampled
+        distinct[t] = b.distinct
+        ancestors[t] = b.ancestors
+        weights_reset[t] = b.weights_reset
+        d_all = metrics.position_errors(b.pre_resample_poses, truth[t])
+        dist_all[t] = float(np.mean(d_all))
+        if b.resampled:
+            eep[t] = metrics.eep(
+                b.pre_resample_weights, b.pre_resample_poses, truth[t], b.ancestors
+            )
+        if b.grr is not None:
+            grr_selected[t] = b.grr.n_selected
+            if b.grr.n_selected:
+                grr_dist_sel[t] = float(np.mean(d_all[b.grr.selected]))
+        if keep_frame and t >= frame_from:
+            # from mid-run on: the first step, replaced by the first with unequal weights
+            # (an observation step), replaced by the first where GRR selected particles
+            rank = _frame_rank(b)
+            if not frame or rank > frame_rank:
+                frame, frame_rank = _frame(b, truth[t], t), rank
+        if t == t_steps - 1:
+            final_fe = metrics.feature_errors(b.landmark_means, true_lm, b.seen)
+
+    if diverged_at >= 0:
+        ancestors[diverged_at:] = np.arange(n, dtype=anc_dtype)
+    pose_error = metrics.position_errors(pose_mean, truth)
+    heading = wrap_angle(pose_mean[:, 2] - truth[:, 2])
+    rec: Record = {
+        "times": np.asarray(trace.times, dtype=np.float64)[1 : t_steps + 1],
+        "pose_mean": pose_mean,
+        "pose_cov": pose_cov,
+        "pose_error": pose_error,
+        "heading_error": np.asarray(heading, dtype=np.float64),
+        "nees": metrics.pose_nees(pose_mean, pose_cov, truth),
+        "feature_rms": feature_rms,
+        "n_seen": n_seen,
+        "ess": ess,
+        "resampled": resampled,
+        "distinct": distinct,
+        "ancestors": ancestors,
+        "eep": eep,
+        "dist_all": dist_all,
+        "grr_selected": grr_selected,
+        "grr_dist_selected": grr_dist_sel,
+        "weights_reset": weights_reset,
+        "final_feature_errors": final_fe,
+        "diverged_at": np.asarray(diverged_at),
+        "n_particles": np.asarray(n),
+        "step_time": step_time,
+        "run_time": np.asarray(float(np.nansum(step_time))),
+    }
+    rec.update(frame)
+    return rec
+
+
+def _frame_rank(b: Any) -> int:
+    """2: GRR selected particles; 1: the weights differ (an observation step); 0: neither."""
+    if b.grr is not None and b.grr.n_selected:
+        return 2
+    w = b.pre_resample_weights
+    return 1 if float(np.max(w) - np.min(w)) > 0 else 0
+
+
+def _frame(b: Any, true_pose: Any, t: int) -> dict[str, Any]:
+    """The Fig. 5 frame: the particles GRR saw at step ``t`` and what it selected."""
+    n = b.n_particles
+    sel = b.grr.selected if b.grr is not None else np.zeros(n, dtype=bool)
+    cells = b.grr.cells if b.grr is not None else np.zeros(n, dtype=np.intp)
+    depth = b.grr.depth if b.grr is not None else -1
+    return {
+        "frame_step": np.asarray(t),
+        "frame_poses": np.asarray(b.pre_resample_poses, dtype=np.float64),
+        "frame_weights": np.asarray(b.pre_resample_weights, dtype=np.float64),
+        "frame_selected": np.asarray(sel, dtype=bool),
+        "frame_cells": np.asarray(cells, dtype=np.intp),
+        "frame_depth": np.asarray(depth),
+        "frame_true_pose": np.asarray(true_pose, dtype=np.float64),
+    }
+
+
+def run_seed(task: SeedTask) -> list[tuple[str, Record]]:
+    """Simulate run ``task.run_index`` once and replay each pending (filter, resampler) on it."""
+    trace = simulate_trace(task.config, task.run_index)
+    _, filter_seed = run_seeds(task.config.seed, task.run_index)
+    keep = task.run_index == task.config.frame_run
+    out: list[tuple[str, Record]] = []
+    for filter_name, resampler, key in task.combos:
+        rec = replay(trace, task.config, filter_name, resampler, filter_seed, keep_frame=keep)
+        rec["run_index"] = np.asarray(task.run_index)
+        out.append((key, rec))
+    return out
+
+
+def pending_tasks(config: StudyConfig, store: RunStore) -> list[SeedTask]:
+    """Seed tasks for the runs of ``config`` without a record in ``store``."""
+    by_run: dict[int, list[tuple[str, str, str]]] = {}
+    for i, f, r, key in config.all_run_keys():
+        if not store.done(key):
+            by_run.setdefault(i, []).append((f, r, key))
+    return [SeedTask(config, i, tuple(c)) for i, c in sorted(by_run.items())]
+
+
+@dataclass
+class StudyResult:
+    """Records of a finished study, keyed ``(filter, resampler)`` -> list over run index."""
+
+    config: StudyConfig
+    out_dir: Path
+    records: dict[tuple[str, str], list[Record]]
+    n_run_now: int
+
+    def runs(self, filter_name: str, resampler: str) -> list[Record]:
+        """The records of one (filter, resampler), in run order."""
+        return self.records[(filter_name, resampler)]
+
+
+def run_study(
+    config: StudyConfig,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+    task_fn: Callable[[SeedTask], list[tuple[str, Record]]] | None = None,
+) -> StudyResult:
+    """Run (or resume) ``config`` into ``out_dir``; returns every run's record.
+
+    Args:
+        config: the study.
+        out_dir: output folder; records go to ``out_dir/runs/<config-hash>/``.
+        workers: local worker processes (``None``: the core count; 1 runs in this process).
+        scheduler: a dask.distributed scheduler address; overrides ``workers``.
+        progress: tqdm bar over runs (``None``: only on a terminal; ``False``: never).
+        task_fn: the seed-task function (default :func:`run_seed`; tests wrap it).
+    """
+    from tqdm.auto import tqdm
+
+    from grr_env.study.executors import execute
+
+    config.validate_names()
+    store = RunStore(out_dir, config)
+    all_keys = config.all_run_keys()
+    tasks = pending_tasks(config, store)
+    todo = sum(len(t.combos) for t in tasks)
+    disable = (not sys.stderr.isatty()) if progress is None else not progress
+    bar = tqdm(
+        total=len(all_keys),
+        initial=len(all_keys) - todo,
+        unit="run",
+        desc="compare",
+        disable=disable,
+        leave=False,
+    )
+    n_now = 0
+    try:
+        for results in execute(task_fn or run_seed, tasks, workers=workers, scheduler=scheduler):
+            for key, rec in results:
+                store.save(key, rec)
+                n_now += 1
+                bar.update(1)
+    finally:
+        bar.close()
+    return load_study(config, out_dir, n_run_now=n_now)
+
+
+def load_study(config: StudyConfig, out_dir: str | Path, n_run_now: int = 0) -> StudyResult:
+    """Load a finished study's records (``FileNotFoundError`` naming the first missing run)."""
+    store = RunStore(out_dir, config)
+    records: dict[tuple[str, str], list[Record]] = {c: [] for c in config.combos()}
+    for _, f, r, key in config.all_run_keys():
+        if not store.done(key):
+            raise FileNotFoundError(f"run {key} of configuration {store.config_hash} not finished")
+        records[(f, r)].append(store.load(key))
+    return StudyResult(config, Path(out_dir), records, n_run_now)
+
+
+def iter_records(result: StudyResult) -> Iterator[tuple[str, str, int, Record]]:
+    """``(filter, resampler, run index, record)`` over a study."""
+    for (f, r), recs in result.records.items():
+        for i, rec in enumerate(recs):
+            yield f, r, i, rec
