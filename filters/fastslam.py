@@ -253,12 +253,9 @@ class FastSLAMBase:
         for rows in _occurrence_rounds(ids):
             logw += self._fuse(ids[rows], z[rows])
 
-        nonfinite = ~np.all(np.isfinite(self._poses), axis=1)
-        if obs.shape[0]:
-            touched = self._lm_mean[:, np.unique(ids)]
-            nonfinite |= ~np.all(np.isfinite(touched), axis=(1, 2))
-        nan_w = np.isnan(logw)
-        nonfinite |= nan_w
+        nonfinite = kernels.nonfinite_particles(
+            self._poses, self._lm_mean, self._lm_cov, ids, logw
+        )
         n_bad = int(np.count_nonzero(nonfinite))
         if n_bad == self.n_particles:
             raise FilterDivergedError(
@@ -279,7 +276,6 @@ class FastSLAMBase:
         self._step += 1
         self._diag = {
             "nonfinite_particles": float(n_bad),
-            "nan_weights": float(np.count_nonzero(nan_w)),
             "observations": float(obs.shape[0]),
             # log p(z_t | z_1:t-1) estimate: log of the weighted mean weight increment.
             "log_evidence": log_sum_exp(logw),

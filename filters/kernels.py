@@ -294,3 +294,24 @@ def fuse(
                 c[1, 1] = g10 * t01 + g11 * t11
         loglik[p] = acc
     return loglik
+
+
+@_jit  # type: ignore[misc]
+def nonfinite_particles(
+    poses: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, logw: FloatArray
+) -> NDArray[np.bool_]:
+    """``(N,)`` particles whose pose, touched landmarks (``ids``) or log-weight went NaN/inf
+    (a log-weight of ``-inf`` is a legitimate zero weight and not flagged)."""
+    n = poses.shape[0]
+    bad = np.zeros(n, dtype=np.bool_)
+    for p in range(n):
+        ok = not math.isnan(logw[p]) and logw[p] != math.inf
+        for i in range(3):
+            ok = ok and math.isfinite(poses[p, i])
+        for o in range(ids.shape[0]):
+            lid = ids[o]
+            ok = ok and math.isfinite(lm_mean[p, lid, 0]) and math.isfinite(lm_mean[p, lid, 1])
+            ok = ok and math.isfinite(lm_cov[p, lid, 0, 0]) and math.isfinite(lm_cov[p, lid, 1, 1])
+            ok = ok and math.isfinite(lm_cov[p, lid, 0, 1])
+        bad[p] = not ok
+    return bad

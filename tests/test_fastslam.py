@@ -332,3 +332,24 @@ def test_resample_threshold_skips_resampling_when_ess_is_high() -> None:
     f.step([0.5, 0.0], [], 0.1)
     b = f.belief()
     assert not b.resampled and np.array_equal(b.ancestors, np.arange(20)) and b.ess == 20
+
+
+def test_corrupted_particle_is_dropped_and_counted_and_all_corrupted_raises() -> None:
+    """A particle whose state went NaN (injected here) gets zero weight and a healthy copy of
+    state, so the belief stays finite and says how many; if every particle is corrupted the step
+    raises FilterDivergedError rather than returning NaN."""
+    f = filters.make("fastslam2", n_particles=10, seed=0, n_landmarks=4, resampler="systematic")
+    f.reset(np.zeros(3))
+    f.step([0.5, 0.0], [[0, 3.0, 0.1]], 0.1)
+    f._poses[3] = np.nan
+    f.step([0.5, 0.0], [[0, 2.9, 0.1]], 0.1)
+    b = f.belief()
+    assert b.diagnostics["nonfinite_particles"] == 1.0
+    assert b.pre_resample_weights[3] == 0.0
+    assert 3 not in b.ancestors
+    for field in ("pose_mean", "pose_cov", "weights", "particle_poses"):
+        assert np.all(np.isfinite(getattr(b, field))), field
+    assert np.all(np.isfinite(b.landmark_means[b.seen]))
+    f._poses[:] = np.nan
+    with pytest.raises(filters.FilterDivergedError, match="every particle"):
+        f.step([0.5, 0.0], [[0, 2.8, 0.1]], 0.1)
