@@ -1,4 +1,4 @@
-"""Rendering of ``GRRSlam-v0``: numpy rasteriser for ``rgb_array``, a matplotlib window for ``human``.
+"""Rendering of ``GRRSlam-v0``: a numpy rasteriser (``rgb_array``) and a window (``human``).
 
 A frame has two panels (the paper's Figs. 4, 2 and 5 side by side):
 
@@ -20,9 +20,8 @@ costs about a millisecond or two (``benchmarks/bench_env.py`` reports the median
 interactive backend (a headless machine, ``MPLBACKEND=Agg``) it logs one message and shows
 nothing; it never raises.
 
-KD cells come from :func:`filters.kdtree.cell_rectangles` when that function exists; otherwise
-each cell is drawn as the bounding box of its members (``Belief.grr.cells``), which is what a
-reader of Fig. 2 needs: which particles were grouped together.
+KD cells are drawn as the split lines of :func:`filters.kdtree.kd_partition` over the particles
+the resampler saw, the zoom window being the root cell (so the cells tile the panel, Fig. 2).
 """
 
 from __future__ import annotations
@@ -36,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from filters.belief import GrrSelection
+from filters.kdtree import kd_partition
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -116,9 +116,17 @@ class _View:
 
     @classmethod
     def fit(
-        cls, px0: int, py0: int, pw: int, ph: int, xmin: float, xmax: float, ymin: float, ymax: float
+        cls,
+        px0: int,
+        py0: int,
+        pw: int,
+        ph: int,
+        xmin: float,
+        xmax: float,
+        ymin: float,
+        ymax: float,
     ) -> _View:
-        """The largest equal-aspect view of ``[xmin, xmax] x [ymin, ymax]``, centred in the panel."""
+        """The largest equal-aspect view of ``[xmin, xmax] x [ymin, ymax]``, centred."""
         scale = min(pw / max(xmax - xmin, 1e-12), ph / max(ymax - ymin, 1e-12))
         wx0 = 0.5 * (xmin + xmax) - 0.5 * pw / scale
         wy0 = 0.5 * (ymin + ymax) - 0.5 * ph / scale
@@ -132,6 +140,7 @@ class _View:
         return out
 
 
+@functools.lru_cache(maxsize=16)
 def _disc_offsets(radius: float) -> IntArray:
     r = int(np.ceil(radius))
     dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
@@ -139,6 +148,7 @@ def _disc_offsets(radius: float) -> IntArray:
     return np.stack([dx[keep], dy[keep]], axis=1).astype(np.intp)
 
 
+@functools.lru_cache(maxsize=16)
 def _ring_offsets(radius: float) -> IntArray:
     r = int(np.ceil(radius + 1))
     dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
@@ -175,9 +185,7 @@ class _Canvas:
         rows = (p[:, None, 1] + offsets[None, :, 1]).ravel()
         self._put(view, cols, rows, color)
 
-    def segments(
-        self, view: _View, seg: FloatArray, color: Color, thick: bool = False
-    ) -> None:
+    def segments(self, view: _View, seg: FloatArray, color: Color, thick: bool = False) -> None:
         """Draw world segments ``(S, 4)`` ``(x1, y1, x2, y2)``, clipped to the panel."""
         seg = np.asarray(seg, dtype=np.float64).reshape(-1, 4)
         if seg.shape[0] == 0:
@@ -251,22 +259,20 @@ def _clip_segments(
     a: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """Liang–Barsky clipping of segments ``a -> b`` ``(S, 2)`` to the box ``[lo, hi]``."""
+    inside = (a >= lo) & (a <= hi) & (b >= lo) & (b <= hi)
+    if inside.all():
+        return a, b
     d = b - a
-    t0 = np.zeros(a.shape[0])
-    t1 = np.ones(a.shape[0])
-    keep = np.ones(a.shape[0], dtype=bool)
-    for axis in (0, 1):
-        for p, q in ((-d[:, axis], a[:, axis] - lo[axis]), (d[:, axis], hi[axis] - a[:, axis])):
-            parallel = p == 0
-            keep &= ~(parallel & (q < 0))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                r = np.where(parallel, 0.0, q / np.where(parallel, 1.0, p))
-            t0 = np.where(~parallel & (p < 0), np.maximum(t0, r), t0)
-            t1 = np.where(~parallel & (p > 0), np.minimum(t1, r), t1)
-    keep &= t0 <= t1
-    a2 = a[keep] + t0[keep, None] * d[keep]
-    b2 = a[keep] + t1[keep, None] * d[keep]
-    return a2, b2
+    p = np.concatenate([-d, d], axis=1)  # (S, 4): constraints p * t <= q
+    q = np.concatenate([a - lo, hi - a], axis=1)
+    parallel = p == 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = q / np.where(parallel, 1.0, p)
+    t0 = np.max(np.where(p < 0, r, 0.0), axis=1)
+    t1 = np.min(np.where(p > 0, r, 1.0), axis=1)
+    keep = ~np.any(parallel & (q < 0), axis=1) & (t0 <= t1)
+    t0, t1, a, d = t0[keep, None], t1[keep, None], a[keep], d[keep]
+    return a + t0 * d, a + t1 * d
 
 
 @functools.lru_cache(maxsize=1)
@@ -316,38 +322,16 @@ def ellipse_polylines(
     return np.stack([x, y], axis=-1)
 
 
-def cell_rectangles(poses: FloatArray, grr: GrrSelection) -> FloatArray:
-    """``(C, 4)`` rectangles ``(xmin, ymin, xmax, ymax)`` of GRR's KD cells at its group depth.
+def kd_split_segments(
+    poses: FloatArray, depth: int, bounds: tuple[float, float, float, float]
+) -> FloatArray:
+    """``(S, 4)`` split lines ``(x1, y1, x2, y2)`` [m] of the KD tree over ``poses`` to ``depth``.
 
-    Uses :func:`filters.kdtree.cell_rectangles` (the tree's own split lines) when it exists, else
-    the bounding box of each cell's member particles.
+    ``bounds`` ``(xmin, xmax, ymin, ymax)`` is the root cell (it must contain every pose); the
+    lines are :func:`filters.kdtree.kd_partition`'s, i.e. the very cells GRR grouped by.
     """
-    try:
-        from filters import kdtree  # type: ignore[attr-defined, unused-ignore]
-
-        fn = getattr(kdtree, "cell_rectangles", None)
-    except ImportError:
-        fn = None
-    if fn is not None:
-        try:
-            return np.asarray(fn(poses[:, :2], grr.depth), dtype=np.float64).reshape(-1, 4)
-        except (TypeError, ValueError):  # pragma: no cover - another signature
-            pass
-    cells = np.asarray(grr.cells, dtype=np.intp)
-    n_cells = int(cells.max()) + 1 if cells.size else 0
-    if n_cells == 0:
-        return np.zeros((0, 4))
-    big = np.inf
-    xmin = np.full(n_cells, big)
-    ymin = np.full(n_cells, big)
-    xmax = np.full(n_cells, -big)
-    ymax = np.full(n_cells, -big)
-    np.minimum.at(xmin, cells, poses[:, 0])
-    np.minimum.at(ymin, cells, poses[:, 1])
-    np.maximum.at(xmax, cells, poses[:, 0])
-    np.maximum.at(ymax, cells, poses[:, 1])
-    ok = np.isfinite(xmin)
-    return np.stack([xmin[ok], ymin[ok], xmax[ok], ymax[ok]], axis=1)
+    part = kd_partition(poses[:, :2], depth, bounds=bounds)
+    return np.asarray(part.segments.reshape(-1, 4), dtype=np.float64)
 
 
 def _nice_length(target: float) -> float:
@@ -408,7 +392,7 @@ class Renderer:
         if self._background is None:
             img = np.full(self.shape, 255, dtype=np.uint8)
             cv = _Canvas(img)
-            x0, _, w, h = self._zoom_px
+            x0 = self._zoom_px[0]
             img[:, self._map.pw : x0] = FRAME
             cv.segments(self._map, self._walls, WALL, thick=True)
             lm = true_landmarks[np.all(np.isfinite(true_landmarks), axis=1)]
@@ -428,8 +412,12 @@ class Renderer:
     # ------------------------------------------------------------------ panels
     def _zoom_view(self, scene: Scene) -> _View:
         pts = np.concatenate(
-            [scene.seen_poses[:, :2], scene.particles[:, :2], scene.true_pose[None, :2],
-             scene.est_pose[None, :2]]
+            [
+                scene.seen_poses[:, :2],
+                scene.particles[:, :2],
+                scene.true_pose[None, :2],
+                scene.est_pose[None, :2],
+            ]
         )
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         lo = pts.min(axis=0)
@@ -471,7 +459,9 @@ class Renderer:
         cv.segments(v, seg, ELLIPSE)
         cv.stamp(v, means, _disc_offsets(1.5), EST_LM)
 
-    def _draw_pose(self, cv: _Canvas, v: _View, pose: FloatArray, color: Color, tick: float) -> None:
+    def _draw_pose(
+        self, cv: _Canvas, v: _View, pose: FloatArray, color: Color, tick: float
+    ) -> None:
         if not np.all(np.isfinite(pose)):
             return
         length = tick / v.scale
@@ -488,8 +478,12 @@ class Renderer:
         self._draw_landmark_estimates(cv, v, s)
         cv.polyline(v, s.true_path, TRUE)
         cv.polyline(v, s.est_path, EST)
-        if s.grr is not None:
-            cv.rects(v, cell_rectangles(s.seen_poses, s.grr), CELL)
+        if s.grr is not None and np.all(np.isfinite(s.seen_poses[:, :2])):
+            zx1 = v.wx0 + v.pw / v.scale
+            zy1 = v.wy0 + v.ph / v.scale
+            cv.segments(
+                v, kd_split_segments(s.seen_poses, s.grr.depth, (v.wx0, zx1, v.wy0, zy1)), CELL
+            )
         w = s.seen_weights
         heavy = w > (1.0 / max(w.size, 1))
         cv.stamp(v, s.seen_poses[~heavy, :2], _disc_offsets(2.0), PARTICLE)
@@ -503,7 +497,7 @@ class Renderer:
         bar_px = bar * v.scale
         col0 = v.px0 + 10
         row = v.py0 + v.ph - 14
-        cv.img[row : row + 2, col0 : col0 + int(round(bar_px))] = TEXT
+        cv.img[row : row + 2, col0 : col0 + round(bar_px)] = TEXT
         cv.text(col0, row - 14, _fmt_length(bar))
         # text, top left; legend, bottom right
         r = v.py0 + 4
@@ -517,7 +511,7 @@ class Renderer:
             ("landmark estimate, 95%", EST_LM),
         )
         r = v.py0 + v.ph - 6 - 14 * len(legend)
-        c = v.px0 + v.pw - 170
+        c = v.px0 + v.pw - 185
         for label, color in legend:
             cv.img[r + 3 : r + 10, c : c + 7] = color
             cv.text(c + 11, r, label)
@@ -548,15 +542,9 @@ class HumanWindow:
         import matplotlib
 
         backend = str(matplotlib.get_backend()).lower()
-        try:
-            from matplotlib.backends import BackendFilter, backend_registry
+        from matplotlib.backends import BackendFilter, backend_registry
 
-            interactive = set(backend_registry.list_builtin(BackendFilter.INTERACTIVE))
-        except ImportError:  # pragma: no cover - matplotlib < 3.9
-            from matplotlib import rcsetup
-
-            interactive = {b.lower() for b in rcsetup.interactive_bk}
-        return backend in interactive
+        return backend in set(backend_registry.list_builtin(BackendFilter.INTERACTIVE))
 
     def show(self, frame: NDArray[np.uint8]) -> None:
         """Display ``frame (H, W, 3)``; a no-op when headless or after the window was closed."""
@@ -601,6 +589,6 @@ __all__ = [
     "HumanWindow",
     "Renderer",
     "Scene",
-    "cell_rectangles",
     "ellipse_polylines",
+    "kd_split_segments",
 ]
