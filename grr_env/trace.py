@@ -19,8 +19,23 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from filters.motion import MOTION_MODELS
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+
+
+def _check_shape(name: str, arr: Any, shape: tuple[int | None, ...]) -> None:
+    """``ValueError`` unless ``arr`` is a real ndarray whose shape matches (``None``: any)."""
+    if not isinstance(arr, np.ndarray):
+        raise ValueError(f"{name}: expected a numpy array, got {type(arr).__name__}")
+    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"{name}: expected a real-valued array, got dtype {arr.dtype}")
+    if arr.ndim != len(shape) or any(
+        s is not None and s != d for s, d in zip(shape, arr.shape, strict=True)
+    ):
+        want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
+        raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
 
 
 @dataclass(frozen=True)
@@ -54,6 +69,78 @@ class Trace:
     landmarks: FloatArray | None = None
     model: dict[str, Any] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Check shapes, finiteness, offsets and ids; ``ValueError`` naming the field.
+
+        ``T = len(controls)``, ``M = len(obs)``, ``F = n_landmarks``. Rules: ``motion_model`` is a
+        known model; ``initial_pose (3,)``, ``controls (T, 2)``, ``dt (T,)`` (>= 0) and
+        ``obs (M, 3)`` are finite; observation ids are integers in ``[0, F)`` and ranges are >= 0;
+        ``obs_offsets (T + 1,)`` is an integer array starting at 0, non-decreasing, ending at
+        ``M``; ``true_poses`` is ``None`` or ``(T + 1, 3)`` and ``landmarks`` ``None`` or
+        ``(F, 2)``, finite except whole rows of NaN (unknown); ``model`` and ``meta`` are dicts.
+        """
+        if self.motion_model not in MOTION_MODELS:
+            raise ValueError(
+                f"motion_model: unknown {self.motion_model!r}; valid: {', '.join(MOTION_MODELS)}"
+            )
+        if isinstance(self.n_landmarks, bool) or not isinstance(self.n_landmarks, int | np.integer):
+            raise ValueError(f"n_landmarks: expected an int, got {self.n_landmarks!r}")
+        if self.n_landmarks < 0:
+            raise ValueError(f"n_landmarks: expected >= 0, got {self.n_landmarks}")
+        arrays = {
+            "initial_pose": (self.initial_pose, (3,)),
+            "controls": (self.controls, (None, 2)),
+            "dt": (self.dt, (None,)),
+            "obs": (self.obs, (None, 3)),
+        }
+        for name, (arr, shape) in arrays.items():
+            _check_shape(name, arr, shape)
+            if not np.isfinite(arr).all():
+                raise ValueError(f"{name}: NaN or infinite value")
+        n = self.controls.shape[0]
+        m = self.obs.shape[0]
+        if self.dt.shape[0] != n:
+            raise ValueError(f"dt: expected {n} entries (one per control), got {self.dt.shape[0]}")
+        if (self.dt < 0).any():
+            raise ValueError(f"dt: negative step at index {int(np.flatnonzero(self.dt < 0)[0])}")
+        off = np.asarray(self.obs_offsets)
+        if not np.issubdtype(off.dtype, np.integer):
+            raise ValueError(f"obs_offsets: expected an integer array, got dtype {off.dtype}")
+        if off.shape != (n + 1,):
+            raise ValueError(f"obs_offsets: expected shape ({n + 1},), got {off.shape}")
+        if off[0] != 0 or off[-1] != m:
+            raise ValueError(f"obs_offsets: must start at 0 and end at len(obs) = {m}")
+        if (np.diff(off) < 0).any():
+            raise ValueError("obs_offsets: must be non-decreasing")
+        if m:
+            ids = self.obs[:, 0]
+            if (ids != np.round(ids)).any():
+                raise ValueError("obs: landmark ids (column 0) must be integers")
+            if (ids < 0).any() or (ids >= self.n_landmarks).any():
+                raise ValueError(
+                    f"obs: landmark ids must be in [0, {self.n_landmarks}), "
+                    f"got {int(ids.min())}..{int(ids.max())}"
+                )
+            if (self.obs[:, 1] < 0).any():
+                raise ValueError("obs: negative range (column 1)")
+        for name, arr, shape in (
+            ("true_poses", self.true_poses, (n + 1, 3)),
+            ("landmarks", self.landmarks, (self.n_landmarks, 2)),
+        ):
+            if arr is None:
+                continue
+            _check_shape(name, arr, shape)
+            nan = np.isnan(arr)
+            if np.isinf(arr).any() or (nan.any(axis=1) & ~nan.all(axis=1)).any():
+                raise ValueError(f"{name}: infinite value or partly-NaN row")
+        if not isinstance(self.model, dict):
+            raise ValueError(f"model: expected a dict, got {type(self.model).__name__}")
+        if not isinstance(self.meta, dict):
+            raise ValueError(f"meta: expected a dict, got {type(self.meta).__name__}")
 
     def __len__(self) -> int:
         return int(self.controls.shape[0])
