@@ -36,6 +36,7 @@ Choices the paper leaves open, made here:
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 from dataclasses import dataclass
@@ -57,6 +58,9 @@ from filters.resampling import (
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
+
+
+_cached_depth = functools.lru_cache(maxsize=256)(depth_for_fraction)
 
 
 def _real_in(name: str, value: object, lo: float, hi: float, *, lo_open: bool) -> float:
@@ -119,7 +123,7 @@ class GrrResampler:
         """KD depth used for ``n_particles``: ``depth`` if set, else from ``group_fraction``."""
         if self.depth is not None:
             return int(self.depth)
-        return depth_for_fraction(n_particles, self.group_fraction)
+        return _cached_depth(n_particles, float(self.group_fraction))
 
     def select(self, weights: FloatArray, poses: FloatArray) -> GrrSelection:
         """The groups GRR picks for ``weights (N,)`` and ``poses (N, 3)`` (no randomness)."""
@@ -127,8 +131,8 @@ class GrrResampler:
         p = check_poses(poses, w.shape[0])
         return self._select(w, p)[0]
 
-    def _select(self, w: FloatArray, poses: FloatArray) -> tuple[GrrSelection, IntArray]:
-        """Selection and the reserved ancestor per slot (``(reserved,)``)."""
+    def _select(self, w: FloatArray, poses: FloatArray) -> tuple[GrrSelection, IntArray | None]:
+        """Selection and the reserved slots per particle ``(N,)`` (``None`` when none)."""
         n = w.shape[0]
         depth = self.depth_for(n)
         cells, order = _kd_groups(poses[:, :2], depth)
@@ -140,25 +144,30 @@ class GrrResampler:
         qualifies &= w_max - w_min < self.evenness * w_max  # (max - min) / max < evenness
         qualifies &= sizes >= self.min_group_size
         selected = np.zeros(n, dtype=bool)
-        if qualifies.any():
-            selected[order] = np.repeat(qualifies, sizes)
-            chosen = np.flatnonzero(selected)
-        else:
-            chosen = np.zeros(0, dtype=np.intp)
+        extra: IntArray | None = None
+        reserved = 0
         k = int(self.extra_copies)
-        if k * chosen.shape[0] > n:
-            by_weight = chosen[np.lexsort((chosen, -w[chosen]))]
-            slots = np.repeat(by_weight, k)[:n]
-        else:
-            slots = np.repeat(chosen, k)
+        if k and qualifies.any():
+            selected[order] = np.repeat(qualifies, sizes)
+            n_sel = int(np.count_nonzero(selected))
+            if k * n_sel <= n:
+                extra = selected * k
+                reserved = k * n_sel
+            else:  # cap: slots to the heaviest selected, extra_copies each, until N are used
+                chosen = np.flatnonzero(selected)
+                by_weight = chosen[np.lexsort((chosen, -w[chosen]))]
+                extra = np.bincount(np.repeat(by_weight, k)[:n], minlength=n)
+                reserved = n
+        elif qualifies.any():
+            selected[order] = np.repeat(qualifies, sizes)
         selection = GrrSelection(
             selected=selected,
             cells=cells,
             depth=depth,
             qualifying_cells=ids[qualifies],
-            reserved=int(slots.shape[0]),
+            reserved=reserved,
         )
-        return selection, slots
+        return selection, extra
 
     def resample(
         self, weights: FloatArray, rng: np.random.Generator, poses: FloatArray | None = None
@@ -167,9 +176,8 @@ class GrrResampler:
         w = check_weights(weights)
         check_rng(rng)
         p = check_poses(poses, w.shape[0])
-        selection, slots = self._select(w, p)
-        n = w.shape[0]
-        counts = _rsr_draw(w, n - selection.reserved, rng)
-        if selection.reserved:
-            counts += np.bincount(slots, minlength=n)
+        selection, extra = self._select(w, p)
+        counts = _rsr_draw(w, w.shape[0] - selection.reserved, rng)
+        if extra is not None:
+            counts += extra
         return ResampleResult(_counts_to_indices(counts), grr=selection)

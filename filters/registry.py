@@ -43,13 +43,14 @@ re-imported) replaces it without complaint.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.metadata
 import inspect
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, TypeGuard
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -208,6 +209,16 @@ class FunctionResampler:
         return ResampleResult(check_indices(out, n, self.name))
 
 
+def _looks_like_resampler(obj: object) -> TypeGuard[Resampler]:
+    """Has the :class:`Resampler` interface: a ``resample`` method, ``name``, ``needs_poses``."""
+    return (
+        not inspect.isclass(obj)
+        and callable(getattr(obj, "resample", None))
+        and isinstance(getattr(obj, "name", None), str)
+        and hasattr(obj, "needs_poses")
+    )
+
+
 def _is_resample_function(obj: Callable[..., Any]) -> bool:
     try:
         sig = inspect.signature(obj)
@@ -255,7 +266,7 @@ def _as_resampler_factory(
 ) -> ResamplerFactory:
     if kind not in ("auto", "factory", "function"):
         raise ValueError(f"kind must be 'auto', 'factory' or 'function', got {kind!r}")
-    if not callable(obj) and not isinstance(obj, Resampler):
+    if not callable(obj) and not _looks_like_resampler(obj):
         raise TypeError(
             f"resampler {name!r} must be a class, a factory, a Resampler instance or "
             f"a function, got {type(obj).__name__}"
@@ -263,7 +274,7 @@ def _as_resampler_factory(
     if kind == "auto":
         if inspect.isclass(obj):
             kind = "factory"
-        elif isinstance(obj, Resampler):
+        elif _looks_like_resampler(obj):
             return _instance_factory(name, obj)
         elif callable(obj) and _is_resample_function(obj):
             kind = "function"
@@ -335,6 +346,24 @@ def _lookup(table: _Table, name: object) -> Callable[..., Any]:
     return loaded
 
 
+def _signature(factory: Callable[..., Any]) -> inspect.Signature | None:
+    """``inspect.signature`` (slow: tens of microseconds) cached per factory."""
+    try:
+        return _cached_signature(factory)
+    except TypeError:  # unhashable factory
+        return _uncached_signature(factory)
+
+
+def _uncached_signature(factory: Callable[..., Any]) -> inspect.Signature | None:
+    try:
+        return inspect.signature(factory)
+    except (TypeError, ValueError):
+        return None
+
+
+_cached_signature = functools.lru_cache(maxsize=128)(_uncached_signature)
+
+
 def get_resampler(name: str, **params: Any) -> Resampler:
     """Build the resampler registered as ``name`` with ``params``.
 
@@ -343,10 +372,7 @@ def get_resampler(name: str, **params: Any) -> Resampler:
     :class:`Resampler` raises ``TypeError``.
     """
     factory = _lookup(_RESAMPLERS, name)
-    try:
-        sig: inspect.Signature | None = inspect.signature(factory)
-    except (TypeError, ValueError):
-        sig = None
+    sig = _signature(factory) if params else None
     if sig is not None:
         try:
             sig.bind(**params)
@@ -361,11 +387,12 @@ def get_resampler(name: str, **params: Any) -> Resampler:
                 f"accepted: {', '.join(accepted) if accepted else 'none'}"
             ) from None
     resampler = factory(**params)
-    if not isinstance(resampler, Resampler):
+    if not _looks_like_resampler(resampler):
         raise TypeError(
             f"resampler {name!r}: its factory returned {type(resampler).__name__}, which lacks "
             "the Resampler interface (name, needs_poses, resample)"
         )
+    # (a cheap structural check: isinstance against the runtime Protocol costs ~30 us)
     return resampler
 
 
