@@ -208,7 +208,14 @@ def _diverged(r: Record, a: Analysis) -> float:
 
 #: Table III's rows, in the paper's order (per-run metrics and spreads).
 TABLE_III: tuple[MetricSpec, ...] = (
-    MetricSpec("rms_pose_error", "RMS pose error", "m", _rms_pose, {"grr": 0.2326, "rsr": 0.3454}),
+    MetricSpec(
+        "rms_pose_error",
+        "RMS pose error",
+        "m",
+        _rms_pose,
+        {"grr": 0.2326, "rsr": 0.3454},
+        paper_change=-0.327,
+    ),
     MetricSpec(
         "pose_error_std",
         "pose error std",

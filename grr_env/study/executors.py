@@ -92,7 +92,7 @@ def _execute_dask(fn: Callable[[T], R], tasks: Sequence[T], address: str) -> Ite
             "--scheduler needs dask.distributed: pip install 'grr-slam[dask]'"
         ) from exc
     try:
-        client = Client(address, timeout=30, set_as_default=False)
+        client = Client(address, timeout=30)
     except OSError as exc:
         raise ValueError(f"cannot reach the dask scheduler at {address!r}: {exc}") from exc
     try:
