@@ -175,16 +175,20 @@ def check_weights(weights: ArrayLike) -> FloatArray:
         raise TypeError(f"weights must be a real numeric array: {exc}") from None
     if w.ndim != 1 or w.shape[0] == 0:
         raise ValueError(f"weights must have shape (N,) with N >= 1, got {w.shape}")
-    total = float(w.sum())
-    # fast path: a finite sum within tolerance and a non-negative minimum (NaN fails both tests)
-    if abs(total - 1.0) <= WEIGHT_SUM_TOL and float(w.min()) >= 0.0:
-        return w if total == 1.0 else w / total
+    # fast path: entries in [0, 1 + tol] (NaN fails the comparisons; no overflow in the sum),
+    # sum within tolerance
+    if float(w.min()) >= 0.0 and float(w.max()) <= 1.0 + WEIGHT_SUM_TOL:
+        total = float(w.sum())
+        if abs(total - 1.0) <= WEIGHT_SUM_TOL:
+            return w if total == 1.0 else w / total
     if not np.all(np.isfinite(w)):
         i = int(np.flatnonzero(~np.isfinite(w))[0])
         raise ValueError(f"weights must be finite; weights[{i}] = {w[i]}")
     if np.any(w < 0):
         i = int(np.argmin(w))
         raise ValueError(f"weights must be non-negative; weights[{i}] = {w[i]}")
+    with np.errstate(over="ignore"):
+        total = float(w.sum())
     raise ValueError(
         f"weights must sum to 1 (within {WEIGHT_SUM_TOL:g}), got sum {total!r}; "
         "normalise them first (e.g. filters.normalize_log_weights)"

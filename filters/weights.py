@@ -67,7 +67,9 @@ def log_sum_exp(logw: ArrayLike) -> float:
     m = float(np.max(arr))
     if not np.isfinite(m):
         return m  # -inf (all impossible), +inf, or NaN
-    return m + float(np.log(np.sum(np.exp(arr - m))))
+    with np.errstate(over="ignore"):
+        shifted = arr - m
+    return m + float(np.log(np.sum(np.exp(shifted))))
 
 
 def normalize_log_weights(logw: ArrayLike) -> NormalizedWeights:
@@ -89,7 +91,8 @@ def normalize_log_weights(logw: ArrayLike) -> NormalizedWeights:
         k = int(np.count_nonzero(top))
         w = np.where(top, 1.0 / k, 0.0)
         return NormalizedWeights(np.where(top, -np.log(k), -np.inf), w, True)
-    shifted = lw - m
+    with np.errstate(over="ignore"):  # -1e308 - 1e308 is -inf: weight 0, as it should be
+        shifted = lw - m
     lse = float(np.log(np.sum(np.exp(shifted))))
     out = shifted - lse
     w = np.exp(out)
@@ -129,4 +132,6 @@ def log_ess(logw: ArrayLike) -> float:
         return -np.inf
     if m == np.inf:
         return float(np.log(np.count_nonzero(lw == np.inf)))
-    return 2.0 * log_sum_exp(lw) - log_sum_exp(2.0 * lw)
+    with np.errstate(over="ignore"):
+        shifted = lw - m  # <= 0, so 2 * shifted cannot overflow (m cancels out of the ratio)
+    return 2.0 * log_sum_exp(shifted) - log_sum_exp(2.0 * shifted)

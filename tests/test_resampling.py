@@ -6,7 +6,7 @@ multinomial variance ``N w (1 - w)`` bounds the count variance of every scheme t
 (systematic/RSR: ``f (1 - f)`` with ``f = frac(N w)``; stratified and residual are dominated by
 multinomial, Douc & Cappé 2005), so the bound is conservative; ``Z_MAX = 4.5`` keeps a true
 scheme's family-wise false-alarm rate below 1e-3 over all particles tested while a bias of
-``0.1`` copies at ``N w (1 - w) ~ 1`` is ``7`` standard errors.
+``0.1`` copies at ``N w (1 - w) ~ 1`` is about 6 standard errors.
 """
 
 from __future__ import annotations
@@ -189,6 +189,19 @@ def test_expected_copies_equal_n_w(name: str, case: str) -> None:
     assert np.all(np.abs(mean - n * w) <= bound + 1e-12), (mean, n * w, bound)
 
 
+@settings(max_examples=20, deadline=None, derandomize=True)
+@given(weight_vectors(max_n=25), st.sampled_from(UNBIASED))
+def test_expected_copies_equal_n_w_over_generated_weights(w: np.ndarray, name: str) -> None:
+    """The same property over hypothesis-generated weights (near-degenerate ones included):
+    R = 1000, |mean - N w| <= 5 sqrt(N w (1 - w) / R). ``derandomize`` fixes the examples, so
+    the test is a fixed-seed statistical test (no flakiness)."""
+    n = w.shape[0]
+    reps = 1000
+    mean = _mean_counts(name, w, seed=99, reps=reps)
+    bound = 5.0 * np.sqrt(n * w * (1 - w) / reps)
+    assert np.all(np.abs(mean - n * w) <= bound + 1e-12), (mean, n * w, bound)
+
+
 # ---------------------------------------------------------------------------------------------
 # residual: the definition, and filterpy's biased variant
 
@@ -287,6 +300,8 @@ def test_weights_are_not_modified_and_lists_work() -> None:
         (np.array([1.2, -0.2]), r"non-negative; weights\[1\]"),
         (np.array([0.5, 0.4]), "sum to 1"),
         (np.zeros(3), "sum to 1"),
+        (np.array([np.inf, -np.inf]), "finite"),
+        (np.array([1e308, 1e308]), "sum to 1"),
     ],
 )
 @pytest.mark.parametrize("name", CLASSIC_SCHEMES)

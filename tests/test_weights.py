@@ -134,3 +134,12 @@ def test_log_sum_exp() -> None:
     assert log_sum_exp(np.array([0.0, 0.0])) == pytest.approx(np.log(2.0))
     assert log_sum_exp(np.array([-1e4, -1e4])) == pytest.approx(-1e4 + np.log(2.0))
     assert log_sum_exp(np.array([-np.inf, -np.inf])) == -np.inf
+
+
+def test_extreme_finite_values_raise_no_warnings() -> None:
+    """pytest turns RuntimeWarnings from filters.* into errors (pyproject), so overflow in a
+    shift or a square would fail here."""
+    _, w, ok = normalize_log_weights(np.array([1e308, -1e308, 0.0]))
+    assert ok and w.tolist() == [1.0, 0.0, 0.0]
+    assert log_ess(np.array([1e308, 1e308])) == pytest.approx(np.log(2.0))
+    assert log_sum_exp(np.array([1e308, -1e308])) == 1e308
