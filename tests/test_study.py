@@ -17,8 +17,9 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -30,7 +31,7 @@ from grr_env.study.config import stable_hash
 from grr_env.study.report import CSV_COLUMNS, deterministic_csv
 from grr_env.study.runner import TIMING_KEYS, load_study
 from grr_env.study.stats import paired_mean_difference, paired_spread_difference, wilcoxon_p
-from grr_env.study.store import RunStore
+from grr_env.study.store import Record, RunStore
 from grr_env.study.sweep import NOISE_REGIMES, noise_overrides, run_sweep, sweep_configs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,15 +89,18 @@ def _cli_args(world_path: str, out: Path, runs: int = 4) -> list[str]:
     ]  # fmt: skip
 
 
+Cli = Callable[[list[str]], int]
+
+
 @pytest.fixture
-def cli(monkeypatch: pytest.MonkeyPatch) -> Iterator[object]:
+def cli(monkeypatch: pytest.MonkeyPatch) -> Iterator[Cli]:
     """``grr_env.cli.main`` with only the compare sub-command registered (isolated from the
     other sub-commands' modules)."""
     monkeypatch.setattr(grr_env.cli, "BUILTIN_COMMANDS", ("grr_env.study.cli",))
     yield grr_env.cli.main
 
 
-def _records_equal(a: dict, b: dict) -> None:  # type: ignore[type-arg]
+def _records_equal(a: dict[Any, list[Record]], b: dict[Any, list[Record]]) -> None:
     assert a.keys() == b.keys()
     for combo in a:
         for ra, rb in zip(a[combo], b[combo], strict=True):
@@ -218,18 +222,20 @@ sys.exit(cli.main(sys.argv[2:]))
 
 
 def test_resume_after_sigkill_gives_the_uninterrupted_summary(
-    world_path: str, tmp_path: Path, cli: object
+    world_path: str, tmp_path: Path, cli: Cli
 ) -> None:
     runs = 6
     killed = tmp_path / "killed"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     args = [*_cli_args(world_path, killed, runs), "--workers", "1"]
-    proc = subprocess.Popen(
-        [sys.executable, "-c", SLOW_SCRIPT, "0.4", *args],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
+    log = tmp_path / "stderr.txt"
+    with open(log, "wb") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", SLOW_SCRIPT, "0.4", *args],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+        )
     cfg = _config(world_path, runs=runs)
     run_dir = killed / "runs" / cfg.config_hash()
     deadline = time.monotonic() + 60
@@ -240,7 +246,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_summary(
             if proc.poll() is not None:
                 break
             time.sleep(0.02)
-        assert proc.poll() is None, f"study ended before the kill: {proc.stderr.read()!r}"  # type: ignore[union-attr]
+        assert proc.poll() is None, f"the study ended before the kill: {log.read_text()}"
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
     finally:
@@ -252,9 +258,9 @@ def test_resume_after_sigkill_gives_the_uninterrupted_summary(
     assert 2 <= finished < 2 * runs
     assert not (killed / "summary.csv").exists()
 
-    assert cli(args) == 0  # type: ignore[operator]  # resume
+    assert cli(args) == 0  # resume
     full = tmp_path / "full"
-    assert cli([*_cli_args(world_path, full, runs), "--workers", "1"]) == 0  # type: ignore[operator]
+    assert cli([*_cli_args(world_path, full, runs), "--workers", "1"]) == 0
     a = deterministic_csv((killed / "summary.csv").read_text())
     b = deterministic_csv((full / "summary.csv").read_text())
     assert a == b
@@ -399,12 +405,12 @@ def test_paired_spread_difference() -> None:
     ],
 )
 def test_bad_cli_input_exits_2_with_a_clear_message(
-    cli: object, tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str],
+    cli: Cli, tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str],
     message: str,
 ) -> None:  # fmt: skip
     args = ["compare", "--out", str(tmp_path), "--runs", "1", "--max-steps", "5", *extra]
     with pytest.raises(SystemExit) as exc:
-        cli(args)  # type: ignore[operator]
+        cli(args)
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert message in err

@@ -6,7 +6,9 @@ depend on the executor: a task's seeds come from ``(study seed, run index)`` alo
 
 * ``workers == 1``: run the tasks one after another in this process.
 * ``workers > 1``: a :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` start
-  method (no inherited threads or state from the parent).
+  method (no inherited threads or state from the parent). As with any ``spawn`` pool, a script
+  that starts a study this way must guard its entry point with ``if __name__ == "__main__":``
+  (the ``grr-slam`` command does).
 * ``scheduler="tcp://host:port"``: submit to a running dask.distributed scheduler with
   ``Client(address)``; the cluster's workers need the project installed.
 """
