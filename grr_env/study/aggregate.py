@@ -123,8 +123,12 @@ def _step_time(r: Record, a: Analysis) -> float:
     return float(np.median(st)) * 1e3 if st.size else float("nan")
 
 
-def _mean_nees(r: Record, a: Analysis) -> float:
-    return _nanmean(r["nees"])
+def _median_nees(r: Record, a: Analysis) -> float:
+    """Median over steps (the NEES of a collapsing particle cloud is heavy-tailed: a mean over
+    steps is dominated by a few near-singular covariances)."""
+    e = np.asarray(r["nees"], dtype=np.float64)
+    e = e[np.isfinite(e)]
+    return float(np.median(e)) if e.size else float("nan")
 
 
 def _nees_optimistic(r: Record, a: Analysis) -> float:
@@ -258,7 +262,7 @@ BEYOND: tuple[MetricSpec, ...] = (
     MetricSpec("final_feature_error", "RMS feature error at the end", "m", _final_feature),
     MetricSpec("rms_heading_error", "RMS heading error", "deg", _rms_heading),
     MetricSpec("step_time", "median step time", "ms", _step_time, deterministic=False),
-    MetricSpec("mean_nees", "mean pose NEES (3 DOF)", "", _mean_nees),
+    MetricSpec("median_nees", "median over steps of the pose NEES (3 DOF)", "", _median_nees),
     MetricSpec(
         "nees_optimistic_fraction", "steps with NEES above the χ²(3) bound", "", _nees_optimistic
     ),

@@ -51,7 +51,7 @@ SWEEP_METRICS: tuple[str, ...] = (
     "rms_feature_error",
     "feature_error_std",
     "failures",
-    "mean_nees",
+    "median_nees",
 )
 
 
