@@ -127,15 +127,15 @@ class Trace:
                 )
             if (self.obs[:, 1] < 0).any():
                 raise ValueError("obs: negative range (column 1)")
-        for name, arr, shape in (
+        for name, opt, shape in (
             ("true_poses", self.true_poses, (n + 1, 3)),
             ("landmarks", self.landmarks, (self.n_landmarks, 2)),
         ):
-            if arr is None:
+            if opt is None:
                 continue
-            _check_shape(name, arr, shape)
-            nan = np.isnan(arr)
-            if np.isinf(arr).any() or (nan.any(axis=1) & ~nan.all(axis=1)).any():
+            _check_shape(name, opt, shape)
+            nan = np.isnan(opt)
+            if np.isinf(opt).any() or (nan.any(axis=1) & ~nan.all(axis=1)).any():
                 raise ValueError(f"{name}: infinite value or partly-NaN row")
         if not isinstance(self.model, dict):
             raise ValueError(f"model: expected a dict, got {type(self.model).__name__}")

@@ -477,8 +477,10 @@ def random_world(
     into two loops. Dimensions are multiples of 0.25 m. Walls bound the free space (built from a
     0.25 m occupancy grid, merged into maximal segments). Landmarks sit ``wall_offset`` inside
     the walls at random places along them, at least ``min_landmark_separation`` apart. The route
-    ``lap`` follows the ring's centre line once, corners rounded with half the corridor width,
-    from the middle of its longest side back to its start.
+    ``lap`` drives every corridor on its centre line, corners rounded with half the corridor
+    width, and returns to its start: once round the ring from the middle of its longest side, or,
+    with a cross corridor, right part of the ring -> cross corridor -> left part of the ring
+    (clockwise) -> cross corridor again, from and to the cross corridor's bottom junction.
 
     Args:
         rng: the only source of randomness (one seed, one world).
@@ -492,8 +494,7 @@ def random_world(
         name: world name (default ``"random"``).
 
     Returns:
-        A validated :class:`World` with one route, ``lap`` (the cross corridor, when there is one,
-        is free space off the route).
+        A validated :class:`World` with one route, ``lap``.
     """
     if not isinstance(rng, Generator):
         raise TypeError(f"rng: expected numpy.random.Generator, got {type(rng).__name__}")
@@ -617,11 +618,37 @@ def random_world(
     if landmarks.shape[0] == 0:  # pragma: no cover - needs absurd parameters
         raise ValueError("random_world: could not place any landmark; loosen the parameters")
 
-    # route: start mid-way along the longest side, once round, back to the start
-    legs = np.hypot(*(closed[1:] - closed[:-1]).T)
-    k = int(np.argmax(legs))
-    start = 0.5 * (closed[k] + closed[k + 1])
-    order = np.vstack([start, closed[k + 1 :], closed[1 : k + 1], start])
+    # route "lap": every corridor once. Without a cross corridor: once round the ring from the
+    # middle of its longest side. With one (junctions Jb on the bottom run, Jt on the top run):
+    # Jb -> right part of the ring -> Jt -> cross corridor -> Jb -> left part of the ring
+    # (clockwise) -> Jt -> cross corridor -> Jb.
+    n_c = loop.shape[0]
+    if cross is None:
+        legs = np.hypot(*(closed[1:] - closed[:-1]).T)
+        k = int(np.argmax(legs))
+        start = 0.5 * (closed[k] + closed[k + 1])
+        order = np.vstack([start, closed[k + 1 :], closed[1 : k + 1], start])
+    else:
+        c = cross[0]
+        jb, jt = np.array([c, y0]), np.array([c, y1])
+        i_b = next(
+            i
+            for i in range(n_c)
+            if loop[i, 1] == y0
+            and loop[(i + 1) % n_c, 1] == y0
+            and loop[i, 0] < c < loop[(i + 1) % n_c, 0]
+        )
+        i_t = next(
+            i
+            for i in range(n_c)
+            if loop[i, 1] == y1
+            and loop[(i + 1) % n_c, 1] == y1
+            and loop[i, 0] > c > loop[(i + 1) % n_c, 0]
+        )
+        right = [loop[(i_b + 1 + m) % n_c] for m in range((i_t - i_b) % n_c)]
+        left = [loop[(i_b - m) % n_c] for m in range((i_b - i_t) % n_c)]
+        start = jb
+        order = np.vstack([jb, *right, jt, jb, *left, jt, jb])
     routes = {"lap": round_corners(order, half, 0.5)}
     d0 = routes["lap"][1] - routes["lap"][0]
     start_poses = {"lap": np.array([start[0], start[1], math.atan2(d0[1], d0[0])])}
