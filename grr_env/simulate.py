@@ -64,8 +64,8 @@ particles, RSR) drifts 1-2 m RMS round the paper world's 114 m outer loop — ev
 stay near 0.5-0.8 m — far from the paper's tenths of a metre: the problem would be information-
 starved rather than a test of resampling. With the defaults (physical values for a car-like robot
 with a Hokuyo-class lidar) it is in the paper's range: over seeds 0-11 of the paper lap, pose RMS
-0.19-0.81 m, mean 0.41 m (RSR), with occasional larger failures as the paper describes. The values were chosen
-with RSR alone before any comparison and are not tuned for any filter or resampler.
+0.19-0.81 m, mean 0.41 m (RSR), with occasional larger failures as the paper describes. The values
+were chosen from RSR runs alone; nothing was changed after GRR was first run on them.
 """
 
 from __future__ import annotations
