@@ -28,7 +28,7 @@ from filters.registry import (
     register_filter,
     register_resampler,
 )
-from filters.resampling import ResampleResult, Resampler, get_resampler, resample
+from filters.resampling import Resampler, ResampleResult, get_resampler, resample
 from filters.weights import ess, normalize_log_weights
 
 __all__ = [

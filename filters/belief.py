@@ -47,8 +47,10 @@ class Belief:
         step: steps taken since :meth:`reset`.
         pose_mean: ``(3,)`` weighted mean pose (circular mean for theta).
         pose_cov: ``(3, 3)`` weighted pose covariance (heading differences wrapped).
-        landmark_means: ``(F, 2)`` weighted mean of the particles' landmark means (NaN where unseen).
-        landmark_covs: ``(F, 2, 2)`` mixture covariance of the landmark estimates (NaN where unseen).
+        landmark_means: ``(F, 2)`` weighted mean of the particles' landmark means
+            (NaN where unseen).
+        landmark_covs: ``(F, 2, 2)`` mixture covariance of the landmark estimates
+            (NaN where unseen).
         seen: ``(F,)`` bool, landmark has been initialised (in any particle).
         weights: ``(N,)`` normalised importance weights (after resampling: uniform).
         log_weights: ``(N,)`` normalised log weights.

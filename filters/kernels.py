@@ -31,12 +31,12 @@ _LOG_2PI = math.log(2.0 * math.pi)
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
 
-@_jit  # type: ignore[misc]
+@_jit
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@_jit  # type: ignore[misc]
+@_jit
 def _predict(
     x: float, y: float, th: float, v: float, g: float, dt: float, wb: float, model: int,
     out: FloatArray, gu: FloatArray,
@@ -68,7 +68,7 @@ def _predict(
         gu[2, 1] = dt
 
 
-@_jit  # type: ignore[misc]
+@_jit
 def _inv3(m: FloatArray, out: FloatArray) -> None:
     """Inverse of a symmetric 3×3 matrix by the adjugate."""
     a, b, c = m[0, 0], 0.5 * (m[0, 1] + m[1, 0]), 0.5 * (m[0, 2] + m[2, 0])
@@ -85,7 +85,7 @@ def _inv3(m: FloatArray, out: FloatArray) -> None:
     out[2, 2] = (a * d - b * b) / det
 
 
-@_jit  # type: ignore[misc]
+@_jit
 def _chol3(m: FloatArray, out: FloatArray) -> None:
     """Lower Cholesky factor of a symmetric 3×3 matrix (NaN where not positive definite)."""
     l00 = math.sqrt(m[0, 0]) if m[0, 0] > 0 else math.nan
@@ -105,7 +105,7 @@ def _chol3(m: FloatArray, out: FloatArray) -> None:
     out[0, 1] = out[0, 2] = out[1, 2] = 0.0
 
 
-@_jit  # type: ignore[misc]
+@_jit
 def _chol3_logpdf(l: FloatArray, d0: float, d1: float, d2: float) -> float:
     y0 = d0 / l[0, 0]
     y1 = (d1 - l[1, 0] * y0) / l[1, 1]
@@ -115,7 +115,7 @@ def _chol3_logpdf(l: FloatArray, d0: float, d1: float, d2: float) -> float:
     )
 
 
-@_jit  # type: ignore[misc]
+@_jit
 def fs2_proposal(
     poses: FloatArray, u: FloatArray, dt: float, wb: float, model: int, q: FloatArray,
     floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, z: FloatArray,
@@ -190,7 +190,7 @@ def fs2_proposal(
     return x_pred, pv0, xv, pv
 
 
-@_jit  # type: ignore[misc]
+@_jit
 def fs2_sample(
     x_pred: FloatArray, pv0: FloatArray, xv: FloatArray, pv: FloatArray, eps: FloatArray,
     weigh: bool,
@@ -222,7 +222,7 @@ def fs2_sample(
     return xs, corr
 
 
-@_jit  # type: ignore[misc]
+@_jit
 def fuse(
     poses: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, z: FloatArray,
     known: NDArray[np.bool_], r: FloatArray,
@@ -296,7 +296,7 @@ def fuse(
     return loglik
 
 
-@_jit  # type: ignore[misc]
+@_jit
 def nonfinite_particles(
     poses: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, logw: FloatArray
 ) -> NDArray[np.bool_]:

@@ -35,10 +35,10 @@ def predict_observation(poses: FloatArray, lm: FloatArray) -> tuple[FloatArray, 
     d2 = dx * dx + dy * dy
     d = np.sqrt(d2)
     shape = dx.shape
-    zp = np.empty(shape + (2,))
+    zp = np.empty((*shape, 2))
     zp[..., 0] = d
     zp[..., 1] = wrap_angle(np.arctan2(dy, dx) - poses[..., 2])
-    hf = np.empty(shape + (2, 2))
+    hf = np.empty((*shape, 2, 2))
     hf[..., 0, 0] = dx / d
     hf[..., 0, 1] = dy / d
     hf[..., 1, 0] = -dy / d2
@@ -48,7 +48,7 @@ def predict_observation(poses: FloatArray, lm: FloatArray) -> tuple[FloatArray, 
 
 def pose_jacobian(hf: FloatArray) -> FloatArray:
     """``d z / d pose`` ``(..., 2, 3)`` from ``Hf``: ``[-Hf | (0, -1)^T]``."""
-    hv = np.zeros(hf.shape[:-2] + (2, 3))
+    hv = np.zeros((*hf.shape[:-2], 2, 3))
     hv[..., :, :2] = -hf
     hv[..., 1, 2] = -1.0
     return hv
@@ -77,10 +77,10 @@ def inverse_observation(poses: FloatArray, z: FloatArray, obs_cov: FloatArray) -
     r = z[..., 0]
     a = poses[..., 2] + z[..., 1]
     ca, sa = np.cos(a), np.sin(a)
-    mean = np.empty(np.broadcast_shapes(poses.shape[:-1], z.shape[:-1]) + (2,))
+    mean = np.empty((*np.broadcast_shapes(poses.shape[:-1], z.shape[:-1]), 2))
     mean[..., 0] = poses[..., 0] + r * ca
     mean[..., 1] = poses[..., 1] + r * sa
-    gz = np.empty(mean.shape[:-1] + (2, 2))
+    gz = np.empty((*mean.shape[:-1], 2, 2))
     gz[..., 0, 0] = ca
     gz[..., 0, 1] = -r * sa
     gz[..., 1, 0] = sa

@@ -48,7 +48,7 @@ def bicycle_step(poses: FloatArray, control: FloatArray, dt: float, wheelbase: f
     v = u[..., 0]
     g = u[..., 1]
     th = p[..., 2]
-    out = np.empty(np.broadcast_shapes(p.shape, u.shape[:-1] + (3,)), dtype=np.float64)
+    out = np.empty(np.broadcast_shapes(p.shape, (*u.shape[:-1], 3)), dtype=np.float64)
     out[..., 0] = p[..., 0] + v * dt * np.cos(g + th)
     out[..., 1] = p[..., 1] + v * dt * np.sin(g + th)
     out[..., 2] = wrap_angle(th + v * dt * np.sin(g) / wheelbase)
@@ -83,14 +83,14 @@ def bicycle_jacobians(
 
 
 def unicycle_step(poses: FloatArray, control: FloatArray, dt: float) -> FloatArray:
-    """Advance poses ``(..., 3)`` by the unicycle model; ``control`` is ``(v, omega)`` or ``(N, 2)``."""
+    """Advance poses ``(..., 3)`` by the unicycle model; control ``(v, omega)`` or ``(N, 2)``."""
     p = np.asarray(poses, dtype=np.float64)
     u = np.asarray(control, dtype=np.float64)
     v = u[..., 0]
     w = u[..., 1]
     th = p[..., 2]
     mid = th + 0.5 * w * dt
-    out = np.empty(np.broadcast_shapes(p.shape, u.shape[:-1] + (3,)), dtype=np.float64)
+    out = np.empty(np.broadcast_shapes(p.shape, (*u.shape[:-1], 3)), dtype=np.float64)
     out[..., 0] = p[..., 0] + v * dt * np.cos(mid)
     out[..., 1] = p[..., 1] + v * dt * np.sin(mid)
     out[..., 2] = wrap_angle(th + w * dt)

@@ -1,4 +1,5 @@
-"""Input checks shared by the filters: each raises ``ValueError``/``TypeError`` naming the problem."""
+"""Input checks shared by the filters: each raises ``ValueError`` or ``TypeError`` naming the
+problem."""
 
 from __future__ import annotations
 

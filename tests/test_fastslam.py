@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import filters
-from filters.fastslam import FastSLAM2
 from filters import kernels
+from filters.fastslam import FastSLAM2
 from filters.motion import bicycle_step, wrap_angle
 from tests import reference_fastslam as ref
 
@@ -131,7 +131,7 @@ def test_fastslam2_step_matches_reference_without_resampling() -> None:
 
 # --------------------------------------------------------------------------- small simulation
 def _circle_run(seed: int, steps: int = 400):
-    """Robot on a circle (radius ~4.8 m) among 16 landmarks; noisy controls reported to the filter."""
+    """Robot on a circle (radius ~4.8 m) among 16 landmarks; noisy controls go to the filter."""
     rng = np.random.default_rng(seed)
     ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
     rad = np.where(np.arange(16) % 2 == 0, 3.0, 7.0)
@@ -312,7 +312,7 @@ def test_bad_construction_is_rejected(kwargs, exc, match) -> None:
 
 
 def test_unknown_filter_lists_valid_names() -> None:
-    with pytest.raises(ValueError, match="fastslam1.*fastslam2"):
+    with pytest.raises(ValueError, match=r"fastslam1.*fastslam2"):
         filters.make("fastslam3")
 
 
