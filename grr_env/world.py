@@ -37,13 +37,13 @@ ours, decided once before any filter was run): a 25 m x 37 m floor (``x`` in [0,
 * **Landmarks**: 50 point features 0.25 m inside the corridor walls, alternating sides along each
   corridor: 32 around the outer loop (one every 3.56 m of centre line), 14 around the inner loop
   (one every 3.29 m), 4 in the connector. Ids 0-31 outer, 32-45 inner, 46-49 connector.
-* **Route ``lap``** (about 180 m): start **A** = (10, 10.75) heading east on the inner ring's
-  bottom corridor; once round the inner loop anticlockwise, back past A where the inner loop
-  closes (**B** = (11.25, 10.75)); south through the connector; once round the outer loop
-  anticlockwise, closing it on the bottom corridor (**C** = (11.25, 1.25)); north through the
-  connector and west, ending at A. Waypoints follow the corridor centre lines every 0.5 m, the
-  corners rounded with radius 1.25 m (half the corridor width: the arc keeps 1.25 m from the
-  wall corner it turns around).
+* **Route ``lap``** (177 m of waypoints, 175 m driven): start **A** = (10, 10.75) heading east
+  on the inner ring's bottom corridor; once round the inner loop anticlockwise, back past A where
+  the inner loop closes (**B** = (11.25, 10.75)); south through the connector; once round the
+  outer loop anticlockwise, closing it on the bottom corridor (**C** = (11.25, 1.25)); north
+  through the connector and west, ending at A. Waypoints follow the corridor centre lines every
+  0.5 m, the corners rounded with radius 1.25 m (half the corridor width: the arc keeps 1.25 m
+  from the wall corner it turns around).
 """
 
 from __future__ import annotations
