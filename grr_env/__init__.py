@@ -7,8 +7,11 @@ Importing the package registers ``GRRSlam-v0`` (see :mod:`grr_env.registration`)
 
     env = gym.make("GRRSlam-v0", filter="fastslam2", resampler="grr", n_particles=50)
 
-The names below are re-exported lazily (on first attribute access), so ``import grr_env`` stays
-cheap and never imports the filters or matplotlib by itself.
+Re-exported here: :func:`load_world` and :class:`Trace` (imported with the package),
+:class:`GRRSlamEnv` and :func:`default_config` (imported on first access, so that the CLI and the
+study do not pay for the env's imports). The simulation is ``grr_env.simulate.simulate``: the
+function is deliberately *not* re-exported as ``grr_env.simulate``, which would shadow its module
+(``import grr_env.simulate as sim`` would then give the function).
 """
 
 from __future__ import annotations
@@ -17,12 +20,11 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from grr_env.registration import ENV_ID, register_envs
+from grr_env.trace import Trace
+from grr_env.world import load_world
 
 if TYPE_CHECKING:
     from grr_env.env import GRRSlamEnv, default_config
-    from grr_env.simulate import simulate
-    from grr_env.trace import Trace
-    from grr_env.world import load_world
 
 __all__ = [
     "ENV_ID",
@@ -31,15 +33,11 @@ __all__ = [
     "default_config",
     "load_world",
     "register_envs",
-    "simulate",
 ]
 
 _LAZY: dict[str, str] = {
     "GRRSlamEnv": "grr_env.env",
     "default_config": "grr_env.env",
-    "simulate": "grr_env.simulate",
-    "Trace": "grr_env.trace",
-    "load_world": "grr_env.world",
 }
 
 register_envs()

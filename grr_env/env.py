@@ -249,7 +249,7 @@ def _logdet2(a: FloatArray, b: FloatArray, d: FloatArray, eps2: float) -> FloatA
     return 0.5 * np.log(np.maximum(det, eps2 * eps2))
 
 
-class GRRSlamEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]]):
+class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
     """
     ## Description
 
@@ -411,6 +411,7 @@ class GRRSlamEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]]):
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}  # noqa: RUF012
+    observation_space: spaces.Dict
 
     def __init__(
         self,
@@ -455,10 +456,24 @@ class GRRSlamEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]]):
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         obs_space = self._make_observation_space()
-        self.observation_space = obs_space  # type: ignore[assignment]
-        boxes = {k: sp for k, sp in obs_space.spaces.items() if isinstance(sp, spaces.Box)}
-        self._lo = {k: sp.low for k, sp in boxes.items()}
-        self._hi = {k: sp.high for k, sp in boxes.items()}
+        self.observation_space = obs_space
+        # flat layout of the observation (see belief_observation), bounds as float64 copies of
+        # the float32 box bounds so that a clipped value cast to float32 stays inside the box
+        self._slices: dict[str, slice] = {}
+        lows: list[FloatArray] = []
+        highs: list[FloatArray] = []
+        start = 0
+        for key in OBS_KEYS:
+            box = obs_space.spaces[key]
+            assert isinstance(box, spaces.Box)
+            size = int(np.prod(box.shape))
+            self._slices[key] = slice(start, start + size)
+            lows.append(box.low.astype(np.float64).reshape(-1))
+            highs.append(box.high.astype(np.float64).reshape(-1))
+            start += size
+        self._obs_size = start
+        self._flat_lo = np.concatenate(lows)
+        self._flat_hi = np.concatenate(highs)
 
         self._weights = {t: float(cfg["reward"][t]) for t in REWARD_TERMS}
         self._eps2 = float(cfg["logdet_floor"]) ** 2
@@ -619,7 +634,7 @@ class GRRSlamEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]]):
         self._prev_seen = b.seen.copy()
         self._prev_h_lm = self._landmark_logdets(b)
         self._prev_h_pose = self._pose_logdet(b)
-        obs = self._observation(b)
+        obs = self.belief_observation(b)
         info = self._info(b, start, dict.fromkeys(REWARD_TERMS, 0.0), False, np.zeros(2), 0)
         if self.render_mode == "human":
             self.render()
@@ -650,60 +665,63 @@ class GRRSlamEnv(gym.Env[dict[str, NDArray[np.float32]], NDArray[np.float32]]):
         reward = float(sum(self._weights[k] * terms[k] for k in REWARD_TERMS))
         terminated = bool(s.collided)
         truncated = (not terminated) and self._t >= self.max_steps
-        obs = self._observation(b)
+        obs = self.belief_observation(b)
         info = self._info(b, s.true_pose, terms, s.collided, command, s.observations.shape[0])
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, bool(truncated), info
 
     # ------------------------------------------------------------------ observation
-    def _observation(self, b: Belief) -> ObsDict:
-        lo, hi = self._lo, self._hi
+    def belief_observation(self, b: Belief) -> ObsDict:
+        """The observation dict of a belief (the env's observation function; new arrays).
+
+        Everything is written into one flat float64 buffer, NaN (unseen slots) set to 0,
+        clipped to the boxes and cast to float32 once; the dict's arrays are slices of it.
+        """
+        sl = self._slices
+        buf = np.empty(self._obs_size)
         mean = b.pose_mean
         cov = b.pose_cov
-        var = np.maximum(np.diagonal(cov), 0.0)
-        std = np.sqrt(var)
+        std = np.sqrt(np.maximum(np.diagonal(cov), 0.0))
         denom = std[[0, 0, 1]] * std[[1, 2, 2]]
         off = cov[[0, 0, 1], [1, 2, 2]]
-        corr = np.divide(off, denom, out=np.zeros(3), where=denom > 0)
-
-        f = self.n_landmarks
+        buf[sl["pose"]] = mean
+        buf[sl["pose_std"]] = std
+        buf[sl["pose_corr"]] = off / np.where(denom > 0, denom, np.inf)
         seen = b.seen
-        rel = np.zeros((f, 2))
-        lstd = np.zeros((f, 2))
-        lcorr = np.zeros(f)
+        buf[sl["landmark_seen"]] = seen
+        buf[sl["ess"]] = b.ess / b.n_particles
+        f = self.n_landmarks
+        rel = buf[sl["landmarks"]].reshape(f, 2)
+        lstd = buf[sl["landmark_std"]].reshape(f, 2)
+        lcorr = buf[sl["landmark_corr"]]
         if seen.any():
+            # NaN rows (unseen) propagate and are zeroed below; no boolean-index copies
             c, s_ = math.cos(mean[2]), math.sin(mean[2])
-            mu = b.landmark_means[seen]
-            P = b.landmark_covs[seen]
+            mu = b.landmark_means
+            P = b.landmark_covs
             dx = mu[:, 0] - mean[0]
             dy = mu[:, 1] - mean[1]
-            rel[seen, 0] = c * dx + s_ * dy
-            rel[seen, 1] = -s_ * dx + c * dy
-            pa, pb, pd = P[:, 0, 0], 0.5 * (P[:, 0, 1] + P[:, 1, 0]), P[:, 1, 1]
-            ff = np.maximum(c * c * pa + 2 * c * s_ * pb + s_ * s_ * pd, 0.0)
-            ll = np.maximum(s_ * s_ * pa - 2 * c * s_ * pb + c * c * pd, 0.0)
-            fl = (c * c - s_ * s_) * pb + c * s_ * (pd - pa)
-            sf, sl = np.sqrt(ff), np.sqrt(ll)
-            lstd[seen, 0] = sf
-            lstd[seen, 1] = sl
-            dd = sf * sl
-            lcorr[seen] = np.divide(fl, dd, out=np.zeros_like(fl), where=dd > 0)
-
-        def fit(key: str, x: ArrayLike) -> NDArray[np.float32]:
-            v = np.nan_to_num(np.asarray(x, dtype=np.float32), nan=0.0)
-            return np.clip(v, lo[key], hi[key])
-
-        return {
-            "pose": fit("pose", mean),
-            "pose_std": fit("pose_std", std),
-            "pose_corr": fit("pose_corr", corr),
-            "landmarks": fit("landmarks", rel.reshape(-1)),
-            "landmark_std": fit("landmark_std", lstd.reshape(-1)),
-            "landmark_corr": fit("landmark_corr", lcorr),
-            "landmark_seen": seen.astype(np.float32),
-            "ess": fit("ess", [b.ess / b.n_particles]),
-        }
+            rel[:, 0] = c * dx + s_ * dy
+            rel[:, 1] = c * dy - s_ * dx
+            pa, pd = P[:, 0, 0], P[:, 1, 1]
+            pb = 0.5 * (P[:, 0, 1] + P[:, 1, 0])
+            cc, ss, cs = c * c, s_ * s_, c * s_
+            ff = np.maximum(cc * pa + 2 * cs * pb + ss * pd, 0.0)
+            ll = np.maximum(ss * pa - 2 * cs * pb + cc * pd, 0.0)
+            np.sqrt(ff, out=lstd[:, 0])
+            np.sqrt(ll, out=lstd[:, 1])
+            dd = lstd[:, 0] * lstd[:, 1]
+            fl = (cc - ss) * pb + cs * (pd - pa)
+            np.divide(fl, np.where(dd > 0, dd, np.inf), out=lcorr)  # 0 where a std is 0
+        else:
+            rel.fill(0.0)
+            lstd.fill(0.0)
+            lcorr.fill(0.0)
+        buf[np.isnan(buf)] = 0.0
+        np.minimum(np.maximum(buf, self._flat_lo, out=buf), self._flat_hi, out=buf)
+        out = buf.astype(np.float32)
+        return {k: out[s] for k, s in sl.items()}
 
     # ------------------------------------------------------------------ reward
     def _landmark_logdets(self, b: Belief) -> FloatArray:

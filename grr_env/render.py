@@ -423,7 +423,7 @@ class Renderer:
         lo = pts.min(axis=0)
         hi = pts.max(axis=0)
         centre = 0.5 * (lo + hi)
-        half = max(0.6 * float(np.max(hi - lo)), 0.05)
+        half = max(0.7 * float(np.max(hi - lo)), 0.05)
         x0, y0, w, h = self._zoom_px
         return _View.fit(
             x0, y0, w, h, centre[0] - half, centre[0] + half, centre[1] - half, centre[1] + half
