@@ -180,7 +180,6 @@ class ReplayConfig(StudyConfig):
             "record_version": RECORD_VERSION,
             "replay_version": REPLAY_VERSION,
             "source": "mrclam",
-            "dataset": Path(self.dataset).name,
             "robot": int(self.robot),
             "noise": self.noise,
             "trace": trace_fingerprint(load_trace(self)),
