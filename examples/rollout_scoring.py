@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -43,7 +44,7 @@ class EpisodeScore:
     collided: bool
 
 
-def run_episode(env: gym.Env, pilot: WaypointAutopilot, seed: int) -> EpisodeScore:  # type: ignore[type-arg]
+def run_episode(env: gym.Env[Any, Any], pilot: WaypointAutopilot, seed: int) -> EpisodeScore:
     """One episode of the standard Gymnasium loop, scored from ``info``."""
     obs, info = env.reset(seed=seed)
     pilot.reset()

@@ -331,8 +331,10 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
     - `collision` (-10): 1 on the step the robot hits a wall (the episode then terminates).
     - `step` (0): 1 every step; a time cost is off by default for the same reason.
 
-    Over the autopilot's lap of the paper world the return is dominated by `discovery` (50)
-    and `accuracy` (about 10-20).
+    Measured at the defaults (seeds 0 and 1): the truth-driven autopilot's lap of the paper
+    world returns about 80 (`discovery` 50, `map_information` 17, `accuracy` 11-15,
+    `pose_information` about 0: it telescopes back to its start); the random policy hits a wall
+    within about 150 steps and returns about 2.
 
     ## Starting State
 

@@ -136,7 +136,10 @@ def test_filters_see_identical_worlds(first: tuple[str, str], second: tuple[str,
         if term_a:
             break
     assert n_obs > 100
-    assert beliefs_differ  # the filters did run differently on the one world
+    if first[0] != second[0]:
+        # FastSLAM 1.0 and 2.0 draw differently: the world stayed the same regardless (RSR and
+        # GRR may coincide: GRR *is* RSR on steps where no group qualifies)
+        assert beliefs_differ
 
 
 def test_filter_seed_comes_from_the_reset_seed() -> None:
