@@ -41,11 +41,12 @@ import math
 import numbers
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from filters.belief import GrrSelection
-from filters.kdtree import MAX_DEPTH, _kd_groups, depth_for_fraction, group_layout
+from filters.kdtree import MAX_DEPTH, _leaf_level, depth_for_fraction
 from filters.resampling import (
     ResampleResult,
     _counts_to_indices,
@@ -61,6 +62,66 @@ BoolArray = NDArray[np.bool_]
 
 
 _cached_depth = functools.lru_cache(maxsize=256)(depth_for_fraction)
+
+
+@numba.njit(cache=True, nogil=True)
+def _group_kernel(
+    x: FloatArray, y: FloatArray, w: FloatArray, levels: int, shift: int, w_floor: float,
+    evenness: float, min_size: int,
+) -> tuple[IntArray, NDArray[np.bool_], IntArray]:
+    """KD grouping and the weight conditions in one compiled pass.
+
+    Splits exactly as :func:`filters.kdtree.kd_groups` (median, ``x`` at even levels, ``y`` at
+    odd, ties by particle index, left child ``ceil(n/2)``) for ``levels`` levels; cell ids are
+    the level-``levels`` blocks shifted left by ``shift`` (cells below the leaf level).
+    Returns the cell of each particle ``(N,)``, the selected mask ``(N,)`` and the ids of the
+    qualifying cells: size ``>= min_size``, every weight ``> w_floor``,
+    ``max - min < evenness * max``.
+    """
+    n = x.shape[0]
+    order = np.arange(n)
+    starts = np.zeros(1, dtype=np.int64)
+    sizes = np.full(1, n, dtype=np.int64)
+    for level in range(levels):
+        key = x if level % 2 == 0 else y
+        nb = starts.shape[0]
+        new_starts = np.empty(2 * nb, dtype=np.int64)
+        new_sizes = np.empty(2 * nb, dtype=np.int64)
+        for b in range(nb):
+            s = starts[b]
+            m = sizes[b]
+            if m > 1:
+                members = np.sort(order[s : s + m])
+                perm = np.argsort(key[members], kind="mergesort")
+                order[s : s + m] = members[perm]
+            left = (m + 1) // 2
+            new_starts[2 * b] = s
+            new_sizes[2 * b] = left
+            new_starts[2 * b + 1] = s + left
+            new_sizes[2 * b + 1] = m - left
+        starts = new_starts
+        sizes = new_sizes
+    nb = starts.shape[0]
+    cells = np.empty(n, dtype=np.intp)
+    selected = np.zeros(n, dtype=np.bool_)
+    qual_ids = np.empty(nb, dtype=np.intp)
+    n_qual = 0
+    for b in range(nb):
+        s = starts[b]
+        m = sizes[b]
+        lo = np.inf
+        hi = -np.inf
+        for i in range(s, s + m):
+            p = order[i]
+            cells[p] = b << shift
+            lo = min(lo, w[p])
+            hi = max(hi, w[p])
+        if m > 0 and m >= min_size and lo > w_floor and hi - lo < evenness * hi:
+            qual_ids[n_qual] = b << shift
+            n_qual += 1
+            for i in range(s, s + m):
+                selected[order[i]] = True
+    return cells, selected, qual_ids[:n_qual].copy()
 
 
 def _real_in(name: str, value: object, lo: float, hi: float, *, lo_open: bool) -> float:
@@ -135,20 +196,17 @@ class GrrResampler:
         """Selection and the reserved slots per particle ``(N,)`` (``None`` when none)."""
         n = w.shape[0]
         depth = self.depth_for(n)
-        cells, order = _kd_groups(poses[:, :2], depth)
-        ids, starts, sizes = group_layout(n, depth)
-        sorted_w = w[order]
-        w_min = np.minimum.reduceat(sorted_w, starts)
-        w_max = np.maximum.reduceat(sorted_w, starts)
-        qualifies = w_min > self.weight_floor / n  # every member above the weight floor
-        qualifies &= w_max - w_min < self.evenness * w_max  # (max - min) / max < evenness
-        qualifies &= sizes >= self.min_group_size
-        selected = np.zeros(n, dtype=bool)
+        levels = _leaf_level(n, depth)
+        cells, selected, qualifying = _group_kernel(
+            np.ascontiguousarray(poses[:, 0]), np.ascontiguousarray(poses[:, 1]), w, levels,
+            depth - levels, self.weight_floor / n, float(self.evenness),
+            int(self.min_group_size),
+        )
         extra: IntArray | None = None
         reserved = 0
         k = int(self.extra_copies)
-        if k and qualifies.any():
-            selected[order] = np.repeat(qualifies, sizes)
+        any_group = qualifying.shape[0] > 0
+        if k and any_group:
             n_sel = int(np.count_nonzero(selected))
             if k * n_sel <= n:
                 extra = selected * k
@@ -158,13 +216,11 @@ class GrrResampler:
                 by_weight = chosen[np.lexsort((chosen, -w[chosen]))]
                 extra = np.bincount(np.repeat(by_weight, k)[:n], minlength=n)
                 reserved = n
-        elif qualifies.any():
-            selected[order] = np.repeat(qualifies, sizes)
         selection = GrrSelection(
             selected=selected,
             cells=cells,
             depth=depth,
-            qualifying_cells=ids[qualifies],
+            qualifying_cells=qualifying,
             reserved=reserved,
         )
         return selection, extra
