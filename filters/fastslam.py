@@ -39,7 +39,8 @@ estimate the first produced); the proposal uses every sighting of a landmark map
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, Self, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -121,9 +122,29 @@ class FastSLAMBase:
         resampler_params: keyword arguments of the resampler (e.g. GRR's ``evenness``).
         pose_floor: ``(3,)`` or scalar standard deviations ``[m, m, rad]`` added in quadrature to
             the FastSLAM 2.0 pose prior (keeps it invertible; unused by FastSLAM 1.0).
+        association: ``"known"`` (observations carry landmark ids; this class) or ``"ml"``
+            (no ids: per-particle maximum-likelihood association). ``"ml"`` constructs the
+            subclass :class:`filters.association.FastSLAM2ML` / ``FastSLAM1ML`` instead; see
+            :mod:`filters.association`.
+        association_params: parameters of ``"ml"`` association
+            (:class:`filters.association.AssociationParams` fields, e.g. ``gate``,
+            ``new_landmark_likelihood``, ``prune``, ``max_range``, ``fov``).
     """
 
     name = "fastslam"
+    #: Subclasses that implement ``association != "known"`` themselves set this.
+    _handles_association = False
+
+    def __new__(cls, *args: Any, association: str = "known", **kwargs: Any) -> Self:
+        """Dispatch ``association="ml"`` to the matching subclass in :mod:`filters.association`
+        (``association="known"`` constructs ``cls`` itself)."""
+        target: type[FastSLAMBase] = cls
+        if association != "known" and not cls._handles_association:
+            from filters.association import association_class
+
+            target = association_class(cls, association)
+        return cast(Self, object.__new__(target))
+
 
     def __init__(
         self,
@@ -139,7 +160,20 @@ class FastSLAMBase:
         resample_threshold: float | None = None,
         resampler_params: dict[str, Any] | None = None,
         pose_floor: ArrayLike = 1e-4,
+        association: str = "known",
+        association_params: Mapping[str, Any] | None = None,
     ) -> None:
+        if association != "known" and not self._handles_association:
+            raise ValueError(
+                f"unknown association {association!r}; valid: 'known', 'ml' "
+                f"('ml' is not implemented for {type(self).__name__})"
+            )
+        if association_params and not self._handles_association:
+            raise ValueError(
+                "association_params only apply with association='ml', got "
+                f"{sorted(association_params)}"
+            )
+        self.association = association
         self.n_particles = check_positive_int("n_particles", n_particles)
         self.n_landmarks = check_positive_int("n_landmarks", n_landmarks)
         if motion not in MOTION_MODELS:

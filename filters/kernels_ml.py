@@ -1,0 +1,428 @@
+"""Compiled kernels (numba) of FastSLAM with per-particle maximum-likelihood data association.
+
+The hot path of :mod:`filters.association`, with the conventions of :mod:`filters.kernels`:
+compiled loops over particles × observations × landmarks, no randomness inside a kernel, poses
+``(N, 3)`` ``(x [m], y [m], theta [rad])``, observations ``z (k, 2)`` ``(range [m], bearing
+[rad])``, ``R`` the ``(2, 2)`` observation covariance.
+
+Per-particle maps: particle ``p`` holds ``counts[p]`` landmarks in slots ``0 .. counts[p]-1`` of
+``lm_mean (N, C, 2)`` / ``lm_cov (N, C, 2, 2)`` (``C`` the capacity, grown by the caller), each
+with a ``key`` (``keys (N, C)`` int64: the index, counted from the filter's reset, of the
+observation that created it; ``-1`` in empty slots) and a visibility counter
+(``counters (N, C)`` int64). Associations ``slots (N, k)`` give, per particle and observation,
+the landmark slot it was fused with, ``-1`` for "new landmark".
+
+The math is in the :mod:`filters.association` module docstring; the EKF update and the
+inverse-observation initialisation are the same arithmetic as :func:`filters.kernels.fuse`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from filters.kernels import _inv3, _wrap
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+
+
+@_jit
+def associate(
+    poses: FloatArray,
+    pose_cov: FloatArray,
+    use_pose_cov: bool,
+    lm_mean: FloatArray,
+    lm_cov: FloatArray,
+    counts: IntArray,
+    z: FloatArray,
+    r: FloatArray,
+    gate: float,
+    log_p0: float,
+) -> IntArray:
+    """Maximum-likelihood association of every particle: ``slots (N, k)``, ``-1`` = new.
+
+    For particle ``p`` and landmark ``j`` the innovation covariance at ``poses[p]`` is
+    ``S = Hf P_j Hf^T + R`` (+ ``Hv pose_cov[p] Hv^T`` if ``use_pose_cov``). A pair ``(o, j)`` is a
+    candidate when its squared Mahalanobis distance ``v^T S^-1 v <= gate`` and its log-likelihood
+    ``log N(v; 0, S) >= log_p0``. Candidates are assigned greedily by decreasing likelihood, each
+    observation and each landmark at most once (mutual exclusion within a step); observations
+    left over are new landmarks. Ties go to the lower slot, then the lower observation index.
+    """
+    n = poses.shape[0]
+    k = z.shape[0]
+    cap = lm_mean.shape[1]
+    slots = np.full((n, k), -1, dtype=np.int64)
+    if k == 0:
+        return slots
+    cand_ll = np.empty(k * cap)
+    cand_o = np.empty(k * cap, dtype=np.int64)
+    cand_j = np.empty(k * cap, dtype=np.int64)
+    used_o = np.zeros(k, dtype=np.bool_)
+    used_j = np.zeros(cap, dtype=np.bool_)
+    zb_obs = np.empty(k)
+    for o in range(k):
+        zb_obs[o] = _wrap(z[o, 1])
+    r01 = 0.5 * (r[0, 1] + r[1, 0])
+    for p in range(n):
+        x, y, th = poses[p, 0], poses[p, 1], poses[p, 2]
+        qxx = qxy = qyy = qxt = qyt = qtt = 0.0
+        if use_pose_cov:
+            pc = pose_cov[p]
+            qxx, qyy, qtt = pc[0, 0], pc[1, 1], pc[2, 2]
+            qxy = 0.5 * (pc[0, 1] + pc[1, 0])
+            qxt = 0.5 * (pc[0, 2] + pc[2, 0])
+            qyt = 0.5 * (pc[1, 2] + pc[2, 1])
+        nc = 0
+        for j in range(counts[p]):
+            dx = lm_mean[p, j, 0] - x
+            dy = lm_mean[p, j, 1] - y
+            d = math.sqrt(dx * dx + dy * dy)
+            inv_d = 1.0 / d
+            f00, f01 = dx * inv_d, dy * inv_d
+            c = lm_cov[p, j]
+            pa, pb, pcc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
+            m00 = pa * f00 + pb * f01
+            m10 = pb * f00 + pcc * f01
+            s00 = f00 * m00 + f01 * m10 + r[0, 0]
+            if use_pose_cov:
+                # Hv = -[[f00, f01, 0], [f10, f11, 1]]: the Hv pose_cov Hv^T terms.
+                a0 = qxx * f00 + qxy * f01
+                a1 = qxy * f00 + qyy * f01
+                s00 += f00 * a0 + f01 * a1
+            # Range pre-gate: v^T S^-1 v >= v0^2 / S00 for any v, so a pair failing it fails
+            # the gate; the rest of S and the bearing are computed only once a pair passes.
+            bound = gate * s00
+            ready = False
+            i00 = i01 = i11 = norm = zb = 0.0
+            for o in range(k):
+                v0 = z[o, 0] - d
+                if v0 * v0 > bound:
+                    continue
+                if not ready:
+                    f10, f11 = -f01 * inv_d, f00 * inv_d
+                    m01 = pa * f10 + pb * f11
+                    m11 = pb * f10 + pcc * f11
+                    s01 = f00 * m01 + f01 * m11 + r01
+                    s11 = f10 * m01 + f11 * m11 + r[1, 1]
+                    if use_pose_cov:
+                        b0 = qxx * f10 + qxy * f11
+                        b1 = qxy * f10 + qyy * f11
+                        s01 += f10 * a0 + f11 * a1 + f00 * qxt + f01 * qyt
+                        s11 += f10 * b0 + f11 * b1 + 2.0 * (f10 * qxt + f11 * qyt) + qtt
+                    det = s00 * s11 - s01 * s01
+                    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+                    norm = -0.5 * math.log(det) - _LOG_2PI
+                    zb = _wrap(math.atan2(dy, dx) - th)
+                    ready = True
+                v1 = zb_obs[o] - zb  # both in [-pi, pi): one conditional wrap suffices
+                if v1 >= math.pi:
+                    v1 -= 2.0 * math.pi
+                elif v1 < -math.pi:
+                    v1 += 2.0 * math.pi
+                maha = i00 * v0 * v0 + 2.0 * i01 * v0 * v1 + i11 * v1 * v1
+                if maha > gate:
+                    continue
+                ll = -0.5 * maha + norm
+                if ll < log_p0:
+                    continue
+                cand_ll[nc] = -ll
+                cand_o[nc] = o
+                cand_j[nc] = j
+                nc += 1
+        if nc == 0:
+            continue
+        order = np.argsort(cand_ll[:nc], kind="mergesort")
+        used_o[:] = False
+        used_j[: counts[p]] = False
+        for i in range(nc):
+            c_ = order[i]
+            o = cand_o[c_]
+            j = cand_j[c_]
+            if used_o[o] or used_j[j]:
+                continue
+            used_o[o] = True
+            used_j[j] = True
+            slots[p, o] = j
+    return slots
+
+
+@_jit
+def fs2_proposal_assoc(
+    x_pred: FloatArray,
+    pv0: FloatArray,
+    lm_mean: FloatArray,
+    lm_cov: FloatArray,
+    slots: IntArray,
+    z: FloatArray,
+    r: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """FastSLAM 2.0 proposal ``(xv (N,3), Pv (N,3,3))`` refined by each particle's associated
+    observations (``slots[p, o] >= 0``), Jacobians at the predicted pose ``x_pred``; particles
+    with no association keep the prior (``xv = x_pred``, ``Pv = Pv0``). The arithmetic of
+    :func:`filters.kernels.fs2_proposal` with a per-particle landmark for each observation."""
+    n = x_pred.shape[0]
+    k = z.shape[0]
+    xv = x_pred.copy()
+    pv = pv0.copy()
+    info = np.empty((3, 3))
+    eta = np.empty(3)
+    hv = np.empty((2, 3))
+    for p in range(n):
+        n_assoc = 0
+        for o in range(k):
+            if slots[p, o] >= 0:
+                n_assoc += 1
+        if n_assoc == 0:
+            continue
+        _inv3(pv0[p], info)
+        eta[:] = 0.0
+        xp, yp, tp = x_pred[p, 0], x_pred[p, 1], x_pred[p, 2]
+        for o in range(k):
+            lid = slots[p, o]
+            if lid < 0:
+                continue
+            dx = lm_mean[p, lid, 0] - xp
+            dy = lm_mean[p, lid, 1] - yp
+            d2 = dx * dx + dy * dy
+            d = math.sqrt(d2)
+            f00, f01, f10, f11 = dx / d, dy / d, -dy / d2, dx / d2
+            v0 = z[o, 0] - d
+            v1 = _wrap(z[o, 1] - _wrap(math.atan2(dy, dx) - tp))
+            c = lm_cov[p, lid]
+            pa, pb, pc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
+            m00 = pa * f00 + pb * f01
+            m01 = pa * f10 + pb * f11
+            m10 = pb * f00 + pc * f01
+            m11 = pb * f10 + pc * f11
+            s00 = f00 * m00 + f01 * m10 + r[0, 0]
+            s01 = f00 * m01 + f01 * m11 + 0.5 * (r[0, 1] + r[1, 0])
+            s11 = f10 * m01 + f11 * m11 + r[1, 1]
+            det = s00 * s11 - s01 * s01
+            g00, g01, g11 = s11 / det, -s01 / det, s00 / det
+            hv[0, 0], hv[0, 1], hv[0, 2] = -f00, -f01, 0.0
+            hv[1, 0], hv[1, 1], hv[1, 2] = -f10, -f11, -1.0
+            w0 = g00 * v0 + g01 * v1
+            w1 = g01 * v0 + g11 * v1
+            for i in range(3):
+                gi0 = g00 * hv[0, i] + g01 * hv[1, i]
+                gi1 = g01 * hv[0, i] + g11 * hv[1, i]
+                for j in range(3):
+                    info[i, j] += gi0 * hv[0, j] + gi1 * hv[1, j]
+                eta[i] += hv[0, i] * w0 + hv[1, i] * w1
+        _inv3(info, pv[p])
+        for i in range(3):
+            acc = x_pred[p, i]
+            for j in range(3):
+                acc += pv[p, i, j] * eta[j]
+            xv[p, i] = acc
+        xv[p, 2] = _wrap(xv[p, 2])
+    return xv, pv
+
+
+@_jit
+def fuse_assoc(
+    poses: FloatArray,
+    lm_mean: FloatArray,
+    lm_cov: FloatArray,
+    keys: IntArray,
+    counters: IntArray,
+    counts: IntArray,
+    slots: IntArray,
+    z: FloatArray,
+    r: FloatArray,
+    log_p0: float,
+    key_base: int,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """Map update at the sampled poses, in place; returns ``(loglik (N,), assoc_keys (N, k),
+    touched (N, k))``.
+
+    An associated observation (``slots[p, o] = j >= 0``) updates landmark ``j`` by an EKF step
+    and adds ``log N(v; 0, S)`` at the sampled pose; a new one (``-1``) is appended at slot
+    ``counts[p]`` (``counts`` is incremented; the caller has made room) from the inverse
+    observation with covariance ``Gz R Gz^T``, key ``key_base + o`` and counter 1, and adds
+    ``log_p0``. ``assoc_keys[p, o]`` is the key of the associated landmark or ``-1`` (new);
+    ``touched[p, o]`` the slot written.
+    """
+    n = poses.shape[0]
+    k = z.shape[0]
+    loglik = np.zeros(n)
+    assoc_keys = np.full((n, k), -1, dtype=np.int64)
+    touched = np.empty((n, k), dtype=np.int64)
+    r01 = 0.5 * (r[0, 1] + r[1, 0])
+    for p in range(n):
+        x, y, th = poses[p, 0], poses[p, 1], poses[p, 2]
+        acc = 0.0
+        for o in range(k):
+            lid = slots[p, o]
+            if lid >= 0:
+                assoc_keys[p, o] = keys[p, lid]
+                touched[p, o] = lid
+                dx = lm_mean[p, lid, 0] - x
+                dy = lm_mean[p, lid, 1] - y
+                d2 = dx * dx + dy * dy
+                d = math.sqrt(d2)
+                f00, f01, f10, f11 = dx / d, dy / d, -dy / d2, dx / d2
+                v0 = z[o, 0] - d
+                v1 = _wrap(z[o, 1] - _wrap(math.atan2(dy, dx) - th))
+                c = lm_cov[p, lid]
+                pa, pb, pc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
+                m00 = pa * f00 + pb * f01
+                m01 = pa * f10 + pb * f11
+                m10 = pb * f00 + pc * f01
+                m11 = pb * f10 + pc * f11
+                s00 = f00 * m00 + f01 * m10 + r[0, 0]
+                s01 = f00 * m01 + f01 * m11 + r01
+                s11 = f10 * m01 + f11 * m11 + r[1, 1]
+                det = s00 * s11 - s01 * s01
+                i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+                k00 = m00 * i00 + m01 * i01
+                k01 = m00 * i01 + m01 * i11
+                k10 = m10 * i00 + m11 * i01
+                k11 = m10 * i01 + m11 * i11
+                lm_mean[p, lid, 0] += k00 * v0 + k01 * v1
+                lm_mean[p, lid, 1] += k10 * v0 + k11 * v1
+                n00 = pa - (k00 * m00 + k01 * m01)
+                n01 = pb - (k00 * m10 + k01 * m11)
+                n11 = pc - (k10 * m10 + k11 * m11)
+                c[0, 0] = n00
+                c[0, 1] = n01
+                c[1, 0] = n01
+                c[1, 1] = n11
+                maha = i00 * v0 * v0 + 2.0 * i01 * v0 * v1 + i11 * v1 * v1
+                acc += -0.5 * maha - 0.5 * math.log(det) - _LOG_2PI
+            else:
+                lid = counts[p]
+                counts[p] = lid + 1
+                touched[p, o] = lid
+                keys[p, lid] = key_base + o
+                counters[p, lid] = 1
+                rng_, a = z[o, 0], th + z[o, 1]
+                ca, sa = math.cos(a), math.sin(a)
+                lm_mean[p, lid, 0] = x + rng_ * ca
+                lm_mean[p, lid, 1] = y + rng_ * sa
+                g00, g01, g10, g11 = ca, -rng_ * sa, sa, rng_ * ca
+                t00 = r[0, 0] * g00 + r01 * g01
+                t01 = r[0, 0] * g10 + r01 * g11
+                t10 = r01 * g00 + r[1, 1] * g01
+                t11 = r01 * g10 + r[1, 1] * g11
+                c = lm_cov[p, lid]
+                c[0, 0] = g00 * t00 + g01 * t10
+                c[0, 1] = g00 * t01 + g01 * t11
+                c[1, 0] = c[0, 1]
+                c[1, 1] = g10 * t01 + g11 * t11
+                acc += log_p0
+        loglik[p] = acc
+    return loglik, assoc_keys, touched
+
+
+@_jit
+def negative_evidence(
+    poses: FloatArray,
+    lm_mean: FloatArray,
+    lm_cov: FloatArray,
+    keys: IntArray,
+    counters: IntArray,
+    counts: IntArray,
+    n_before: IntArray,
+    slots: IntArray,
+    min_range: float,
+    max_range: float,
+    half_fov: float,
+) -> IntArray:
+    """Visibility counters and removal, in place; returns the landmarks removed ``(N,)``.
+
+    For each landmark that existed before the step (slots ``< n_before[p]``): observed this
+    step (``slots[p, o] == j``) -> counter + 1; not observed but inside the sensor footprint seen
+    from ``poses[p]`` (``min_range <= range <= max_range``, ``|bearing| <= half_fov``) -> counter
+    − 1; otherwise unchanged. Landmarks whose counter fell below 0 are removed and the remaining
+    slots compacted in order (emptied slots: zero mean and covariance, key −1, counter 0).
+    """
+    n = poses.shape[0]
+    k = slots.shape[1]
+    cap = lm_mean.shape[1]
+    removed = np.zeros(n, dtype=np.int64)
+    observed = np.zeros(cap, dtype=np.bool_)
+    for p in range(n):
+        nb = n_before[p]
+        observed[:nb] = False
+        for o in range(k):
+            j = slots[p, o]
+            if j >= 0:
+                observed[j] = True
+        x, y, th = poses[p, 0], poses[p, 1], poses[p, 2]
+        any_drop = False
+        for j in range(nb):
+            if observed[j]:
+                counters[p, j] += 1
+                continue
+            dx = lm_mean[p, j, 0] - x
+            dy = lm_mean[p, j, 1] - y
+            d = math.sqrt(dx * dx + dy * dy)
+            if d < min_range or d > max_range:
+                continue
+            if abs(_wrap(math.atan2(dy, dx) - th)) > half_fov:
+                continue
+            counters[p, j] -= 1
+            if counters[p, j] < 0:
+                any_drop = True
+        if not any_drop:
+            continue
+        w = 0
+        m = counts[p]
+        for j in range(m):
+            if counters[p, j] < 0:
+                continue
+            if w != j:
+                lm_mean[p, w, 0] = lm_mean[p, j, 0]
+                lm_mean[p, w, 1] = lm_mean[p, j, 1]
+                for a in range(2):
+                    for b in range(2):
+                        lm_cov[p, w, a, b] = lm_cov[p, j, a, b]
+                keys[p, w] = keys[p, j]
+                counters[p, w] = counters[p, j]
+            w += 1
+        for j in range(w, m):
+            lm_mean[p, j, 0] = 0.0
+            lm_mean[p, j, 1] = 0.0
+            for a in range(2):
+                for b in range(2):
+                    lm_cov[p, j, a, b] = 0.0
+            keys[p, j] = -1
+            counters[p, j] = 0
+        removed[p] = m - w
+        counts[p] = w
+    return removed
+
+
+@_jit
+def nonfinite_assoc(
+    poses: FloatArray,
+    lm_mean: FloatArray,
+    lm_cov: FloatArray,
+    touched: IntArray,
+    logw: FloatArray,
+) -> BoolArray:
+    """``(N,)`` particles whose pose, touched landmark slots (``touched (N, k)``) or log-weight
+    went NaN/inf (a log-weight of ``-inf`` is a legitimate zero weight and not flagged)."""
+    n = poses.shape[0]
+    bad = np.zeros(n, dtype=np.bool_)
+    for p in range(n):
+        ok = not math.isnan(logw[p]) and logw[p] != math.inf
+        for i in range(3):
+            ok = ok and math.isfinite(poses[p, i])
+        for o in range(touched.shape[1]):
+            lid = touched[p, o]
+            ok = ok and math.isfinite(lm_mean[p, lid, 0]) and math.isfinite(lm_mean[p, lid, 1])
+            ok = ok and math.isfinite(lm_cov[p, lid, 0, 0]) and math.isfinite(lm_cov[p, lid, 1, 1])
+            ok = ok and math.isfinite(lm_cov[p, lid, 0, 1])
+        bad[p] = not ok
+    return bad
