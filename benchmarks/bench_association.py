@@ -6,7 +6,8 @@
 1. FastSLAM 2.0 and 1.0, N = 50 and 500 particles, a 50-landmark map, 10 landmarks observed per
    step: ``association="known"`` (ids given) against ``"ml"`` (the same observations without ids).
 2. ML step cost against map size (50 ... 1,000 landmarks, N = 100, 10 observed per step).
-3. ML with clutter: 2 false detections per scan in the footprint, negative evidence on.
+3. ML with clutter: every landmark within 3 m observed, Poisson(2) false detections per scan in
+   that footprint, negative evidence on (``max_range`` 3 m).
 
 The scenario is a steady state, as in ``bench_filter.py``: landmarks scattered 1-5 m around the
 robot, all mapped in one untimed first step; each timed step moves the robot a little and
@@ -31,10 +32,18 @@ from filters.motion import bicycle_step, wrap_angle
 R = np.diag([0.05**2, np.deg2rad(1.0) ** 2])
 Q = np.diag([0.1**2, np.deg2rad(3.0) ** 2])
 MAX_RANGE = 6.0
+VISIBLE_RANGE = 3.0  # footprint of the clutter scenario (section 3)
 
 
-def _scenario(n_landmarks: int, n_obs: int, steps: int, clutter: float = 0.0, seed: int = 0):
-    """Controls and ``(k, 3)`` observations ``(id, range, bearing)`` (id -1: false detection)."""
+def _scenario(
+    n_landmarks: int, n_obs: int, steps: int, clutter: float = 0.0, seed: int = 0,
+    visible_range: float | None = None,
+):
+    """Controls and ``(k, 3)`` observations ``(id, range, bearing)`` (id -1: false detection).
+
+    Each step observes ``n_obs`` random landmarks, or, with ``visible_range``, every landmark
+    within that range (a footprint negative evidence can rely on), plus Poisson(``clutter``)
+    false detections uniform in the footprint."""
     rng = np.random.default_rng(seed)
     # Landmarks at least 0.5 m apart (rejection sampling), 1-5 m from the start.
     pts: list[np.ndarray] = []
@@ -48,15 +57,21 @@ def _scenario(n_landmarks: int, n_obs: int, steps: int, clutter: float = 0.0, se
     u = np.array([0.5, 0.1])
     obs, ctrls = [], []
     for t in range(steps + 1):
-        ids = np.arange(n_landmarks) if t == 0 else rng.choice(n_landmarks, n_obs, replace=False)
+        if t == 0:
+            ids = np.arange(n_landmarks)
+        elif visible_range is not None:
+            ids = np.flatnonzero(np.hypot(*(lms - pose[:2]).T) <= visible_range)
+        else:
+            ids = rng.choice(n_landmarks, n_obs, replace=False)
         d = lms[ids] - pose[:2]
         r = np.hypot(d[:, 0], d[:, 1]) + rng.normal(0, 0.05, ids.size)
         b = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - pose[2] + rng.normal(0, 0.017, ids.size))
         rows = np.column_stack([ids, r, b])
         if t and clutter:
             nc = rng.poisson(clutter)
+            top = MAX_RANGE if visible_range is None else visible_range
             fake = np.column_stack(
-                [np.full(nc, -1.0), rng.uniform(0.2, MAX_RANGE, nc), rng.uniform(-np.pi, np.pi, nc)]
+                [np.full(nc, -1.0), rng.uniform(0.2, top, nc), rng.uniform(-np.pi, np.pi, nc)]
             )
             rows = np.vstack([rows, fake])
         obs.append(rows)
@@ -71,11 +86,13 @@ def time_steps(
 ) -> tuple[np.ndarray, float]:
     """Per-step wall times [s] of one run of ``steps`` timed steps, and the final mean map size
     (landmarks per particle)."""
-    ctrls, obs = _scenario(f, k, steps, clutter)
-    params = (
-        {"prune": True, "max_range": MAX_RANGE} if association == "ml" and clutter else None
-    )
-    extra = {"association": association, "association_params": params} if association == "ml" else {}
+    vis = VISIBLE_RANGE if clutter else None
+    ctrls, obs = _scenario(f, k, steps, clutter, visible_range=vis)
+    extra: dict[str, object] = {}
+    if association == "ml":
+        extra["association"] = "ml"
+        if clutter:
+            extra["association_params"] = {"prune": True, "max_range": VISIBLE_RANGE}
     flt = filters.make(name, resampler="rsr", n_particles=n, seed=seed, n_landmarks=f,
                        control_cov=Q, obs_cov=R, wheelbase=0.5, **extra)
     flt.reset(np.zeros(3))
@@ -122,7 +139,7 @@ def main() -> None:
         ts = np.concatenate([r[0] for r in runs])
         print(f"   F={f:5d}: {_fmt(ts)}  map {np.mean([r[1] for r in runs]):.1f}/particle")
 
-    print("\n3. fastslam2 ml, F=50, 10 observed + Poisson(2) false detections/step, pruning on")
+    print("\n3. fastslam2 ml, F=50, all within 3 m observed + Poisson(2) false/step, pruning on")
     for n in (50, 500):
         runs = [time_steps("fastslam2", "ml", n, 50, 10, max(20, steps // 4), r, 2.0)
                 for r in range(reps)]
