@@ -11,8 +11,8 @@ is not the bottleneck beside PPO's ~0.6 ms a step).
 
 The step is split into its parts, each timed alone on the same lap: the simulator
 (``RobotSim.step``: motion, collision test, sensor with occlusion), the filter
-(``FastSLAM2.step``), its ``belief()`` snapshot, and the env's own work (action checks,
-observation, reward terms, info) as the rest. The frame time is the median over frames drawn
+(``FastSLAM2.step``), its ``belief()`` snapshot, and the env's own work (observation, the
+reward's log-dets, info) on each step's belief. The frame time is the median over frames drawn
 every 10th step of the lap.
 """
 
@@ -57,10 +57,21 @@ def bench_case(resampler: str, actions: np.ndarray, seed: int) -> None:
     env = GRRSlamEnv(filter="fastslam2", resampler=resampler, n_particles=50)
     env.reset(seed=seed)
     step_ts: list[float] = []
+    own_ts: list[float] = []
     for a in actions:
         t0 = time.perf_counter()
         env.step(a)
-        step_ts.append(time.perf_counter() - t0)
+        t1 = time.perf_counter()
+        # the env's own work on this step's belief, timed again alone: observation, the
+        # reward's log-dets and the info dict (private helpers: this is a profile)
+        b = env.belief
+        env.belief_observation(b)
+        env._landmark_logdets(b)
+        env._pose_logdet(b)
+        env._info(b, env.true_pose, {}, False, np.zeros(2), 0)
+        t2 = time.perf_counter()
+        step_ts.append(t1 - t0)
+        own_ts.append(t2 - t1)
 
     # the parts, on the same lap
     env.reset(seed=seed)
@@ -84,13 +95,12 @@ def bench_case(resampler: str, actions: np.ndarray, seed: int) -> None:
         flt_ts.append(t2 - t1)
         bel_ts.append(t3 - t2)
     med = _q(step_ts)[0]
-    rest = med - _q(sim_ts)[0] - _q(flt_ts)[0] - _q(bel_ts)[0]
     print(f"fastslam2 + {resampler}, N = 50, {len(step_ts)} steps")
     print(_fmt("env.step", step_ts) + f"   -> {1e3 / med:,.0f} steps/s")
     print(_fmt("  simulator (RobotSim.step)", sim_ts))
     print(_fmt("  filter.step", flt_ts))
     print(_fmt("  filter.belief()", bel_ts))
-    print(f"  {'  env overhead (the rest)':<34s} median {rest:7.3f} ms")
+    print(_fmt("  env's own (obs, reward, info)", own_ts))
 
 
 def bench_frames(actions: np.ndarray, seed: int) -> None:

@@ -700,21 +700,17 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         if seen.any():
             # NaN rows (unseen) propagate and are zeroed below; no boolean-index copies
             c, s_ = math.cos(mean[2]), math.sin(mean[2])
-            mu = b.landmark_means
-            P = b.landmark_covs
-            dx = mu[:, 0] - mean[0]
-            dy = mu[:, 1] - mean[1]
-            rel[:, 0] = c * dx + s_ * dy
-            rel[:, 1] = c * dy - s_ * dx
-            pa, pd = P[:, 0, 0], P[:, 1, 1]
-            pb = 0.5 * (P[:, 0, 1] + P[:, 1, 0])
+            rot_t = np.array([[c, -s_], [s_, c]])  # (world -> robot frame) transposed
+            np.matmul(b.landmark_means - mean[:2], rot_t, out=rel)
+            P = b.landmark_covs  # symmetric (Belief's mixture covariances)
+            pa, pb, pd = P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]
             cc, ss, cs = c * c, s_ * s_, c * s_
-            ff = np.maximum(cc * pa + 2 * cs * pb + ss * pd, 0.0)
-            ll = np.maximum(ss * pa - 2 * cs * pb + cc * pd, 0.0)
-            np.sqrt(ff, out=lstd[:, 0])
-            np.sqrt(ll, out=lstd[:, 1])
+            ff = cc * pa + ss * pd + (2.0 * cs) * pb  # var(forward)
+            ll = (pa + pd) - ff  # var(left): the trace is rotation invariant
+            np.sqrt(np.maximum(ff, 0.0), out=lstd[:, 0])
+            np.sqrt(np.maximum(ll, 0.0), out=lstd[:, 1])
             dd = lstd[:, 0] * lstd[:, 1]
-            fl = (cc - ss) * pb + cs * (pd - pa)
+            fl = (cc - ss) * pb + cs * (pd - pa)  # cov(forward, left)
             np.divide(fl, np.where(dd > 0, dd, np.inf), out=lcorr)  # 0 where a std is 0
         else:
             rel.fill(0.0)
