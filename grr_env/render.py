@@ -7,14 +7,15 @@ A frame has two panels (the paper's Figs. 4, 2 and 5 side by side):
   the landmarks observed this step (light green rays from the true pose), the true path and pose
   (green), the estimated path and pose (red; the pose as a dot with a heading tick), the particles
   (orange) and the square the zoom panel shows (thin grey).
-* **zoom** (right, square, centred on the particle cloud and the true pose, scaled to fit them):
+* **zoom** (right, square, on the particle cloud, and the true pose when it is near; a green
+  line runs from the estimate toward the true pose):
   the particles as the resampler saw them this step (orange, darker for a larger weight), for GRR
   the KD cells at the group depth (grey rectangles) and the selected particles (magenta rings),
   the true pose (green) and the estimate (red), walls and landmarks nearby, and a scale bar.
 
 Text (step, errors, ESS, GRR selection) is drawn with matplotlib's FreeType bindings; everything
-else is numpy array indexing (no figure, no Python loop over particles or landmarks), so a frame
-costs about a millisecond or two (``benchmarks/bench_env.py`` reports the median).
+else is numpy array indexing (no figure, no Python loop over particles or landmarks): a
+816 x 480 frame costs 5-10 ms late in a lap (``benchmarks/bench_env.py`` reports the median).
 
 ``human`` mode shows the same frames in a matplotlib window (:class:`HumanWindow`). With no
 interactive backend (a headless machine, ``MPLBACKEND=Agg``) it logs one message and shows
@@ -42,6 +43,9 @@ IntArray = NDArray[np.intp]
 Color = tuple[int, int, int]
 
 _log = logging.getLogger(__name__)
+
+#: The zoom panel includes the true pose when it is within this many particle-cloud sizes.
+ZOOM_TRUTH_FACTOR: float = 3.0
 
 #: 95% quantile of chi^2 with 2 degrees of freedom: the covariance ellipses' scale.
 ELLIPSE_CHI2: float = 5.991464547107979
@@ -411,17 +415,21 @@ class Renderer:
 
     # ------------------------------------------------------------------ panels
     def _zoom_view(self, scene: Scene) -> _View:
-        pts = np.concatenate(
-            [
-                scene.seen_poses[:, :2],
-                scene.particles[:, :2],
-                scene.true_pose[None, :2],
-                scene.est_pose[None, :2],
-            ]
+        """Square window on the particle cloud; the true pose joins it when it lies within
+        ``ZOOM_TRUTH_FACTOR`` cloud sizes (else a green line from the estimate points to it)."""
+        cloud = np.concatenate(
+            [scene.seen_poses[:, :2], scene.particles[:, :2], scene.est_pose[None, :2]]
         )
-        pts = pts[np.all(np.isfinite(pts), axis=1)]
-        lo = pts.min(axis=0)
-        hi = pts.max(axis=0)
+        cloud = cloud[np.all(np.isfinite(cloud), axis=1)]
+        lo = cloud.min(axis=0)
+        hi = cloud.max(axis=0)
+        size = max(float(np.max(hi - lo)), 0.05)
+        truth = scene.true_pose[:2]
+        if np.all(np.isfinite(truth)) and (
+            float(np.max(np.abs(truth - 0.5 * (lo + hi)))) <= ZOOM_TRUTH_FACTOR * size
+        ):
+            lo = np.minimum(lo, truth)
+            hi = np.maximum(hi, truth)
         centre = 0.5 * (lo + hi)
         half = max(0.7 * float(np.max(hi - lo)), 0.05)
         x0, y0, w, h = self._zoom_px
@@ -490,6 +498,9 @@ class Renderer:
         cv.stamp(v, s.seen_poses[heavy, :2], _disc_offsets(2.0), PARTICLE_DARK)
         if s.grr is not None and s.grr.n_selected:
             cv.stamp(v, s.seen_poses[s.grr.selected, :2], _ring_offsets(5.0), SELECTED)
+        if np.all(np.isfinite(s.true_pose)) and np.all(np.isfinite(s.est_pose)):
+            # estimate -> truth (clipped at the panel edge when the truth lies outside)
+            cv.segments(v, np.concatenate([s.est_pose[:2], s.true_pose[:2]])[None], TRUE)
         self._draw_pose(cv, v, s.true_pose, TRUE, 18.0)
         self._draw_pose(cv, v, s.est_pose, EST, 18.0)
         # scale bar, bottom left
