@@ -349,3 +349,67 @@ def nonfinite_particles(
             ok = ok and math.isfinite(lm_cov[p, lid, 0, 1])
         bad[p] = not ok
     return bad
+
+
+@_jit
+def belief_moments(
+    w: FloatArray, poses: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
+    seen: NDArray[np.bool_],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Weighted moments of the particle set for :class:`filters.belief.Belief`.
+
+    Returns ``(pose_mean (3,), pose_cov (3,3), lm_mean (F,2), lm_cov (F,2,2))``: the weighted
+    mean pose (circular mean of the heading) and covariance (heading differences wrapped), and
+    per landmark the weighted mean of the particles' means and the mixture covariance
+    ``sum_n w_n (P_n + (mu_n - mu)(mu_n - mu)^T)``; NaN for unseen landmarks.
+    """
+    n = poses.shape[0]
+    f = lm_mean.shape[1]
+    pm = np.zeros(3)
+    sx = 0.0
+    cx = 0.0
+    for p in range(n):
+        pm[0] += w[p] * poses[p, 0]
+        pm[1] += w[p] * poses[p, 1]
+        sx += w[p] * math.sin(poses[p, 2])
+        cx += w[p] * math.cos(poses[p, 2])
+    pm[2] = math.atan2(sx, cx)
+    pc = np.zeros((3, 3))
+    d = np.empty(3)
+    for p in range(n):
+        d[0] = poses[p, 0] - pm[0]
+        d[1] = poses[p, 1] - pm[1]
+        d[2] = _wrap(poses[p, 2] - pm[2])
+        for i in range(3):
+            for j in range(i, 3):
+                pc[i, j] += w[p] * d[i] * d[j]
+    for i in range(3):
+        for j in range(i):
+            pc[i, j] = pc[j, i]
+    mu = np.full((f, 2), np.nan)
+    cov = np.full((f, 2, 2), np.nan)
+    for q in range(f):
+        if not seen[q]:
+            continue
+        m0 = 0.0
+        m1 = 0.0
+        for p in range(n):
+            m0 += w[p] * lm_mean[p, q, 0]
+            m1 += w[p] * lm_mean[p, q, 1]
+        c00 = 0.0
+        c01 = 0.0
+        c11 = 0.0
+        for p in range(n):
+            e0 = lm_mean[p, q, 0] - m0
+            e1 = lm_mean[p, q, 1] - m1
+            c = lm_cov[p, q]
+            c00 += w[p] * (c[0, 0] + e0 * e0)
+            c01 += w[p] * (0.5 * (c[0, 1] + c[1, 0]) + e0 * e1)
+            c11 += w[p] * (c[1, 1] + e1 * e1)
+        mu[q, 0] = m0
+        mu[q, 1] = m1
+        cov[q, 0, 0] = c00
+        cov[q, 0, 1] = c01
+        cov[q, 1, 0] = c01
+        cov[q, 1, 1] = c11
+    return pm, pc, mu, cov
