@@ -546,7 +546,8 @@ def grr_diagnostics(record: Record) -> dict[str, float]:
     Fractions of steps: with sightings of mapped landmarks (``obs_steps``), with all weights
     equal (``uniform_steps``); mean over steps with / without such sightings of the groups per
     step, of those passing the weight floor, the evenness test and both; the median smallest
-    unevenness of the floor-passing groups; and the selected-particle count per step.
+    unevenness of the floor-passing groups; the selected-particle count per step; the steps
+    where GRR selected anything and how many particles it selected there.
     """
     has = np.asarray(record["diag_has_obs"], dtype=bool)
     out: dict[str, float] = {
@@ -563,6 +564,10 @@ def grr_diagnostics(record: Record) -> dict[str, float]:
             out[f"groups_{key}_{tag}"] = _mean_where(vals, mask)
         sel = np.asarray(record["grr_selected"], dtype=np.float64)
         out[f"selected_{tag}"] = _mean_where(sel, mask)
+    sel_all = np.asarray(record["grr_selected"], dtype=np.float64)
+    picked = np.isfinite(sel_all) & (sel_all > 0)
+    out["selection_steps"] = float(np.count_nonzero(picked))
+    out["selected_when_selecting"] = float(sel_all[picked].mean()) if picked.any() else 0.0
     mu = np.asarray(record["diag_min_unevenness"], dtype=np.float64)
     mu = mu[np.isfinite(mu)]
     out["median_min_unevenness"] = float(np.median(mu)) if mu.size else float("nan")
@@ -656,6 +661,8 @@ def _fmt(x: float, digits: int = 3) -> str:
     ax = abs(x)
     if ax != 0 and (ax < 1e-3 or ax >= 1e4):
         return f"{x:.2e}"
+    if ax >= 100:
+        return f"{x:.0f}"
     return f"{x:.{digits}f}"
 
 
@@ -724,9 +731,18 @@ _DIAG_LABELS: tuple[tuple[str, str], ...] = (
     ("groups_both_no_obs", "qualifying groups (both), steps without"),
     ("median_min_unevenness", "median unevenness (max−min)/max of the floor-passing groups"),
     ("floor_passing_steps", "steps with a floor-passing group"),
+    ("selection_steps", "steps where GRR selected particles"),
+    ("selected_when_selecting", "particles selected at those steps"),
     ("selected_obs", "GRR-selected particles per step, steps with sightings"),
     ("selected_no_obs", "GRR-selected particles per step, steps without"),
 )
+
+
+_DIAG_COUNTS: frozenset[str] = frozenset({"steps", "floor_passing_steps", "selection_steps"})
+
+
+def _diag_value(key: str, value: float) -> str:
+    return str(int(value)) if key in _DIAG_COUNTS and math.isfinite(value) else _fmt(value)
 
 
 def robot_markdown(
@@ -776,7 +792,7 @@ def robot_markdown(
                 "",
                 "| measure | value |",
                 "|---|---|",
-                *[f"| {label} | {_fmt(d[k])} |" for k, label in _DIAG_LABELS],
+                *[f"| {label} | {_diag_value(k, d[k])} |" for k, label in _DIAG_LABELS],
             ]
     harness = summary_markdown(config, rows, analysis, ())
     body = harness.split("\n## ", 1)[1] if "\n## " in harness else ""
@@ -955,6 +971,22 @@ def combined_markdown(
                         f"p={'–' if not math.isfinite(p) else f'{p:.2g}'}"
                     )
                 out.append("| " + " | ".join(cells) + " |")
+    for filt in cfg0.filters:
+        diag = [(rr.config.robot, rr.grr_diagnostics[filt]) for rr in replays
+                if filt in rr.grr_diagnostics]  # fmt: skip
+        if not diag:
+            continue
+        out += [
+            "",
+            f"## Why GRR selects (or not) — {filt}, run {cfg0.frame_run} of each robot",
+            "",
+            "| measure | " + " | ".join(f"robot {r}" for r, _ in diag) + " |",
+            "|---|" + "---|" * len(diag),
+        ]
+        for key, label in _DIAG_LABELS:
+            out.append(
+                f"| {label} | " + " | ".join(_diag_value(key, d[key]) for _, d in diag) + " |"
+            )
     out += ["", "## Per robot", ""]
     out += [f"- robot {rr.config.robot}: [{_rel(rr)}]({_rel(rr)})" for rr in replays]
     return "\n".join(out) + "\n"
@@ -1014,8 +1046,14 @@ def path_figures(
                 mu = np.asarray(rec["final_landmark_means"])
                 cov = np.asarray(rec["final_landmark_covs"])
                 seen = np.asarray(rec["final_seen"], dtype=bool) & np.isfinite(mu[:, 0])
+                semi = [
+                    float(np.sqrt(_CHI2_2_95 * max(np.linalg.eigvalsh(cov[j])[-1], 0.0)))
+                    for j in np.flatnonzero(seen)
+                ]
+                size = f", median major semi-axis {np.median(semi) * 100:.1f} cm" if semi else ""
                 ax.scatter(mu[seen, 0], mu[seen, 1], marker="+", s=60, color=color,
-                           label="landmarks (estimate), 95% ellipses", zorder=5)  # fmt: skip
+                           label=f"landmarks (estimate), 95% ellipses{size}",
+                           zorder=5)  # fmt: skip
                 for j in np.flatnonzero(seen):
                     e = _ellipse(mu[j], cov[j], _CHI2_2_95)
                     ax.plot(e[:, 0], e[:, 1], color=color, lw=0.8)

@@ -397,8 +397,9 @@ def test_dataset7_replay_far_below_dead_reckoning(tmp_path: Path) -> None:
     """Robot 1 of Dataset 7, the whole log (about 890 s) at ``downsample=10`` (5,860 steps of
     ~0.15 s), FastSLAM 2.0 + RSR, 50 particles, 3 filter seeds, default noise model: the median
     pose RMS over the seeds is below half of odometry-only dead reckoning's, and every seed
-    is below dead reckoning's. (About 20 s on one core.)"""
-    cfg = ReplayConfig(dataset=str(DATASET7), robot=1, downsample=10, runs=3,
+    is below dead reckoning's. No frame run (``frame_run=3``: no extra pass for figures).
+    (About 15 s on one core.)"""
+    cfg = ReplayConfig(dataset=str(DATASET7), robot=1, downsample=10, runs=3, frame_run=3,
                        resamplers=("rsr",))  # fmt: skip
     res = replay_robot(cfg, tmp_path, plots=False, analysis=Analysis(n_boot=200))
     dr = res.dr_values["rms_pose_error"]
