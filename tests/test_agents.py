@@ -1,8 +1,9 @@
 """agents: training and saving SB3 models, baselines, evaluation metrics, the train/evaluate CLI.
 
 Kept short for two shared cores: tiny envs (10 particles, 40-step episodes) and a few hundred
-timesteps. Whether a trained policy beats the random one needs minutes of training, so that claim
-lives in ``examples/train_exploration.py`` (figures in its docstring), not here.
+timesteps. Whether a trained policy beats the random one needs about 60,000 steps (150 s here),
+well over this file's budget, so that claim lives in ``examples/train_exploration.py`` (figures
+in its docstring), not here.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
         algo_kwargs=dict(TINY_PPO),
         net_arch=[16],
         checkpoint_every=64,
+        tensorboard=True,
     )
     train(cfg, out)
     return out
@@ -93,6 +95,7 @@ def test_run_directory_layout(trained: Path) -> None:
     assert doc["timesteps_done"] >= 128
     assert doc["train"]["env_kwargs"] == SMALL
     assert "stable_baselines3" in doc["versions"]
+    assert list((trained / "tb").rglob("events.out.tfevents.*")), "no TensorBoard log"
     ckpts = sorted((trained / "checkpoints").glob("model_*_steps.zip"))
     assert ckpts, "no checkpoint written"
     cfg = read_run_config(ckpts[0])  # a checkpoint finds the run's config one level up
@@ -144,6 +147,7 @@ def test_training_with_subproc_vec_env(tmp_path: Path) -> None:
     assert res.model_path.is_file()
 
 
+@pytest.mark.filterwarnings("ignore::tqdm.TqdmExperimentalWarning")
 def test_sac_trains_and_loads(tmp_path: Path) -> None:
     from stable_baselines3 import SAC
 
@@ -154,6 +158,7 @@ def test_sac_trains_and_loads(tmp_path: Path) -> None:
         env_kwargs=dict(SMALL),
         algo_kwargs={"learning_starts": 20, "batch_size": 16, "buffer_size": 200},
         net_arch=[16],
+        progress_bar=True,
     )
     train(cfg, tmp_path)
     model, loaded = load_model(tmp_path)
@@ -354,6 +359,22 @@ def test_cli_evaluate_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert "pose_rms" in doc["differences"]["grr"]
 
 
+def test_cli_train_then_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    code = cli_main(
+        ["train", "--algo", "ppo", "--timesteps", "64", "--n-envs", "1", "--seed", "2",
+         "--out", str(out), "--n-particles", "10", "--max-steps", "40", "--wall-rays", "0",
+         "--no-progress", "--algo-kwargs", json.dumps(TINY_PPO)]
+    )  # fmt: skip
+    assert code == 0 and (out / "model.zip").is_file()
+    cfg = read_run_config(out / "model.zip")
+    assert cfg is not None and cfg.wall_rays == 0 and cfg.seed == 2
+    assert cfg.env_kwargs == {"n_particles": 10, "config": {"max_steps": 40}}
+    code = cli_main(["evaluate", str(out), "--episodes", "1", "--quiet"])
+    assert code == 0
+    assert "landmarks discovered" in capsys.readouterr().out
+
+
 # ---------------------------------------------------------------------------------- greedy
 
 
@@ -370,6 +391,21 @@ def test_greedy_uses_the_belief_not_the_truth() -> None:
     acts, state = GreedyExplorer.from_env(env).predict(batch, episode_start=np.array([1, 1]))
     assert acts.shape == (2, 2) and state is None
     np.testing.assert_array_equal(acts[0], acts[1])
+
+
+def test_greedy_drives_a_vector_env() -> None:
+    from agents.train import make_env
+
+    venv = make_env(SMALL, n_envs=2, seed=0, vec_env="dummy")
+    pol = GreedyExplorer.from_env(venv)
+    obs = venv.reset()
+    starts = np.ones(2, dtype=bool)
+    for _ in range(5):
+        actions, _ = pol.predict(obs, episode_start=starts)
+        assert actions.shape == (2, 2) and np.all(np.abs(actions) <= 1.0)
+        obs, _, dones, _ = venv.step(actions)
+        starts = dones
+    venv.close()
 
 
 def test_frontier_grid_blocks_walls() -> None:
