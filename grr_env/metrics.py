@@ -54,6 +54,20 @@ GRR selection
 
 Sudden estimation failure
     :func:`failure_onsets` / :func:`count_failures` — see there for the definition.
+
+Unknown data association (``association="ml"``, :mod:`filters.association`)
+    Particles' maps differ; the landmark estimate is the *best particle's* map
+    (:class:`filters.association.AssociationBelief`). Each map landmark is labelled with the true
+    landmark it stands for by :class:`filters.association.AssociationScorer` (the true id of the
+    observation that created it; a landmark born of a false detection is adopted by the first
+    true landmark associated with it). :func:`labelled_landmark_means` puts the labelled map in
+    the by-id layout (the oldest landmark of a label represents it), so the feature error above
+    applies unchanged. **Association accuracy**: the fraction of (particle, true-landmark
+    observation) pairs associated correctly (fused with a landmark of that label, or a new
+    landmark when the particle had none), unweighted and weighted by the pre-resampling
+    weights. **Map size error** (:class:`filters.association.MapErrors`): *spurious* landmarks
+    (map size minus the true landmarks represented: unadopted false detections and duplicates)
+    and *missed* ones (true landmarks observed so far but not represented).
 """
 
 from __future__ import annotations
@@ -186,6 +200,35 @@ def feature_rms(landmark_means: ArrayLike, true_landmarks: ArrayLike, seen: Arra
     if not ok.any():
         return float("nan")
     return float(np.sqrt(np.mean(d[ok] ** 2)))
+
+
+def labelled_landmark_means(
+    landmark_means: ArrayLike, labels: ArrayLike, n_landmarks: int
+) -> tuple[FloatArray, BoolArray]:
+    """A map of unknown-association landmarks in the by-id layout of :func:`feature_errors`.
+
+    Args:
+        landmark_means: ``(M, 2)`` the map's landmark positions (e.g. the best particle's).
+        labels: ``(M,)`` true landmark id each stands for, ``-1`` for none (a false detection).
+        n_landmarks: ``F``, the number of true landmark ids.
+
+    Returns:
+        ``(means (F, 2), seen (F,))``: for every true id the position of the first map landmark
+        with that label (NaN and ``False`` where none).
+    """
+    m = _as_float(landmark_means, "landmark_means").reshape(-1, 2)
+    lab = np.asarray(labels, dtype=np.int64).reshape(-1)
+    if lab.shape[0] != m.shape[0]:
+        raise ValueError(f"labels must be ({m.shape[0]},), got {lab.shape}")
+    if lab.size and (lab.min() < -1 or lab.max() >= n_landmarks):
+        raise ValueError(f"labels must lie in [-1, {n_landmarks}), got {lab.min()}..{lab.max()}")
+    out = np.full((n_landmarks, 2), np.nan)
+    seen = np.zeros(n_landmarks, dtype=bool)
+    real = np.flatnonzero(lab >= 0)
+    ids, first = np.unique(lab[real], return_index=True)
+    out[ids] = m[real[first]]
+    seen[ids] = True
+    return out, seen
 
 
 # --------------------------------------------------------------------------- consistency

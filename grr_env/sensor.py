@@ -13,6 +13,20 @@ Each observation is ``(id, r + e_r, wrap(b + e_b))`` with independent ``e_r ~ N(
 is decided on the *true* range and bearing; a noisy range is not clipped (with ``min_range``
 several ``sigma_r`` above zero it stays positive). All landmarks are tested in one batched
 expression (no Python loop over landmarks or walls).
+
+Imperfect detection (for unknown data association; off by default)
+------------------------------------------------------------------
+If the parameters have ``p_detect < 1``, each visible landmark is detected with probability
+``p_detect`` (one uniform draw per visible landmark, before the noise draws); if they have
+``clutter_rate > 0``, ``Poisson(clutter_rate)`` false detections per scan are added, uniform over
+the footprint's area (``r = sqrt(U(min_range^2, max_range^2))``, ``b ~ U(-fov/2, fov/2)``; walls
+are not consulted), after the real rows, with id ``-1``. These draws happen only when enabled,
+so the default random stream is unchanged. Parameter objects without these attributes behave as
+``p_detect = 1``, ``clutter_rate = 0``. With ``rng=None`` (noise-free) neither applies.
+
+:func:`hide_identities` turns a scan into what a sensor without identities reports: rows in
+bearing order (as a scanner sweeps; the id order would leak identities) with the id column set
+to ``-1``, and the true ids returned separately for scoring.
 """
 
 from __future__ import annotations
@@ -93,6 +107,36 @@ def _visible(
     return mask, r, b
 
 
+def _clutter(params: SensorParams, n: int, rng: Generator) -> FloatArray:
+    """``(n, 3)`` false detections ``(-1, range, bearing)`` uniform over the footprint's area."""
+    lo2, hi2 = params.min_range**2, params.max_range**2
+    u = rng.random((n, 2))
+    out = np.empty((n, 3), dtype=np.float64)
+    out[:, 0] = -1.0
+    out[:, 1] = np.sqrt(lo2 + (hi2 - lo2) * u[:, 0])
+    half = 0.5 * min(params.fov, 2 * np.pi)
+    out[:, 2] = wrap_angle(-half + 2.0 * half * u[:, 1])
+    return out
+
+
+def hide_identities(rows: ArrayLike) -> tuple[FloatArray, NDArray[np.intp]]:
+    """A scan as a sensor without identities reports it.
+
+    Args:
+        rows: ``(k, 3)`` observations ``(id, range, bearing)`` (id ``-1``: false detection).
+
+    Returns:
+        ``(hidden (k, 3), true_ids (k,))``: the rows sorted by bearing (stable) with column 0
+        set to ``-1``, and the true id of each sorted row.
+    """
+    obs = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+    order = np.argsort(obs[:, 2], kind="stable")
+    hidden = obs[order]
+    true_ids = hidden[:, 0].astype(np.intp)
+    hidden[:, 0] = -1.0
+    return hidden, true_ids
+
+
 def observe(
     true_pose: ArrayLike,
     world: World,
@@ -109,20 +153,27 @@ def observe(
         rng: generator for the noise; ``None`` gives noise-free observations.
 
     Returns:
-        ``(k, 3)`` float64 rows ``(landmark_id, range [m], bearing [rad])`` by increasing id
-        (``k`` may be 0).
+        ``(k, 3)`` float64 rows ``(landmark_id, range [m], bearing [rad])`` by increasing id,
+        then the false detections (id ``-1``) when ``clutter_rate > 0`` (``k`` may be 0).
     """
     mask, r_all, b_all = _visible(true_pose, world, config)
     idx = np.flatnonzero(mask)
+    p_detect = float(getattr(config, "p_detect", 1.0))
+    clutter_rate = float(getattr(config, "clutter_rate", 0.0))
+    if rng is not None and p_detect < 1.0 and idx.size:
+        idx = idx[rng.random(idx.size) < p_detect]
     out = np.empty((idx.size, 3), dtype=np.float64)
-    if idx.size == 0:
-        return out
-    r, b = r_all[idx], b_all[idx]
-    if rng is not None:
-        e = rng.standard_normal((idx.size, 2))
-        r = r + config.sigma_r * e[:, 0]
-        b = wrap_angle(b + config.sigma_b * e[:, 1])
-    out[:, 0] = idx
-    out[:, 1] = r
-    out[:, 2] = b
+    if idx.size:
+        r, b = r_all[idx], b_all[idx]
+        if rng is not None:
+            e = rng.standard_normal((idx.size, 2))
+            r = r + config.sigma_r * e[:, 0]
+            b = wrap_angle(b + config.sigma_b * e[:, 1])
+        out[:, 0] = idx
+        out[:, 1] = r
+        out[:, 2] = b
+    if rng is not None and clutter_rate > 0.0:
+        n_false = int(rng.poisson(clutter_rate))
+        if n_false:
+            out = np.concatenate([out, _clutter(config, n_false, rng)], axis=0)
     return out

@@ -81,7 +81,7 @@ from numpy.typing import ArrayLike, NDArray
 from filters import motion as motion_models
 from filters.motion import MOTION_MODELS, wrap_angle
 from grr_env.geometry import min_wall_distance, path_crosses_walls, polyline_length
-from grr_env.sensor import observe
+from grr_env.sensor import hide_identities, observe
 from grr_env.trace import Trace
 from grr_env.world import World, load_world
 
@@ -121,6 +121,12 @@ class SimConfig:
         robot_radius: the robot collides when its centre comes this close to a wall [m].
         control_noise: add control noise to the reported control (off: exact odometry).
         sensor_noise: add observation noise (off: exact observations).
+        report_ids: the sensor reports landmark identities (off: observation rows carry id
+            ``-1``, in bearing order, and the Trace keeps the true ids in ``true_ids`` — for
+            filters with unknown data association; see :func:`grr_env.sensor.hide_identities`).
+        p_detect: probability that a visible landmark is detected, in ``(0, 1]``.
+        clutter_rate: mean number of false detections per scan (Poisson), uniform over the
+            sensor footprint; needs ``report_ids=False`` (a false detection has no id).
         max_steps: safety limit of :func:`simulate`; ``None``: 3 x the route length at
             ``speed`` plus 200 steps.
     """
@@ -147,6 +153,9 @@ class SimConfig:
     control_noise: bool = True
     sensor_noise: bool = True
     max_steps: int | None = None
+    report_ids: bool = True
+    p_detect: float = 1.0
+    clutter_rate: float = 0.0
 
     def __post_init__(self) -> None:
         if self.motion not in MOTION_MODELS:
@@ -201,9 +210,25 @@ class SimConfig:
             or self.max_steps < 1
         ):
             raise ValueError(f"max_steps: expected None or an int >= 1, got {self.max_steps!r}")
-        for name in ("control_noise", "sensor_noise"):
+        for name in ("control_noise", "sensor_noise", "report_ids"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: expected a bool")
+        if not (isinstance(self.p_detect, int | float) and 0 < self.p_detect <= 1):
+            raise ValueError(f"p_detect: expected a probability in (0, 1], got {self.p_detect!r}")
+        if not (
+            isinstance(self.clutter_rate, int | float)
+            and math.isfinite(self.clutter_rate)
+            and self.clutter_rate >= 0
+        ):
+            raise ValueError(
+                f"clutter_rate: expected a finite number >= 0 (false detections per scan), "
+                f"got {self.clutter_rate!r}"
+            )
+        if self.clutter_rate > 0 and self.report_ids:
+            raise ValueError(
+                "clutter_rate: false detections have no landmark id; set report_ids=False "
+                "(unknown data association) to simulate clutter"
+            )
 
     @property
     def control_cov(self) -> FloatArray:
@@ -244,6 +269,9 @@ class SimStep:
         collided: the step's motion crossed a wall or ended closer than ``robot_radius`` to one.
         applied_control: ``(2,)`` the noise-free control the robot actually executed (the
             command after clipping to the limits).
+        true_ids: ``None`` when the observations carry their ids; with
+            ``SimConfig.report_ids=False`` the ``(k,)`` true id of each row (``-1``: clutter),
+            the rows' own ids being ``-1``.
     """
 
     true_pose: FloatArray
@@ -251,6 +279,7 @@ class SimStep:
     observations: FloatArray
     collided: bool
     applied_control: FloatArray
+    true_ids: NDArray[np.intp] | None = None
 
 
 class RobotSim:
@@ -352,12 +381,16 @@ class RobotSim:
             obs = observe(new, self.world, c, self.rng if c.sensor_noise else None)
         else:
             obs = _EMPTY_OBS
+        true_ids = None
+        if not c.report_ids:
+            obs, true_ids = hide_identities(obs)
         return SimStep(
             true_pose=new.copy(),
             noisy_control=noisy,
             observations=obs,
             collided=collided,
             applied_control=applied,
+            true_ids=true_ids,
         )
 
 
@@ -428,7 +461,9 @@ def simulate(
 
     Returns:
         A Trace with noisy controls, observations, ``true_poses (T+1, 3)``, the true landmarks,
-        ``model`` (``wheelbase``, ``control_cov``, ``obs_cov``, ``dt``, ``max_range``, ``fov``) and
+        ``model`` (``wheelbase``, ``control_cov``, ``obs_cov``, ``dt``, ``max_range``, ``fov``;
+        with ``report_ids=False`` also ``report_ids``, ``min_range``, ``p_detect``,
+        ``clutter_rate``), ``true_ids`` (``report_ids=False``: each row's true id) and
         ``meta`` (``source``, ``world``, ``route``, ``seed``, ``config``, ``collisions``).
 
     Raises:
@@ -451,6 +486,7 @@ def simulate(
     controls: list[FloatArray] = []
     poses: list[FloatArray] = [start.copy()]
     obs_chunks: list[FloatArray] = []
+    id_chunks: list[NDArray[np.intp]] = []
     counts: list[int] = []
     collisions = 0
     pose = start
@@ -468,12 +504,31 @@ def simulate(
         controls.append(s.noisy_control)
         poses.append(pose)
         obs_chunks.append(s.observations)
+        if s.true_ids is not None:
+            id_chunks.append(s.true_ids)
         counts.append(s.observations.shape[0])
         collisions += int(s.collided)
     n = len(controls)
     offsets = np.zeros(n + 1, dtype=np.intp)
     np.cumsum(counts, out=offsets[1:])
     obs = np.concatenate(obs_chunks, axis=0) if obs_chunks else np.empty((0, 3))
+    model: dict[str, Any] = {
+        "wheelbase": cfg.wheelbase,
+        "control_cov": cfg.control_cov.tolist(),
+        "obs_cov": cfg.obs_cov.tolist(),
+        "dt": cfg.dt,
+        "max_range": cfg.max_range,
+        "fov": cfg.fov,
+    }
+    true_ids = None
+    if not cfg.report_ids:
+        true_ids = np.concatenate(id_chunks) if id_chunks else np.zeros(0, dtype=np.intp)
+        model.update(
+            report_ids=False,
+            min_range=cfg.min_range,
+            p_detect=cfg.p_detect,
+            clutter_rate=cfg.clutter_rate,
+        )
     return Trace(
         motion_model=cfg.motion,
         initial_pose=start.copy(),
@@ -484,14 +539,7 @@ def simulate(
         n_landmarks=w.n_landmarks,
         true_poses=np.asarray(poses, dtype=np.float64),
         landmarks=np.array(w.landmarks, dtype=np.float64),
-        model={
-            "wheelbase": cfg.wheelbase,
-            "control_cov": cfg.control_cov.tolist(),
-            "obs_cov": cfg.obs_cov.tolist(),
-            "dt": cfg.dt,
-            "max_range": cfg.max_range,
-            "fov": cfg.fov,
-        },
+        model=model,
         meta={
             "source": "simulate",
             "world": w.name,
@@ -500,6 +548,7 @@ def simulate(
             "config": cfg.to_dict(),
             "collisions": collisions,
         },
+        true_ids=true_ids,
     )
 
 

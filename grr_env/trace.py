@@ -56,6 +56,10 @@ class Trace:
         model: the noise/vehicle model the filter should assume: ``wheelbase`` [m],
             ``control_cov`` (2x2 list), ``obs_cov`` (2x2 list), and optional extras.
         meta: free-form provenance (world, route, seed, dataset, robot, ...), JSON-serialisable.
+        true_ids: ``None`` when ``obs`` carries the true landmark ids; else the sensor reported
+            no identities (``obs[:, 0]`` is all ``-1``, for filters with unknown association)
+            and this ``(M,)`` int array holds each row's true landmark id for scoring, ``-1``
+            for a false detection (clutter). See :meth:`truth_ids`.
     """
 
     motion_model: str
@@ -69,6 +73,7 @@ class Trace:
     landmarks: FloatArray | None = None
     model: dict[str, Any] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    true_ids: IntArray | None = None
 
     def __post_init__(self) -> None:
         self.validate()
@@ -82,6 +87,8 @@ class Trace:
         ``obs_offsets (T + 1,)`` is an integer array starting at 0, non-decreasing, ending at
         ``M``; ``true_poses`` is ``None`` or ``(T + 1, 3)`` and ``landmarks`` ``None`` or
         ``(F, 2)``, finite except whole rows of NaN (unknown); ``model`` and ``meta`` are dicts.
+        With ``true_ids`` (identities not reported): observation ids are all ``-1`` and
+        ``true_ids`` is an ``(M,)`` integer array with values in ``[-1, F)``.
         """
         if self.motion_model not in MOTION_MODELS:
             raise ValueError(
@@ -116,7 +123,19 @@ class Trace:
             raise ValueError(f"obs_offsets: must start at 0 and end at len(obs) = {m}")
         if (np.diff(off) < 0).any():
             raise ValueError("obs_offsets: must be non-decreasing")
-        if m:
+        if self.true_ids is not None:
+            _check_shape("true_ids", self.true_ids, (m,))
+            tid = self.true_ids
+            if (tid != np.round(tid)).any() or (tid < -1).any() or (tid >= self.n_landmarks).any():
+                raise ValueError(
+                    f"true_ids: expected integer ids in [-1, {self.n_landmarks}) (-1: false "
+                    "detection)"
+                )
+            if m and (self.obs[:, 0] != -1).any():
+                raise ValueError(
+                    "obs: with true_ids (identities not reported) column 0 must be -1 throughout"
+                )
+        elif m:
             ids = self.obs[:, 0]
             if (ids != np.round(ids)).any():
                 raise ValueError("obs: landmark ids (column 0) must be integers")
@@ -150,6 +169,18 @@ class Trace:
         return self.obs[self.obs_offsets[t] : self.obs_offsets[t + 1]]
 
     @property
+    def ids_reported(self) -> bool:
+        """Whether the observations carry landmark identities (``true_ids is None``)."""
+        return self.true_ids is None
+
+    def truth_ids(self) -> IntArray:
+        """``(M,)`` true landmark id of every observation row (``-1``: false detection), from
+        ``true_ids`` where identities were not reported, else from ``obs[:, 0]``."""
+        if self.true_ids is not None:
+            return np.asarray(self.true_ids, dtype=np.intp)
+        return self.obs[:, 0].astype(np.intp)
+
+    @property
     def times(self) -> FloatArray:
         """``(T + 1,)`` elapsed time [s] at the start and after each step."""
         return np.concatenate([[0.0], np.cumsum(self.dt)])
@@ -179,6 +210,8 @@ class Trace:
             arrays["true_poses"] = self.true_poses
         if self.landmarks is not None:
             arrays["landmarks"] = self.landmarks
+        if self.true_ids is not None:
+            arrays["true_ids"] = self.true_ids
         header = {
             "motion_model": self.motion_model,
             "n_landmarks": self.n_landmarks,
@@ -204,4 +237,5 @@ class Trace:
                 landmarks=z["landmarks"] if "landmarks" in z else None,
                 model=header["model"],
                 meta=header["meta"],
+                true_ids=z["true_ids"].astype(np.intp) if "true_ids" in z else None,
             )

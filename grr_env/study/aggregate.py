@@ -3,7 +3,8 @@
 Per-run metrics (:data:`RUN_METRICS`) are functions of one record (see
 :mod:`grr_env.study.runner` for its keys and :mod:`grr_env.metrics` for the definitions); spread
 metrics (:data:`SPREAD_METRICS`) are the sample std over runs of a per-run metric — Table III's
-"error std" rows. Analysis settings (:class:`Analysis`: the ancestry look-back, the failure
+"error std" rows. Studies with unknown data association add :data:`ASSOCIATION`
+(:func:`metrics_for`). Analysis settings (:class:`Analysis`: the ancestry look-back, the failure
 detector, the bootstrap) are applied when summarising, so changing them never needs a re-run.
 """
 
@@ -210,6 +211,34 @@ def _diverged(r: Record, a: Analysis) -> float:
     return float(int(np.asarray(r["diverged_at"])) >= 0)
 
 
+def _rec(key: str) -> Callable[[Record, Analysis], float]:
+    """A per-run value stored in the record as ``key`` (NaN if absent)."""
+
+    def fn(r: Record, a: Analysis) -> float:
+        return _f(r[key]) if key in r else float("nan")
+
+    return fn
+
+
+def _final(key: str) -> Callable[[Record, Analysis], float]:
+    """The last step's value of the per-step array ``key`` (NaN if absent or empty)."""
+
+    def fn(r: Record, a: Analysis) -> float:
+        x = np.asarray(r[key], dtype=np.float64) if key in r else np.zeros(0)
+        return float(x[-1]) if x.size else float("nan")
+
+    return fn
+
+
+def _mean_of(key: str) -> Callable[[Record, Analysis], float]:
+    """Mean over steps of the per-step array ``key`` (NaN if absent)."""
+
+    def fn(r: Record, a: Analysis) -> float:
+        return _nanmean(r[key]) if key in r else float("nan")
+
+    return fn
+
+
 #: Table III's rows, in the paper's order (per-run metrics and spreads).
 TABLE_III: tuple[MetricSpec, ...] = (
     MetricSpec(
@@ -280,16 +309,59 @@ BEYOND: tuple[MetricSpec, ...] = (
     MetricSpec("diverged", "runs where the filter diverged", "", _diverged),
 )
 
+#: Unknown data association (``association="ml"`` studies; :mod:`grr_env.metrics`).
+ASSOCIATION: tuple[MetricSpec, ...] = (
+    MetricSpec(
+        "association_accuracy",
+        "association accuracy, (particle, observation) pairs",
+        "",
+        _rec("assoc_accuracy_total"),
+    ),
+    MetricSpec(
+        "association_weighted_accuracy",
+        "association accuracy, particles weighted",
+        "",
+        _rec("assoc_weighted_accuracy"),
+    ),
+    MetricSpec(
+        "clutter_association_rate",
+        "false detections fused with a true landmark",
+        "",
+        _rec("clutter_association_rate"),
+    ),
+    MetricSpec("final_map_size", "landmarks in the map at the end", "", _final("map_size")),
+    MetricSpec(
+        "final_map_spurious", "spurious landmarks at the end", "", _final("map_spurious")
+    ),
+    MetricSpec("final_map_missed", "missed landmarks at the end", "", _final("map_missed")),
+    MetricSpec(
+        "mean_map_spurious", "spurious landmarks, mean over steps", "", _mean_of("map_spurious")
+    ),
+)
+
 ALL_METRICS: tuple[MetricSpec, ...] = TABLE_III + BEYOND
 RUN_METRICS: tuple[MetricSpec, ...] = tuple(m for m in ALL_METRICS if m.fn is not None)
 SPREAD_METRICS: tuple[MetricSpec, ...] = tuple(m for m in ALL_METRICS if m.fn is None)
-METRICS_BY_NAME: dict[str, MetricSpec] = {m.name: m for m in ALL_METRICS}
+METRICS_BY_NAME: dict[str, MetricSpec] = {m.name: m for m in ALL_METRICS + ASSOCIATION}
 
 
-def per_run_values(records: Sequence[Record], analysis: Analysis) -> dict[str, FloatArray]:
-    """``metric name -> (R,)`` per-run values of every per-run metric."""
+def metrics_for(config: Any) -> tuple[MetricSpec, ...]:
+    """The metrics reported for ``config``: :data:`ALL_METRICS`, plus :data:`ASSOCIATION` when
+    its ``association`` is ``"ml"``."""
+    ml = getattr(config, "association", "known") == "ml"
+    return ALL_METRICS + ASSOCIATION if ml else ALL_METRICS
+
+
+def per_run_values(
+    records: Sequence[Record],
+    analysis: Analysis,
+    specs: Sequence[MetricSpec] = RUN_METRICS,
+) -> dict[str, FloatArray]:
+    """``metric name -> (R,)`` per-run values of every per-run metric (of ``specs``)."""
     out: dict[str, FloatArray] = {}
-    for spec in RUN_METRICS:
+    for spec in specs:
+        if spec.fn is None:
+            continue
         assert spec.fn is not None
         out[spec.name] = np.array([spec.fn(r, analysis) for r in records], dtype=np.float64)
     return out
@@ -352,9 +424,10 @@ def summarize(
     a = analysis or Analysis()
     rows: list[Row] = []
     base = config.baseline
+    specs = metrics_for(config)
     for filt in config.filters:
-        values = {r: per_run_values(records[(filt, r)], a) for r in config.resamplers}
-        for spec in ALL_METRICS:
+        values = {r: per_run_values(records[(filt, r)], a, specs) for r in config.resamplers}
+        for spec in specs:
             for res in config.resamplers:
                 v = values[res][spec.of or spec.name]
                 fin = v[np.isfinite(v)]

@@ -8,6 +8,8 @@ given). The same command again resumes: finished runs are skipped. Examples::
     grr-slam compare --quick --workers 2 --out results/quick
     grr-slam compare --scheduler tcp://127.0.0.1:8786 --out results/paper
     grr-slam compare --sweep --quick --out results/sweep
+    grr-slam compare --association ml --quick --out results/ml      # unknown association
+    grr-slam compare --association ml --clutter-rate 1 --p-detect 0.9 --prune --out results/mlc
 """
 
 from __future__ import annotations
@@ -130,6 +132,31 @@ def register(subparsers: Any) -> None:
         help="scale of the simulated observation noise std",
     )
     g.add_argument(
+        "--association",
+        choices=("known", "ml"),
+        default="known",
+        help="data association: known ids (the paper) or per-particle maximum likelihood "
+        "with a sensor that reports no identities",
+    )
+    g.add_argument(
+        "--clutter-rate",
+        type=float,
+        default=None,
+        help="false detections per scan, Poisson, uniform in the sensor footprint "
+        "(needs --association ml; default 0)",
+    )
+    g.add_argument(
+        "--p-detect",
+        type=_unit_float,
+        default=None,
+        help="probability that a visible landmark is detected (default 1)",
+    )
+    g.add_argument(
+        "--prune",
+        action="store_true",
+        help="ML association: remove landmarks by negative evidence (the sensor's footprint)",
+    )
+    g.add_argument(
         "--quick",
         action="store_true",
         help=f"{QUICK_RUNS} runs (unless --runs), {QUICK_BOOT} bootstrap draws",
@@ -209,6 +236,19 @@ def build_config(args: argparse.Namespace) -> Any:
         grr["evenness"] = args.evenness
     if grr and "grr" not in args.resamplers:
         raise ValueError("--group-fraction/--evenness are GRR parameters: add grr to --resamplers")
+    sim: dict[str, Any] = {}
+    if args.clutter_rate is not None:
+        if args.association != "ml":
+            raise ValueError("--clutter-rate needs --association ml (false detections have no id)")
+        if not (args.clutter_rate >= 0 and args.clutter_rate < float("inf")):
+            raise ValueError(
+                f"--clutter-rate must be a finite number >= 0, got {args.clutter_rate}"
+            )
+        sim["clutter_rate"] = args.clutter_rate
+    if args.p_detect is not None:
+        sim["p_detect"] = args.p_detect
+    if args.prune and args.association != "ml":
+        raise ValueError("--prune applies to --association ml")
     cfg = StudyConfig(
         world=args.world,
         route=args.route,
@@ -220,6 +260,9 @@ def build_config(args: argparse.Namespace) -> Any:
         resampler_params={"grr": grr} if grr else {},
         max_steps=args.max_steps,
         resample_threshold=args.resample_threshold,
+        sim=sim,
+        association=args.association,
+        association_params={"prune": True} if args.prune else {},
     )
     if args.motion_noise != 1.0 or args.sensor_noise != 1.0:
         import dataclasses

@@ -13,6 +13,11 @@ resampler, a hash of that resampler's parameters and the run index. Records live
 ``DIR/runs/<config-hash>/<run-key>.npz``; adding a resampler or more runs reuses the finished
 runs, and a study only ever reads the run keys it asks for, so a different configuration never
 mixes with old results.
+
+Unknown data association (``association="ml"``) and the sensor settings that go with it
+(:class:`~grr_env.simulate.SimConfig` ``report_ids``, ``p_detect``, ``clutter_rate``) enter the
+hash only when they differ from the defaults, so known-association configurations keep the hash
+(and the stored runs) they had before these options existed.
 """
 
 from __future__ import annotations
@@ -28,6 +33,12 @@ import numpy as np
 
 #: Bumped whenever the content of a run record changes meaning.
 RECORD_VERSION: int = 1
+
+#: SimConfig fields hashed only when they differ from these defaults (see the module docstring).
+_SIM_HASHED_IF_SET: dict[str, Any] = {"report_ids": True, "p_detect": 1.0, "clutter_rate": 0.0}
+
+#: Data association modes of a study (:data:`filters.association.ASSOCIATIONS`).
+ASSOCIATIONS: tuple[str, ...] = ("known", "ml")
 
 #: Table III's setting: paper world, one lap, FastSLAM 2.0, 50 particles, RSR vs GRR, 50 runs.
 PAPER_RUNS: int = 50
@@ -78,6 +89,12 @@ class StudyConfig:
         max_steps: replay at most this many steps of each trace (``None``: the whole route).
         resample_threshold: ``None`` resamples every step (the paper); else ``ESS < f N``.
         frame_run: the run whose particle frame (Fig. 5) is kept in its records.
+        association: ``"known"`` (the paper) or ``"ml"``: the sensor reports no identities
+            (``sim["report_ids"] = False`` is implied) and the filters associate per particle
+            by maximum likelihood (:mod:`filters.association`).
+        association_params: :class:`filters.association.AssociationParams` fields for
+            ``"ml"``; with ``prune`` true, ``max_range``/``min_range``/``fov`` default to the
+            sensor's.
     """
 
     world: str = "paper"
@@ -92,6 +109,8 @@ class StudyConfig:
     max_steps: int | None = None
     resample_threshold: float | None = None
     frame_run: int = 0
+    association: str = "known"
+    association_params: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "filters", tuple(self.filters))
@@ -100,6 +119,7 @@ class StudyConfig:
             self, "resampler_params", {k: dict(v) for k, v in dict(self.resampler_params).items()}
         )
         object.__setattr__(self, "sim", dict(self.sim))
+        object.__setattr__(self, "association_params", dict(self.association_params))
         self.validate_values()
 
     # ------------------------------------------------------------------ validation
@@ -132,6 +152,12 @@ class StudyConfig:
             )
         if not 0 <= self.frame_run:
             raise ValueError(f"frame_run must be >= 0, got {self.frame_run}")
+        if self.association not in ASSOCIATIONS:
+            raise ValueError(
+                f"association: unknown {self.association!r}; valid: {', '.join(ASSOCIATIONS)}"
+            )
+        if self.association_params and self.association != "ml":
+            raise ValueError("association_params only apply with association='ml'")
         unknown = set(self.resampler_params) - set(self.resamplers)
         if unknown:
             raise ValueError(
@@ -155,7 +181,11 @@ class StudyConfig:
                 raise ValueError(f"unknown resampler {r!r}; valid: {', '.join(valid_r)}")
         for r in self.resamplers:  # parameters: the resampler's own validation
             filters.get_resampler(r, **self.params_for(r))
-        self.sim_config()
+        sim = self.sim_config()
+        if self.association == "ml":
+            from filters.association import AssociationParams
+
+            AssociationParams.from_mapping(self.filter_association_params(sim))
 
     # ------------------------------------------------------------------ derived
     @property
@@ -185,7 +215,22 @@ class StudyConfig:
                 f"unknown simulation setting(s) {', '.join(sorted(unknown))}; "
                 f"valid: {', '.join(sorted(names))}"
             )
-        return dataclasses.replace(base, **self.sim)
+        sim = dict(self.sim)
+        if self.association == "ml":
+            if sim.get("report_ids", False):
+                raise ValueError("sim: report_ids=True contradicts association='ml'")
+            sim["report_ids"] = False
+        return dataclasses.replace(base, **sim)
+
+    def filter_association_params(self, sim: Any | None = None) -> dict[str, Any]:
+        """``association_params`` for :func:`filters.make` (``"ml"`` studies): with ``prune``,
+        the sensor's ``max_range``, ``min_range`` and ``fov`` fill in what is not given."""
+        params = dict(self.association_params)
+        if params.get("prune"):
+            cfg = sim if sim is not None else self.sim_config()
+            for name in ("max_range", "min_range", "fov"):
+                params.setdefault(name, float(getattr(cfg, name)))
+        return params
 
     def combos(self) -> list[tuple[str, str]]:
         """All (filter, resampler) pairs, filters outermost."""
@@ -194,17 +239,25 @@ class StudyConfig:
     # ------------------------------------------------------------------ keys
     def key_dict(self) -> dict[str, Any]:
         """What :meth:`config_hash` covers (see the module docstring)."""
-        return {
+        sim = dataclasses.asdict(self.sim_config())
+        for name, default in _SIM_HASHED_IF_SET.items():
+            if name in sim and sim[name] == default:
+                del sim[name]
+        key: dict[str, Any] = {
             "record_version": RECORD_VERSION,
             "world": self.load_world().to_dict(),
             "route": self.route,
             "seed": int(self.seed),
-            "sim": dataclasses.asdict(self.sim_config()),
+            "sim": sim,
             "max_steps": self.max_steps,
             "particles": int(self.particles),
             "resample_threshold": self.resample_threshold,
             "frame_run": int(self.frame_run),
         }
+        if self.association != "known":
+            key["association"] = self.association
+            key["association_params"] = dict(self.association_params)
+        return key
 
     def config_hash(self) -> str:
         """Stable 12-hex-digit hash of :meth:`key_dict`."""

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from grr_env.study.aggregate import (
     AGGREGATE_LABELS,
+    ASSOCIATION,
     BEYOND,
     METRICS_BY_NAME,
     TABLE_III,
@@ -171,6 +172,15 @@ def summary_markdown(
         out.append(f"Resampler parameters: `{dict(config.resampler_params)}`.")
     if config.sim:
         out.append(f"Simulation overrides: `{dict(config.sim)}`.")
+    ml = config.association == "ml"
+    if ml:
+        out.append(
+            "Unknown data association: the sensor reports no identities; every particle "
+            "associates by maximum likelihood"
+            + (f" (`{dict(config.association_params)}`)" if config.association_params else "")
+            + ". The landmark estimate is the best particle's map, labelled against the truth "
+            "(`grr_env.metrics`)."
+        )
     for filt in config.filters:
         out += [
             "",
@@ -190,6 +200,15 @@ def summary_markdown(
             "",
             *_table(BEYOND, rows, config, filt, with_paper=False),
             "",
+        ]
+        if ml:
+            out += [
+                f"## Unknown data association — {filt}",
+                "",
+                *_table(ASSOCIATION, rows, config, filt, with_paper=False),
+                "",
+            ]
+        out += [
             *_aggregate_table(rows, config, filt),
         ]
     out += [

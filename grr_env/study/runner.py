@@ -36,6 +36,25 @@ key                  shape        meaning
 ``run_time``         ()           sum of ``step_time`` [s] (not deterministic)
 ``frame_*``                       one step's particle cloud for the Fig. 5 frame
 ==================== ============ =====================================================
+
+With unknown data association (``config.association == "ml"``) the landmark estimate is the best
+particle's map, labelled by :class:`filters.association.AssociationScorer` (see
+:mod:`grr_env.metrics`): ``feature_rms``, ``n_seen`` (true landmarks represented) and
+``final_feature_errors`` use those labels, and the record adds:
+
+============================== ====== ==================================================
+key                            shape  meaning
+============================== ====== ==================================================
+``assoc_accuracy``             (T,)   fraction of (particle, true-landmark observation)
+                                      pairs associated correctly this step (NaN: none)
+``map_size``                   (T,)   landmarks in the best particle's map
+``map_spurious``               (T,)   of them, not standing for a distinct true landmark
+``map_missed``                 (T,)   true landmarks observed so far but not in the map
+``assoc_accuracy_total``       ()     the run's association accuracy (all pairs)
+``assoc_weighted_accuracy``    ()     the same, particles weighted (pre-resampling)
+``clutter_association_rate``   ()     false detections fused with a true landmark's
+                                      estimate, per (particle, false detection)
+============================== ====== ==================================================
 """
 
 from __future__ import annotations
@@ -99,6 +118,16 @@ def replay(
         else np.full((f, 2), np.nan)
     )
     params = config.params_for(resampler)
+    ml = config.association == "ml"
+    assoc_kw: dict[str, Any] = {}
+    if ml:
+        from filters.association import AssociationScorer
+
+        assoc_kw = {
+            "association": "ml",
+            "association_params": config.filter_association_params() or None,
+        }
+        scorer = AssociationScorer(trace.truth_ids())
     flt = filters.make(
         filter_name,
         resampler=resampler,
@@ -106,6 +135,7 @@ def replay(
         seed=filter_seed,
         resample_threshold=config.resample_threshold,
         resampler_params=params or None,
+        **assoc_kw,
         **trace.filter_params(),
     )
     flt.reset(np.asarray(trace.initial_pose, dtype=np.float64))
@@ -132,11 +162,19 @@ def replay(
     frame: dict[str, Any] = {}
     frame_rank = -1
     frame_from = t_steps // 2
+    if ml:
+        assoc_acc = nan.copy()
+        map_size = np.zeros(t_steps, dtype=np.int32)
+        map_spurious = np.zeros(t_steps, dtype=np.int32)
+        map_missed = np.zeros(t_steps, dtype=np.int32)
 
     for t in range(t_steps):
         control = trace.controls[t]
         obs = trace.observations(t)
         dt = float(trace.dt[t])
+        if ml:
+            ml_flt: Any = flt  # a filters.association.FastSLAM*ML
+            keys_before = np.array(ml_flt.landmark_keys)
         t0 = time.perf_counter()
         try:
             flt.step(control, obs, dt)
@@ -147,8 +185,20 @@ def replay(
         b = flt.belief()
         pose_mean[t] = b.pose_mean
         pose_cov[t] = b.pose_cov
-        feature_rms[t] = metrics.feature_rms(b.landmark_means, true_lm, b.seen)
-        n_seen[t] = int(np.count_nonzero(b.seen))
+        lm_means, lm_seen = b.landmark_means, b.seen
+        if ml:
+            ab: Any = b  # an AssociationBelief
+            pairs, correct = scorer.pairs, scorer.correct
+            scorer.update(keys_before, ab)
+            if scorer.pairs > pairs:
+                assoc_acc[t] = (scorer.correct - correct) / (scorer.pairs - pairs)
+            err = scorer.map_errors(ab.landmark_keys)
+            map_size[t], map_spurious[t], map_missed[t] = err.map_size, err.spurious, err.missed
+            lm_means, lm_seen = metrics.labelled_landmark_means(
+                ab.landmark_means, scorer.labels[ab.landmark_keys], f
+            )
+        feature_rms[t] = metrics.feature_rms(lm_means, true_lm, lm_seen)
+        n_seen[t] = int(np.count_nonzero(lm_seen))
         ess[t] = b.ess
         resampled[t] = b.resampled
         distinct[t] = b.distinct
@@ -171,7 +221,7 @@ def replay(
             if not frame or rank > frame_rank:
                 frame, frame_rank = _frame(b, truth[t], t), rank
         if t == t_steps - 1:
-            final_fe = metrics.feature_errors(b.landmark_means, true_lm, b.seen)
+            final_fe = metrics.feature_errors(lm_means, true_lm, lm_seen)
 
     if diverged_at >= 0:
         ancestors[diverged_at:] = np.arange(n, dtype=anc_dtype)
@@ -202,6 +252,16 @@ def replay(
         "run_time": np.asarray(float(np.nansum(step_time))),
     }
     rec.update(frame)
+    if ml:
+        rec.update(
+            assoc_accuracy=assoc_acc,
+            map_size=map_size,
+            map_spurious=map_spurious,
+            map_missed=map_missed,
+            assoc_accuracy_total=np.asarray(scorer.accuracy),
+            assoc_weighted_accuracy=np.asarray(scorer.weighted_accuracy),
+            clutter_association_rate=np.asarray(scorer.clutter_association_rate),
+        )
     return rec
 
 
