@@ -1179,7 +1179,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--runs", type=_positive_int, default=10, help="filter seeds per resampler")
     p.add_argument("--seed", type=_non_negative_int, default=0, help="study seed")
     p.add_argument(
-        "--downsample", type=_positive_int, default=1, help="odometry intervals per filter step"
+        "--downsample",
+        type=_positive_int,
+        default=1,
+        help="odometry intervals per filter step (logs at ~67 Hz; docs/results/mrclam.md: 10)",
     )
     p.add_argument(
         "--t-start", type=float, default=None, help="window start [s] from the log start"
