@@ -45,8 +45,8 @@ from typing import Any, Self, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from filters.belief import Belief, GrrSelection
 from filters import kernels
+from filters.belief import Belief, GrrSelection
 from filters.landmarks import symmetrize
 from filters.motion import MOTION_MODELS, wrap_angle
 from filters.motion import step as motion_step
@@ -66,7 +66,16 @@ from filters.weights import log_sum_exp, normalize_log_weights
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-_LOG_2PI = float(np.log(2.0 * np.pi))
+#: Default control noise Q: 0.1 m/s on speed, 3 degrees on steering (the simulator's defaults).
+DEFAULT_CONTROL_COV: tuple[tuple[float, float], ...] = (
+    (0.1**2, 0.0),
+    (0.0, float(np.deg2rad(3.0)) ** 2),
+)
+#: Default observation noise R: 0.1 m on range, 1 degree on bearing (the simulator's defaults).
+DEFAULT_OBS_COV: tuple[tuple[float, float], ...] = (
+    (0.1**2, 0.0),
+    (0.0, float(np.deg2rad(1.0)) ** 2),
+)
 
 
 class FilterDivergedError(FloatingPointError):
@@ -76,18 +85,12 @@ class FilterDivergedError(FloatingPointError):
 def _cholesky(cov: FloatArray) -> FloatArray:
     """Batched Cholesky factor; retries with a relative jitter if rounding broke definiteness."""
     try:
-        return np.linalg.cholesky(cov)
+        out: FloatArray = np.asarray(np.linalg.cholesky(cov), dtype=np.float64)
+        return out
     except np.linalg.LinAlgError:
         scale = np.trace(cov, axis1=-2, axis2=-1)[..., None, None]
         eye = np.eye(cov.shape[-1])
         return np.linalg.cholesky(symmetrize(cov) + 1e-12 * scale * eye + 1e-300 * eye)
-
-
-def _pose_diff(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``a - b`` for poses ``(..., 3)`` with the heading difference wrapped."""
-    d = a - b
-    d[..., 2] = wrap_angle(d[..., 2])
-    return d
 
 
 def _occurrence_rounds(ids: IntArray) -> list[NDArray[np.intp]]:
@@ -145,7 +148,6 @@ class FastSLAMBase:
             target = association_class(cls, association)
         return cast(Self, object.__new__(target))
 
-
     def __init__(
         self,
         *,
@@ -155,8 +157,8 @@ class FastSLAMBase:
         seed: int | np.random.Generator | None = None,
         motion: str = "bicycle",
         wheelbase: float = 0.5,
-        control_cov: ArrayLike = ((0.1**2, 0.0), (0.0, np.deg2rad(3.0) ** 2)),
-        obs_cov: ArrayLike = ((0.05**2, 0.0), (0.0, np.deg2rad(1.0) ** 2)),
+        control_cov: ArrayLike = DEFAULT_CONTROL_COV,
+        obs_cov: ArrayLike = DEFAULT_OBS_COV,
         resample_threshold: float | None = None,
         resampler_params: dict[str, Any] | None = None,
         pose_floor: ArrayLike = 1e-4,
@@ -182,7 +184,9 @@ class FastSLAMBase:
         self._model_code = kernels.BICYCLE if motion == "bicycle" else kernels.UNICYCLE
         wheelbase = float(wheelbase)
         if not np.isfinite(wheelbase) or wheelbase <= 0:
-            raise ValueError(f"wheelbase must be a positive finite number of metres, got {wheelbase}")
+            raise ValueError(
+                f"wheelbase must be a positive finite number of metres, got {wheelbase}"
+            )
         self.wheelbase = wheelbase
         self.control_cov = check_cov("control_cov", control_cov)
         self.obs_cov = check_cov("obs_cov", obs_cov, strictly_positive=True)
@@ -365,24 +369,10 @@ class FastSLAMBase:
         """A snapshot of the current posterior (see :class:`filters.belief.Belief`)."""
         w = np.exp(self._logw)
         poses = self._poses
-        mean = np.empty(3)
-        mean[:2] = w @ poses[:, :2]
-        mean[2] = np.arctan2(w @ np.sin(poses[:, 2]), w @ np.cos(poses[:, 2]))
-        d = _pose_diff(poses, mean)
-        pose_cov = symmetrize(np.einsum("n,ni,nj->ij", w, d, d))
         seen = self._seen.copy()
-        f = self.n_landmarks
-        lm_mean = np.full((f, 2), np.nan)
-        lm_cov = np.full((f, 2, 2), np.nan)
-        if np.any(seen):
-            m = self._lm_mean[:, seen]
-            c = self._lm_cov[:, seen]
-            mu = np.einsum("n,nfi->fi", w, m)
-            dm = m - mu
-            lm_mean[seen] = mu
-            lm_cov[seen] = symmetrize(
-                np.einsum("n,nfij->fij", w, c) + np.einsum("n,nfi,nfj->fij", w, dm, dm)
-            )
+        mean, pose_cov, lm_mean, lm_cov = kernels.belief_moments(
+            w, poses, self._lm_mean, self._lm_cov, seen
+        )
         return Belief(
             step=self._step,
             pose_mean=mean,

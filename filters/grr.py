@@ -63,6 +63,11 @@ BoolArray = NDArray[np.bool_]
 
 _cached_depth = functools.lru_cache(maxsize=256)(depth_for_fraction)
 
+#: "Exceeds the mean" means by more than a relative 1e-9: uniform weights computed in floating
+#: point (``exp(-log N)``, ``1/N`` renormalised) can land an ulp above ``1/N``, and must not
+#: make every particle "above the mean".
+_ABOVE_MEAN = 1.0 + 1e-9
+
 
 @numba.njit(cache=True, nogil=True)
 def _group_kernel(
@@ -199,7 +204,7 @@ class GrrResampler:
         levels = _leaf_level(n, depth)
         cells, selected, qualifying = _group_kernel(
             np.ascontiguousarray(poses[:, 0]), np.ascontiguousarray(poses[:, 1]), w, levels,
-            depth - levels, self.weight_floor / n, float(self.evenness),
+            depth - levels, self.weight_floor / n * _ABOVE_MEAN, float(self.evenness),
             int(self.min_group_size),
         )
         extra: IntArray | None = None

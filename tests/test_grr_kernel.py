@@ -52,3 +52,17 @@ def test_selection_against_one_group_at_a_time_definition() -> None:
         np.testing.assert_array_equal(sel.cells, cells)
         hits += int(want.any())
     assert hits >= 10  # the check exercised selections (14 of 300 clouds at this seed)
+
+
+def test_uniform_weights_never_count_as_above_the_mean() -> None:
+    """Uniform weights as the filter produces them (normalised log-weights, exp(-log N)) can be
+    an ulp above 1/N; GRR must still select nothing, for every N up to 600."""
+    from filters.weights import normalize_log_weights
+
+    grr = GrrResampler()
+    rng = np.random.default_rng(0)
+    for n in range(2, 601):
+        _, w, _ = normalize_log_weights(np.full(n, -np.log(n)))
+        for weights in (w, np.exp(np.full(n, -np.log(n)))):
+            sel = grr.select(weights / weights.sum(), rng.normal(size=(n, 3)))
+            assert sel.n_selected == 0, n
