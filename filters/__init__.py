@@ -59,7 +59,9 @@ def make(name: str = "fastslam2", **params: Any) -> FastSLAMBase:
     ``params`` go to the filter's constructor; for the built-in filters see
     :class:`filters.fastslam.FastSLAMBase` (``resampler``, ``n_particles``, ``seed``,
     ``n_landmarks``, ``motion``, ``wheelbase``, ``control_cov``, ``obs_cov``,
-    ``resample_threshold``, ``resampler_params``, ``pose_floor``). Unknown names raise
+    ``resample_threshold``, ``resampler_params``, ``pose_floor``, and ``association``:
+    ``"known"`` (ids in the observations) or ``"ml"`` (per-particle maximum-likelihood
+    association, :mod:`filters.association`, with ``association_params``). Unknown names raise
     ``ValueError`` listing the valid ones.
     """
     factory = get_filter_factory(name)
