@@ -16,12 +16,13 @@ for autonomous exploration", CIRA 1997) adapted to a landmark map:
   8-connected graph whose edge costs grow near walls (``length * (1 + wall_weight /
   clearance)``), so paths follow corridor centres. The target is the reachable uncovered free
   cell of least path cost, where paths that start by turning around pay ``uturn_penalty`` [m]
-  (a car-like robot without reverse cannot turn on the spot in a 2.5 m corridor). The target is
-  kept until it is covered, so the robot does not dither between branches.
+  (a car-like robot without reverse cannot turn round in a 2.5 m corridor: by default such
+  paths are taken only when nothing is reachable ahead). The target is kept until it is
+  covered, so the robot does not dither between branches.
 * **Revisiting.** When no frontier is left, the target is the mapped landmark whose estimate is
   the most uncertain (largest ``std_forward * std_left``, the square root of its covariance's
-  determinant — a D-optimal choice); the explorer heads there until within ``revisit_radius``
-  and then picks the next.
+  determinant — a D-optimal choice), reached by the same routes (no turning round); the
+  explorer heads there until within ``revisit_radius`` and then picks the next.
 * **Steering.** Pure pursuit (Coulter 1992) toward the path point ``lookahead`` [m] ahead, from
   the estimated pose: curvature ``k = 2 sin(alpha) / lookahead``; bicycle steering
   ``atan(wheelbase * k)``, unicycle turn rate ``speed * k``; the speed is the cruise speed
@@ -177,6 +178,20 @@ class _EnvState:
     progress: int = 0
 
 
+@dataclass
+class _Routes:
+    """Route costs [m] from the robot's cell to every cell: directly (``pred_here``, turning
+    around allowed, plus the penalty) or from the cell ahead (``pred_ahead``, no turning back
+    through the robot) where that is cheaper (``via_ahead``)."""
+
+    here: int
+    cost: FloatArray
+    pred_here: IntArray
+    ahead: int | None = None
+    pred_ahead: IntArray | None = None
+    via_ahead: NDArray[np.bool_] | None = None
+
+
 class GreedyExplorer:
     """Frontier explorer on the known floor plan, from the belief (see the module docstring).
 
@@ -188,7 +203,9 @@ class GreedyExplorer:
         clearance: minimum wall distance of a free cell [m]; default ``robot_radius + 0.35``.
         coverage_range: sensor footprint radius for coverage [m]; default ``0.75 * max_range``.
         wall_weight: path cost weight near walls [m] (see :class:`FrontierGrid`).
-        uturn_penalty: extra path cost [m] of targets reached by first turning around.
+        uturn_penalty: extra path cost [m] of routes that start by turning around; the
+            default (1 km) forbids it wherever a route ahead exists (a 2.5 m corridor is
+            narrower than the car's 1.7 m turning circle plus its body).
         lookahead: pure-pursuit lookahead distance [m].
         revisit_radius: a revisited landmark counts as reached within this distance [m].
         max_deviation: replan when the estimated pose is this far from the planned path [m].
@@ -206,7 +223,7 @@ class GreedyExplorer:
         clearance: float | None = None,
         coverage_range: float | None = None,
         wall_weight: float = 0.5,
-        uturn_penalty: float = 20.0,
+        uturn_penalty: float = 1000.0,
         lookahead: float = 1.0,
         revisit_radius: float = 1.5,
         max_deviation: float = 1.5,
@@ -225,8 +242,10 @@ class GreedyExplorer:
             ("revisit_radius", revisit_radius),
             ("max_deviation", max_deviation),
         ):
-            if not (math.isfinite(v) and v >= 0) or (name == "lookahead" and v == 0):
-                raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
+            positive = name in ("lookahead", "max_deviation")
+            if not (math.isfinite(v) and (v > 0 if positive else v >= 0)):
+                bound = "> 0" if positive else ">= 0"
+                raise ValueError(f"{name}: expected a finite number {bound}, got {v!r}")
         n = max(len(worlds), len(specs))
         self.worlds = worlds * n if len(worlds) == 1 else worlds
         self.specs = specs * n if len(specs) == 1 else specs
@@ -332,8 +351,8 @@ class GreedyExplorer:
             cells.append(k)
         return cells[::-1]
 
-    def _plan_frontier(self, i: int, st: _EnvState, pose: FloatArray) -> list[int] | None:
-        """Choose the frontier target; return the path (cells) to it, ``None`` if none."""
+    def _route_costs(self, i: int, pose: FloatArray) -> _Routes | None:
+        """Path costs from the robot to every cell, turning around paying ``uturn_penalty``."""
         grid = self._grid(i)
         here = grid.nearest_free(pose[:2])
         if here is None:
@@ -342,35 +361,43 @@ class GreedyExplorer:
         cost = np.asarray(d_here, dtype=np.float64) + self.uturn_penalty
         ahead_xy = pose[:2] + self.lookahead * np.array([math.cos(pose[2]), math.sin(pose[2])])
         ahead = grid.nearest_free(ahead_xy, radius=0.5 * self.lookahead)
-        p_ahead: IntArray | None = None
+        routes = _Routes(here, cost, np.asarray(p_here, dtype=np.intp))
         if ahead is not None and ahead != here:
             d_a, p_a = dijkstra(
                 self._behind_graph(i, pose, here), indices=ahead, return_predecessors=True
             )
             d_ahead = np.asarray(d_a, dtype=np.float64) + self.lookahead
-            via_ahead = d_ahead < cost
-            cost = np.where(via_ahead, d_ahead, cost)
-            p_ahead = np.asarray(p_a, dtype=np.intp)
-        else:
-            via_ahead = np.zeros(grid.n_cells, dtype=bool)
-        cand = grid.free & ~st.covered & np.isfinite(cost)
+            routes.via_ahead = d_ahead < cost
+            routes.cost = np.where(routes.via_ahead, d_ahead, cost)
+            routes.ahead = ahead
+            routes.pred_ahead = np.asarray(p_a, dtype=np.intp)
+        return routes
+
+    def _route_to(self, r: _Routes, target: int) -> list[int] | None:
+        """The cells of the cheapest route to ``target`` (``None``: unreachable)."""
+        if not np.isfinite(r.cost[target]):
+            return None
+        if r.via_ahead is not None and r.via_ahead[target]:
+            assert r.pred_ahead is not None and r.ahead is not None
+            tail = self._backtrack(r.pred_ahead, r.ahead, target)
+            return None if tail is None else [r.here, *tail]
+        return self._backtrack(r.pred_here, r.here, target)
+
+    def _plan_frontier(self, i: int, st: _EnvState, r: _Routes) -> list[int] | None:
+        """The route to the cheapest uncovered free cell, ``None`` if none is reachable."""
+        cand = self._grid(i).free & ~st.covered & np.isfinite(r.cost)
         if not cand.any():
             return None
-        target = int(np.argmin(np.where(cand, cost, np.inf)))
-        if via_ahead[target] and p_ahead is not None and ahead is not None:
-            tail = self._backtrack(p_ahead, ahead, target)
-            return None if tail is None else [here, *tail]
-        return self._backtrack(np.asarray(p_here, dtype=np.intp), here, target)
+        return self._route_to(r, int(np.argmin(np.where(cand, r.cost, np.inf))))
 
     def _plan_revisit(
-        self, i: int, pose: FloatArray, obs: dict[str, FloatArray]
+        self, i: int, pose: FloatArray, obs: dict[str, FloatArray], r: _Routes
     ) -> list[int] | None:
-        """Path to the most uncertain mapped landmark (beyond ``revisit_radius``), if any."""
+        """The route to the most uncertain mapped landmark (beyond ``2 * revisit_radius``)."""
         seen = np.asarray(obs["landmark_seen"], dtype=np.float64) > 0.5
-        grid = self._grid(i)
-        here = grid.nearest_free(pose[:2])
-        if not seen.any() or here is None:
+        if not seen.any():
             return None
+        grid = self._grid(i)
         rel = np.asarray(obs["landmarks"], dtype=np.float64).reshape(-1, 2)
         std = np.asarray(obs["landmark_std"], dtype=np.float64).reshape(-1, 2)
         c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -379,23 +406,21 @@ class GreedyExplorer:
         )
         dist = np.hypot(*(world_xy - pose[:2]).T)
         score = np.where(seen & (dist > 2.0 * self.revisit_radius), std[:, 0] * std[:, 1], -np.inf)
-        _, pred = dijkstra(grid.graph, indices=here, return_predecessors=True)
-        pred = np.asarray(pred, dtype=np.intp)
         for j in np.argsort(-score):  # most uncertain first, skipping unreachable ones
             if not np.isfinite(score[j]):
                 break
             k = grid.nearest_free(world_xy[j], radius=2.0)
-            if k is not None:
-                cells = self._backtrack(pred, here, k)
-                if cells is not None:
-                    return cells
+            cells = None if k is None else self._route_to(r, k)
+            if cells is not None:
+                return cells
         return None
 
     def _replan(self, i: int, st: _EnvState, pose: FloatArray, obs: dict[str, FloatArray]) -> None:
-        cells = self._plan_frontier(i, st, pose)
+        routes = self._route_costs(i, pose)
+        cells = None if routes is None else self._plan_frontier(i, st, routes)
         st.revisit = cells is None
-        if cells is None:
-            cells = self._plan_revisit(i, pose, obs)
+        if cells is None and routes is not None:
+            cells = self._plan_revisit(i, pose, obs, routes)
         if cells is None:
             st.target, st.path, st.progress = None, None, 0
             return
