@@ -24,7 +24,14 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from filters.kernels import _inv3, _wrap
+from filters.kernels import (
+    _inv3,
+    _wrap,
+    add_information,
+    ekf_apply,
+    init_landmark,
+    landmark_terms,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -175,7 +182,6 @@ def fs2_proposal_assoc(
     pv = pv0.copy()
     info = np.empty((3, 3))
     eta = np.empty(3)
-    hv = np.empty((2, 3))
     for p in range(n):
         n_assoc = 0
         for o in range(k):
@@ -190,34 +196,11 @@ def fs2_proposal_assoc(
             lid = slots[p, o]
             if lid < 0:
                 continue
-            dx = lm_mean[p, lid, 0] - xp
-            dy = lm_mean[p, lid, 1] - yp
-            d2 = dx * dx + dy * dy
-            d = math.sqrt(d2)
-            f00, f01, f10, f11 = dx / d, dy / d, -dy / d2, dx / d2
-            v0 = z[o, 0] - d
-            v1 = _wrap(z[o, 1] - _wrap(math.atan2(dy, dx) - tp))
-            c = lm_cov[p, lid]
-            pa, pb, pc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
-            m00 = pa * f00 + pb * f01
-            m01 = pa * f10 + pb * f11
-            m10 = pb * f00 + pc * f01
-            m11 = pb * f10 + pc * f11
-            s00 = f00 * m00 + f01 * m10 + r[0, 0]
-            s01 = f00 * m01 + f01 * m11 + 0.5 * (r[0, 1] + r[1, 0])
-            s11 = f10 * m01 + f11 * m11 + r[1, 1]
-            det = s00 * s11 - s01 * s01
-            g00, g01, g11 = s11 / det, -s01 / det, s00 / det
-            hv[0, 0], hv[0, 1], hv[0, 2] = -f00, -f01, 0.0
-            hv[1, 0], hv[1, 1], hv[1, 2] = -f10, -f11, -1.0
-            w0 = g00 * v0 + g01 * v1
-            w1 = g01 * v0 + g11 * v1
-            for i in range(3):
-                gi0 = g00 * hv[0, i] + g01 * hv[1, i]
-                gi1 = g01 * hv[0, i] + g11 * hv[1, i]
-                for j in range(3):
-                    info[i, j] += gi0 * hv[0, j] + gi1 * hv[1, j]
-                eta[i] += hv[0, i] * w0 + hv[1, i] * w1
+            v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = landmark_terms(
+                lm_mean[p, lid, 0], lm_mean[p, lid, 1], lm_cov[p, lid], xp, yp, tp, z[o, 0],
+                z[o, 1], r,
+            )
+            add_information(info, eta, v0, v1, f00, f01, f10, f11, s00, s01, s11)
         _inv3(info, pv[p])
         for i in range(3):
             acc = x_pred[p, i]
@@ -257,7 +240,6 @@ def fuse_assoc(
     loglik = np.zeros(n)
     assoc_keys = np.full((n, k), -1, dtype=np.int64)
     touched = np.empty((n, k), dtype=np.int64)
-    r01 = 0.5 * (r[0, 1] + r[1, 0])
     for p in range(n):
         x, y, th = poses[p, 0], poses[p, 1], poses[p, 2]
         acc = 0.0
@@ -266,59 +248,20 @@ def fuse_assoc(
             if lid >= 0:
                 assoc_keys[p, o] = keys[p, lid]
                 touched[p, o] = lid
-                dx = lm_mean[p, lid, 0] - x
-                dy = lm_mean[p, lid, 1] - y
-                d2 = dx * dx + dy * dy
-                d = math.sqrt(d2)
-                f00, f01, f10, f11 = dx / d, dy / d, -dy / d2, dx / d2
-                v0 = z[o, 0] - d
-                v1 = _wrap(z[o, 1] - _wrap(math.atan2(dy, dx) - th))
-                c = lm_cov[p, lid]
-                pa, pb, pc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
-                m00 = pa * f00 + pb * f01
-                m01 = pa * f10 + pb * f11
-                m10 = pb * f00 + pc * f01
-                m11 = pb * f10 + pc * f11
-                s00 = f00 * m00 + f01 * m10 + r[0, 0]
-                s01 = f00 * m01 + f01 * m11 + r01
-                s11 = f10 * m01 + f11 * m11 + r[1, 1]
-                det = s00 * s11 - s01 * s01
-                i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-                k00 = m00 * i00 + m01 * i01
-                k01 = m00 * i01 + m01 * i11
-                k10 = m10 * i00 + m11 * i01
-                k11 = m10 * i01 + m11 * i11
-                lm_mean[p, lid, 0] += k00 * v0 + k01 * v1
-                lm_mean[p, lid, 1] += k10 * v0 + k11 * v1
-                n00 = pa - (k00 * m00 + k01 * m01)
-                n01 = pb - (k00 * m10 + k01 * m11)
-                n11 = pc - (k10 * m10 + k11 * m11)
-                c[0, 0] = n00
-                c[0, 1] = n01
-                c[1, 0] = n01
-                c[1, 1] = n11
-                maha = i00 * v0 * v0 + 2.0 * i01 * v0 * v1 + i11 * v1 * v1
-                acc += -0.5 * maha - 0.5 * math.log(det) - _LOG_2PI
+                v0, v1, _, _, _, _, m00, m01, m10, m11, s00, s01, s11 = landmark_terms(
+                    lm_mean[p, lid, 0], lm_mean[p, lid, 1], lm_cov[p, lid], x, y, th, z[o, 0],
+                    z[o, 1], r,
+                )
+                acc += ekf_apply(
+                    lm_mean[p, lid], lm_cov[p, lid], v0, v1, m00, m01, m10, m11, s00, s01, s11
+                )
             else:
                 lid = counts[p]
                 counts[p] = lid + 1
                 touched[p, o] = lid
                 keys[p, lid] = key_base + o
                 counters[p, lid] = 1
-                rng_, a = z[o, 0], th + z[o, 1]
-                ca, sa = math.cos(a), math.sin(a)
-                lm_mean[p, lid, 0] = x + rng_ * ca
-                lm_mean[p, lid, 1] = y + rng_ * sa
-                g00, g01, g10, g11 = ca, -rng_ * sa, sa, rng_ * ca
-                t00 = r[0, 0] * g00 + r01 * g01
-                t01 = r[0, 0] * g10 + r01 * g11
-                t10 = r01 * g00 + r[1, 1] * g01
-                t11 = r01 * g10 + r[1, 1] * g11
-                c = lm_cov[p, lid]
-                c[0, 0] = g00 * t00 + g01 * t10
-                c[0, 1] = g00 * t01 + g01 * t11
-                c[1, 0] = c[0, 1]
-                c[1, 1] = g10 * t01 + g11 * t11
+                init_landmark(lm_mean[p, lid], lm_cov[p, lid], x, y, th, z[o, 0], z[o, 1], r)
                 acc += log_p0
         loglik[p] = acc
     return loglik, assoc_keys, touched
