@@ -205,6 +205,17 @@ def test_bad_train_config_fields_are_named() -> None:
         TrainConfig.from_dict({"algorithm": "ppo"})
 
 
+def test_tensorboard_missing_is_a_clear_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import agents.train
+
+    monkeypatch.setattr(agents.train, "tensorboard_available", lambda: False)
+    with pytest.raises(ValueError, match="'tensorboard' package is not installed"):
+        train(TrainConfig(timesteps=8, n_envs=1, tensorboard=True), tmp_path)
+    assert not (tmp_path / "config.json").exists()  # fails before writing anything
+
+
 def test_missing_model_file_is_a_clear_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
