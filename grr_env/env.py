@@ -82,7 +82,7 @@ def default_config() -> dict[str, Any]:
             ``seed`` or ``n_landmarks``, which the env sets.
         reward: weight of each reward term (see the env's docstring); ``0`` disables a term
             (it is still reported in ``info["reward_terms"]``, as 0).
-        accuracy_scale: ``s`` [m] of the accuracy term ``exp(-e / s)``.
+        accuracy_scale: ``s`` [m] of the accuracy term ``exp(-e / s) |v| / max_speed``.
         logdet_floor: ``eps`` [m] added as ``eps^2 I`` to covariances before taking log-dets,
             so a collapsed particle set (zero spread) gives a finite value.
         pose_margin: the ``pose`` observation may leave the world bounds by this much [m]
@@ -324,15 +324,18 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
     - `pose_information` (0.1): the same for the 2x2 position covariance of the pose.
       Both information terms telescope over an episode (potential-based shaping, Ng et al.
       1999): their sum is the total log-det decrease.
-    - `accuracy` (0.01): `exp(-e / s)` with `e` the position error of the estimate [m] against
-      the **ground truth** and `s = accuracy_scale` (0.5 m). The reward may use the truth (the
+    - `accuracy` (0.01): `exp(-e / s) * |v| / max_speed` with `e` the position error of the
+      estimate [m] against the **ground truth**, `s = accuracy_scale` (0.5 m) and `v` the
+      applied speed: a bonus per metre driven accurately. The reward may use the truth (the
       observation never does). A bounded bonus rather than a raw error penalty: a negative
-      per-step term together with termination on collision would make crashing early pay.
+      per-step term together with termination on collision would make crashing early pay; and
+      weighted by speed, since a per-step bonus paid PPO to park at the start (v 0: 1,952 steps,
+      return 25.6, 5 landmarks, in a 60k-step training).
     - `collision` (-10): 1 on the step the robot hits a wall (the episode then terminates).
     - `step` (0): 1 every step; a time cost is off by default for the same reason.
 
     Measured at the defaults (seeds 0 and 1): the truth-driven autopilot's lap of the paper
-    world returns about 80 (`discovery` 50, `map_information` 17, `accuracy` 11-15,
+    world returns about 76-80 (`discovery` 50, `map_information` 17, `accuracy` 9-13,
     `pose_information` about 0: it telescopes back to its start); the random policy hits a wall
     within about 150 steps and returns about 2.
 
@@ -744,7 +747,10 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             "discovery": float(np.count_nonzero(seen & ~old)),
             "map_information": float(np.sum(self._prev_h_lm[old] - h_lm[old])),
             "pose_information": self._prev_h_pose - h_pose,
-            "accuracy": math.exp(-err / float(self.config["accuracy_scale"])),
+            # per metre driven: standing still earns nothing (else "park at the start" pays)
+            "accuracy": math.exp(-err / float(self.config["accuracy_scale"]))
+            * abs(float(s.applied_control[0]))
+            / self.sim_config.max_speed,
             "collision": 1.0 if s.collided else 0.0,
             "step": 1.0,
         }
