@@ -79,7 +79,6 @@ from filters import kernels, kernels_ml
 from filters.belief import Belief
 from filters.fastslam import FastSLAM1, FastSLAM2, FastSLAMBase, FilterDivergedError
 from filters.validation import check_control, check_dt
-from filters.weights import log_sum_exp, normalize_log_weights
 
 FloatArray = NDArray[np.float64]
 Int64Array = NDArray[np.int64]
@@ -423,7 +422,7 @@ class _MLFastSLAM(FastSLAMBase):
             )
             removed = float(dropped.mean())
 
-        logw_n, w, ok = normalize_log_weights(logw)
+        logw_n, w, ok, log_evidence, self._ess = kernels.normalise_log_weights(logw)
         self._weights_reset = not ok
         self._logw = logw_n
         self._step += 1
@@ -432,7 +431,7 @@ class _MLFastSLAM(FastSLAMBase):
         self._diag = {
             "nonfinite_particles": float(n_bad),
             "observations": float(k),
-            "log_evidence": log_sum_exp(logw),
+            "log_evidence": log_evidence,
             "new_landmarks": float(n_new.mean()) if k else 0.0,
             "removed_landmarks": removed,
             "map_size_mean": float(self._counts.mean()),

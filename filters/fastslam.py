@@ -60,8 +60,6 @@ from filters.validation import (
     check_pose,
     check_positive_int,
 )
-from filters.weights import ess as _ess
-from filters.weights import log_sum_exp, normalize_log_weights
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -308,7 +306,7 @@ class FastSLAMBase:
             self._poses[nonfinite] = self._poses[good]
             self._lm_mean[nonfinite] = self._lm_mean[good]
             self._lm_cov[nonfinite] = self._lm_cov[good]
-        logw_n, w, ok = normalize_log_weights(logw)
+        logw_n, w, ok, log_evidence, ess = kernels.normalise_log_weights(logw)
         self._weights_reset = not ok
         self._logw = logw_n
         self._step += 1
@@ -316,8 +314,9 @@ class FastSLAMBase:
             "nonfinite_particles": float(n_bad),
             "observations": float(obs.shape[0]),
             # log p(z_t | z_1:t-1) estimate: log of the weighted mean weight increment.
-            "log_evidence": log_sum_exp(logw),
+            "log_evidence": log_evidence,
         }
+        self._ess = ess
         self._resample(w)
 
     def _sample_poses(
@@ -342,7 +341,6 @@ class FastSLAMBase:
         n = self.n_particles
         self._pre_w = w
         self._pre_poses = self._poses.copy()
-        self._ess = float(_ess(w))
         due = self.resample_threshold is None or self._ess < self.resample_threshold * n
         self._grr = None
         if not due:

@@ -413,3 +413,59 @@ def belief_moments(
         cov[q, 1, 0] = c01
         cov[q, 1, 1] = c11
     return pm, pc, mu, cov
+
+
+@_jit
+def normalise_log_weights(
+    logw: FloatArray,
+) -> tuple[FloatArray, FloatArray, bool, float, float]:
+    """Log-sum-exp normalisation of finite-or-``-inf`` log-weights ``(N,)``.
+
+    Returns ``(log_weights, weights, ok, log_evidence, ess)``: ``ok`` is False when every entry
+    is ``-inf`` (all particles impossible), in which case the weights are uniform and
+    ``log_evidence`` is ``-inf``; ``log_evidence = log sum exp(logw)``; ``ess = 1 / sum w^2``.
+    """
+    n = logw.shape[0]
+    m = -np.inf
+    for i in range(n):
+        if logw[i] > m:
+            m = logw[i]
+    out_lw = np.empty(n)
+    w = np.empty(n)
+    if m == -np.inf:
+        for i in range(n):
+            out_lw[i] = -math.log(n)
+            w[i] = 1.0 / n
+        return out_lw, w, False, -np.inf, float(n)
+    s = 0.0
+    s2 = 0.0
+    for i in range(n):
+        e = math.exp(logw[i] - m)
+        w[i] = e
+        s += e
+        s2 += e * e
+    log_s = math.log(s)
+    for i in range(n):
+        w[i] /= s
+        out_lw[i] = logw[i] - m - log_s
+    # ESS from the unnormalised terms: exactly N for equal weights
+    return out_lw, w, True, m + log_s, s * s / s2
+
+
+@_jit
+def first_bad_observation(obs: FloatArray, n_landmarks: int) -> tuple[int, int]:
+    """``(row, reason)`` of the first invalid row of ``obs (k, 3)``, or ``(-1, 0)``.
+
+    Reasons: 1 non-finite, 2 non-integer id, 3 id out of ``[0, n_landmarks)``, 4 range <= 0.
+    """
+    for i in range(obs.shape[0]):
+        a, r, b = obs[i, 0], obs[i, 1], obs[i, 2]
+        if not (math.isfinite(a) and math.isfinite(r) and math.isfinite(b)):
+            return i, 1
+        if a != math.floor(a):
+            return i, 2
+        if a < 0 or a >= n_landmarks:
+            return i, 3
+        if r <= 0:
+            return i, 4
+    return -1, 0

@@ -8,6 +8,8 @@ import numbers
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from filters.kernels import first_bad_observation
+
 FloatArray = NDArray[np.float64]
 
 
@@ -69,23 +71,18 @@ def check_observations(value: ArrayLike, n_landmarks: int) -> FloatArray:
             f"observations must have shape (k, 3) rows (landmark_id, range, bearing), "
             f"got {arr.shape}"
         )
-    bad = ~np.all(np.isfinite(arr), axis=1)
-    if np.any(bad):
-        row = int(np.flatnonzero(bad)[0])
+    arr = np.ascontiguousarray(arr)
+    row, reason = first_bad_observation(arr, n_landmarks)
+    if reason == 1:
         raise ValueError(f"observations row {row} is not finite: {arr[row]}")
-    ids = arr[:, 0]
-    if np.any(ids != np.round(ids)):
-        row = int(np.flatnonzero(ids != np.round(ids))[0])
-        raise ValueError(f"observations row {row}: landmark id {ids[row]} is not an integer")
-    out_of_range = (ids < 0) | (ids >= n_landmarks)
-    if np.any(out_of_range):
-        row = int(np.flatnonzero(out_of_range)[0])
+    if reason == 2:
+        raise ValueError(f"observations row {row}: landmark id {arr[row, 0]} is not an integer")
+    if reason == 3:
         raise ValueError(
-            f"observations row {row}: landmark id {int(ids[row])} out of range "
+            f"observations row {row}: landmark id {int(arr[row, 0])} out of range "
             f"[0, {n_landmarks})"
         )
-    if np.any(arr[:, 1] <= 0):
-        row = int(np.flatnonzero(arr[:, 1] <= 0)[0])
+    if reason == 4:
         raise ValueError(f"observations row {row}: range must be > 0, got {arr[row, 1]}")
     return arr
 
