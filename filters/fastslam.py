@@ -347,7 +347,10 @@ class FastSLAMBase:
             self._resampled = False
             self._ancestors = np.arange(n, dtype=np.intp)
             return
-        result = self.resampler.resample(w, self.rng, self._poses)
+        # Built-in schemes skip re-validating what the filter guarantees (normalised finite
+        # weights, finite poses); plugins go through their validated ``resample``.
+        resample = getattr(self.resampler, "resample_unchecked", self.resampler.resample)
+        result = resample(w, self.rng, self._poses)
         idx = np.asarray(result.indices, dtype=np.intp)
         if idx.shape != (n,) or (n and (idx.min() < 0 or idx.max() >= n)):
             raise ValueError(

@@ -71,7 +71,7 @@ _ABOVE_MEAN = 1.0 + 1e-9
 
 @numba.njit(cache=True, nogil=True)
 def _group_kernel(
-    x: FloatArray, y: FloatArray, w: FloatArray, levels: int, shift: int, w_floor: float,
+    poses: FloatArray, w: FloatArray, levels: int, shift: int, w_floor: float,
     evenness: float, min_size: int,
 ) -> tuple[IntArray, NDArray[np.bool_], IntArray]:
     """KD grouping and the weight conditions in one compiled pass.
@@ -83,7 +83,9 @@ def _group_kernel(
     qualifying cells: size ``>= min_size``, every weight ``> w_floor``,
     ``max - min < evenness * max``.
     """
-    n = x.shape[0]
+    n = poses.shape[0]
+    x = poses[:, 0]
+    y = poses[:, 1]
     order = np.arange(n)
     starts = np.zeros(1, dtype=np.int64)
     sizes = np.full(1, n, dtype=np.int64)
@@ -95,10 +97,22 @@ def _group_kernel(
         for b in range(nb):
             s = starts[b]
             m = sizes[b]
-            if m > 1:
+            if m > 32:
                 members = np.sort(order[s : s + m])
                 perm = np.argsort(key[members], kind="mergesort")
                 order[s : s + m] = members[perm]
+            elif m > 1:  # small cells: in-place insertion sort by (key, particle index)
+                for i in range(s + 1, s + m):
+                    cur = order[i]
+                    kc = key[cur]
+                    j = i - 1
+                    while j >= s:
+                        kj = key[order[j]]
+                        if kj < kc or (kj == kc and order[j] < cur):
+                            break
+                        order[j + 1] = order[j]
+                        j -= 1
+                    order[j + 1] = cur
             left = (m + 1) // 2
             new_starts[2 * b] = s
             new_sizes[2 * b] = left
@@ -203,8 +217,8 @@ class GrrResampler:
         depth = self.depth_for(n)
         levels = _leaf_level(n, depth)
         cells, selected, qualifying = _group_kernel(
-            np.ascontiguousarray(poses[:, 0]), np.ascontiguousarray(poses[:, 1]), w, levels,
-            depth - levels, self.weight_floor / n * _ABOVE_MEAN, float(self.evenness),
+            poses, w, levels, depth - levels, self.weight_floor / n * _ABOVE_MEAN,
+            float(self.evenness),
             int(self.min_group_size),
         )
         extra: IntArray | None = None
@@ -236,9 +250,16 @@ class GrrResampler:
         """``(N,)`` ascending ancestor indices and the :class:`GrrSelection`; needs ``poses``."""
         w = check_weights(weights)
         check_rng(rng)
-        p = check_poses(poses, w.shape[0])
-        selection, extra = self._select(w, p)
-        counts = _rsr_draw(w, w.shape[0] - selection.reserved, rng)
+        return self.resample_unchecked(w, rng, check_poses(poses, w.shape[0]))
+
+    def resample_unchecked(
+        self, weights: FloatArray, rng: np.random.Generator, poses: FloatArray | None = None
+    ) -> ResampleResult:
+        """:meth:`resample` without input validation, for callers that guarantee normalised
+        float64 weights ``(N,)`` and finite poses ``(N, 3)`` (the filters)."""
+        assert poses is not None
+        selection, extra = self._select(weights, poses)
+        counts = _rsr_draw(weights, weights.shape[0] - selection.reserved, rng)
         if extra is not None:
             counts += extra
         return ResampleResult(_counts_to_indices(counts), grr=selection)

@@ -103,11 +103,13 @@ References
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -274,19 +276,29 @@ def _counts_to_indices(counts: IntArray) -> IntArray:
     return np.repeat(np.arange(counts.shape[0], dtype=np.intp), counts)
 
 
+@numba.njit(cache=True, nogil=True)
 def _rsr_counts(w: FloatArray, n_out: int, v: float) -> IntArray:
-    """RSR copy counts for offset ``v = n_out * ΔU`` in ``(0, 1]`` (cumulative form)."""
-    x = _cdf(w)
-    x *= n_out
-    x -= v
-    np.floor(x, out=x)
-    totals = x.astype(np.intp)
-    totals += 1  # R_m = floor(M C_m - V) + 1 >= 0 since M C_m >= 0 and V <= 1
-    np.minimum(totals, n_out, out=totals)
-    totals[-1] = n_out
-    counts = np.empty_like(totals)
-    counts[0] = totals[0]
-    np.subtract(totals[1:], totals[:-1], out=counts[1:])
+    """RSR copy counts for offset ``v = n_out * ΔU`` in ``(0, 1]`` (cumulative form, compiled).
+
+    ``R_m = min(floor(M C_m - v) + 1, M)`` with ``C`` the cumulative weights normalised so that
+    ``C_N = 1`` exactly, ``R_N = M``; the counts are the differences of ``R``. (``R_m >= 0``
+    since ``M C_m >= 0`` and ``v <= 1``.)
+    """
+    n = w.shape[0]
+    c = np.empty(n)
+    acc = 0.0
+    for i in range(n):
+        acc += w[i]
+        c[i] = acc
+    last = c[n - 1]
+    counts = np.empty(n, dtype=np.intp)
+    prev = 0
+    for i in range(n):
+        t = math.floor(c[i] / last * n_out - v) + 1
+        if t > n_out or i == n - 1:
+            t = n_out
+        counts[i] = t - prev
+        prev = t
     return counts
 
 
@@ -406,6 +418,13 @@ class _ClassicResampler:
         """``(N,)`` ascending ancestor indices for normalised ``weights (N,)``."""
         w = check_weights(weights)
         return ResampleResult(self._draw(w, w.shape[0], check_rng(rng)))
+
+    def resample_unchecked(
+        self, weights: FloatArray, rng: np.random.Generator, poses: FloatArray | None = None
+    ) -> ResampleResult:
+        """:meth:`resample` without input validation, for callers that guarantee float64
+        weights ``(N,)`` that are finite, non-negative and sum to 1 (the filters)."""
+        return ResampleResult(self._draw(weights, weights.shape[0], rng))
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"

@@ -19,10 +19,8 @@ def test_compiled_cells_equal_numpy_kd_cells(n: int, depth: int, ties: bool) -> 
         xy = np.round(xy, 0)
     w = np.full(n, 1.0 / n)
     levels = _leaf_level(n, depth)
-    cells, selected, qualifying = _group_kernel(
-        np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]), w, levels,
-        depth - levels, 0.0, 1.0, 1,
-    )
+    poses = np.column_stack([xy, np.zeros(n)])
+    cells, selected, qualifying = _group_kernel(poses, w, levels, depth - levels, 0.0, 1.0, 1)
     np.testing.assert_array_equal(cells, kd_cells(xy, depth))
     # equal weights above a zero floor: every non-empty cell qualifies, every particle selected
     assert selected.all()
