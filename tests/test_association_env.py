@@ -220,8 +220,9 @@ def test_ml_replay_records_association_metrics(ml_runs) -> None:
     """Measured when written (30 particles, 400 steps, 17 landmarks observed): association
     accuracy 99.43 % (RSR) / 99.38 % (GRR) of pairs, 99.998 % weighted; 0.28 % of false
     detections fused with a true landmark; final map 19 landmarks: 3 spurious, 1 missed (pruned
-    while occluded or undetected). Asserted: accuracy >= 0.95 (pairs and weighted), spurious <= 25, missed <= 2, feature RMS
-    finite and the map within the world's landmark count by label."""
+    while occluded or undetected). Asserted: accuracy >= 0.95 (pairs and weighted),
+    spurious <= 25, missed <= 2, feature RMS finite and the map within the world's landmark
+    count by label."""
     _, recs = ml_runs
     for rec in recs.values():
         t = rec["pose_error"].shape[0]
