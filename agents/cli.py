@@ -20,6 +20,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from grr_env.cli_types import non_negative_int, positive_int
+
 
 def _json_object(text: str) -> dict[str, Any]:
     try:
@@ -31,34 +33,18 @@ def _json_object(text: str) -> dict[str, Any]:
     return value
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from exc
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
 
 
-def _non_negative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from exc
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
 
 
 def _add_env_args(p: argparse.ArgumentParser, resampler_help: str) -> None:
     g = p.add_argument_group("environment (GRRSlam-v0 arguments)")
     g.add_argument("--filter", help="fastslam1 | fastslam2 (env default: fastslam2)")
     g.add_argument("--resampler", help=resampler_help)
-    g.add_argument("--n-particles", type=_positive_int, help="particle count (env default: 50)")
+    g.add_argument("--n-particles", type=positive_int, help="particle count (env default: 50)")
     g.add_argument("--world", help="built-in world name, world JSON path, or 'random'")
     g.add_argument("--route", help="route name (env default: lap)")
-    g.add_argument("--max-steps", type=_positive_int, help="episode truncation step count")
+    g.add_argument("--max-steps", type=positive_int, help="episode truncation step count")
     g.add_argument(
         "--env-config",
         type=_json_object,
@@ -123,9 +109,9 @@ def register_train(subparsers: Any) -> None:
     )
     # validated in _cmd_train (not argparse choices) so the message names the valid algorithms
     p.add_argument("--algo", default="ppo", help="ppo | sac (default: ppo)")
-    p.add_argument("--timesteps", type=_positive_int, default=50_000, help="total env steps")
-    p.add_argument("--n-envs", type=_positive_int, default=2, help="parallel envs (default 2)")
-    p.add_argument("--seed", type=_non_negative_int, default=0)
+    p.add_argument("--timesteps", type=positive_int, default=50_000, help="total env steps")
+    p.add_argument("--n-envs", type=positive_int, default=2, help="parallel envs (default 2)")
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument(
         "--vec-env",
@@ -141,7 +127,7 @@ def register_train(subparsers: Any) -> None:
     )
     p.add_argument(
         "--checkpoint-every",
-        type=_non_negative_int,
+        type=non_negative_int,
         default=0,
         help="checkpoint every N timesteps (0: none)",
     )
@@ -166,11 +152,11 @@ def register_train(subparsers: Any) -> None:
     )
     p.add_argument(
         "--wall-rays",
-        type=_non_negative_int,
+        type=non_negative_int,
         default=16,
         help="rays of the wall-range observation added to the belief (0: belief only)",
     )
-    p.add_argument("--torch-threads", type=_positive_int, default=1)
+    p.add_argument("--torch-threads", type=positive_int, default=1)
     p.add_argument("--verbose", type=int, choices=(0, 1, 2), default=0)
     _add_env_args(p, "resampler to train with (env default: grr)")
     p.set_defaults(func=_cmd_train)
@@ -247,10 +233,10 @@ def register_evaluate(subparsers: Any) -> None:
         "differences are reported.",
     )
     p.add_argument("policy", metavar="MODEL|autopilot|random|greedy")
-    p.add_argument("--episodes", type=_positive_int, default=10)
+    p.add_argument("--episodes", type=positive_int, default=10)
     p.add_argument(
         "--seed",
-        type=_non_negative_int,
+        type=non_negative_int,
         default=1000,
         help="first episode seed (default 1000, apart from training seeds)",
     )

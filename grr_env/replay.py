@@ -65,6 +65,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from grr_env import metrics
+from grr_env.cli_types import non_negative_int, positive_int
 from grr_env.study.aggregate import (
     METRICS_BY_NAME,
     Analysis,
@@ -1106,24 +1107,8 @@ def export_tum(trace: Trace, result: StudyResult, dr: Record, out_dir: Path) -> 
 # --------------------------------------------------------------------------- CLI
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
 
 
-def _non_negative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
 
 
 def _seconds(text: str) -> float:
@@ -1175,12 +1160,12 @@ def register(subparsers: Any) -> None:
         default=("fastslam2",),
         help="filter name(s), comma-separated",
     )
-    p.add_argument("--particles", type=_positive_int, default=50, help="particles N")
-    p.add_argument("--runs", type=_positive_int, default=10, help="filter seeds per resampler")
-    p.add_argument("--seed", type=_non_negative_int, default=0, help="study seed")
+    p.add_argument("--particles", type=positive_int, default=50, help="particles N")
+    p.add_argument("--runs", type=positive_int, default=10, help="filter seeds per resampler")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="study seed")
     p.add_argument(
         "--downsample",
-        type=_positive_int,
+        type=positive_int,
         default=1,
         help="odometry intervals per filter step (logs at ~67 Hz; docs/results/mrclam.md: 10)",
     )
@@ -1195,14 +1180,14 @@ def register(subparsers: Any) -> None:
         help="default: robot-1 estimates of grr_env.mrclam for every robot; estimate: "
         "estimated on the replayed robot",
     )
-    p.add_argument("--workers", type=_positive_int, default=1, help="local worker processes")
+    p.add_argument("--workers", type=positive_int, default=1, help="local worker processes")
     p.add_argument(
         "--out", default="results/replay", metavar="DIR", help="output folder (resumable)"
     )
     p.add_argument("--tum", action="store_true", help="export trajectories in TUM format")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument(
-        "--bootstrap", type=_positive_int, default=10_000, help="bootstrap resamples (>= 100)"
+        "--bootstrap", type=positive_int, default=10_000, help="bootstrap resamples (>= 100)"
     )
     p.add_argument(
         "--progress",

@@ -19,42 +19,20 @@ import os
 import sys
 from typing import Any
 
+from grr_env.cli_types import non_negative_int, positive_float, positive_int
+
 QUICK_RUNS = 10
 QUICK_BOOT = 2000
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
 
 
-def _non_negative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
 
 
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text}")
-    return v
 
 
 def _unit_float(text: str) -> float:
-    v = _positive_float(text)
+    v = positive_float(text)
     if v > 1:
         raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text}")
     return v
@@ -92,12 +70,12 @@ def register(subparsers: Any) -> None:
         default=("rsr", "grr"),
         help="resampler names, comma-separated; rsr (else the first) is the paired baseline",
     )
-    g.add_argument("--particles", type=_positive_int, default=50, help="particles N")
-    g.add_argument("--runs", type=_positive_int, default=None, help="runs (seeds); default 50")
-    g.add_argument("--seed", type=_non_negative_int, default=0, help="study seed")
+    g.add_argument("--particles", type=positive_int, default=50, help="particles N")
+    g.add_argument("--runs", type=positive_int, default=None, help="runs (seeds); default 50")
+    g.add_argument("--seed", type=non_negative_int, default=0, help="study seed")
     g.add_argument(
         "--max-steps",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="replay at most this many steps per run",
     )
@@ -121,13 +99,13 @@ def register(subparsers: Any) -> None:
     )
     g.add_argument(
         "--motion-noise",
-        type=_positive_float,
+        type=positive_float,
         default=1.0,
         help="scale of the simulated control noise std",
     )
     g.add_argument(
         "--sensor-noise",
-        type=_positive_float,
+        type=positive_float,
         default=1.0,
         help="scale of the simulated observation noise std",
     )
@@ -169,7 +147,7 @@ def register(subparsers: Any) -> None:
     e = p.add_argument_group("execution and output")
     e.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="local worker processes (default: the core count)",
     )
@@ -195,7 +173,7 @@ def register(subparsers: Any) -> None:
     a = p.add_argument_group("analysis (applied when summarising; no re-run needed)")
     a.add_argument(
         "--ancestry-k",
-        type=_positive_int,
+        type=positive_int,
         default=10,
         help="look-back of the unique-ancestor count [steps]",
     )
@@ -207,7 +185,7 @@ def register(subparsers: Any) -> None:
     )
     a.add_argument(
         "--failure-window",
-        type=_positive_float,
+        type=positive_float,
         default=5.0,
         help="sudden failure: trailing window [s]",
     )
@@ -216,7 +194,7 @@ def register(subparsers: Any) -> None:
     )
     a.add_argument(
         "--bootstrap",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="bootstrap resamples (default 10000; --quick 2000)",
     )
