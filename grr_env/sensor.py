@@ -38,7 +38,7 @@ from numpy.random import Generator
 from numpy.typing import ArrayLike, NDArray
 
 from filters.motion import wrap_angle
-from grr_env.geometry import segments_intersect
+from grr_env.geometry import rays_blocked
 from grr_env.world import World
 
 FloatArray = NDArray[np.float64]
@@ -101,8 +101,7 @@ def _visible(
         mask &= np.abs(b) <= 0.5 * params.fov
     idx = np.flatnonzero(mask)
     if idx.size and world.walls.shape[0]:
-        origin = np.broadcast_to(p[:2], (idx.size, 2))
-        blocked = segments_intersect(origin, world.landmarks[idx], world.walls).any(axis=1)
+        blocked = rays_blocked(p[:2].copy(), world.landmarks[idx], world.walls)
         mask[idx[blocked]] = False
     return mask, r, b
 

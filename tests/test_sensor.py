@@ -133,3 +133,22 @@ def test_paper_lap_observations_respect_walls_range_and_fov() -> None:
     for t in range(0, len(tr), 97):
         want = np.flatnonzero(visible(tr.true_poses[t + 1], w, cfg))
         np.testing.assert_array_equal(tr.observations(t)[:, 0], want)
+
+
+def test_compiled_occlusion_equals_the_vectorised_segment_test() -> None:
+    """rays_blocked (the sensor's compiled occlusion test) equals
+    segments_intersect(...).any(axis=1) on random rays and walls, including rays that end on a
+    wall, touch an endpoint or run along a wall (integer coordinates make those cases common)."""
+    from grr_env.geometry import rays_blocked, segments_intersect
+
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(400):
+        origin = rng.integers(0, 6, 2).astype(float)
+        targets = rng.integers(0, 6, (int(rng.integers(1, 12)), 2)).astype(float)
+        walls = rng.integers(0, 6, (int(rng.integers(0, 8)), 4)).astype(float)
+        want = segments_intersect(np.broadcast_to(origin, targets.shape), targets, walls)
+        got = rays_blocked(origin, targets, walls)
+        np.testing.assert_array_equal(got, want.any(axis=1))
+        checked += int(want.any())
+    assert checked > 100
