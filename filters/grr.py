@@ -50,7 +50,7 @@ from filters.kdtree import MAX_DEPTH, _leaf_level, depth_for_fraction
 from filters.resampling import (
     ResampleResult,
     _counts_to_indices,
-    _rsr_draw,
+    _rsr_counts,
     check_poses,
     check_rng,
     check_weights,
@@ -141,6 +141,38 @@ def _group_kernel(
             for i in range(s, s + m):
                 selected[order[i]] = True
     return cells, selected, qual_ids[:n_qual].copy()
+
+
+@numba.njit(cache=True, nogil=True)
+def _grr_kernel(
+    poses: FloatArray, w: FloatArray, levels: int, shift: int, w_floor: float,
+    evenness: float, min_size: int, k_extra: int, v: float,
+) -> tuple[IntArray, IntArray, NDArray[np.bool_], IntArray, int, bool]:
+    """One compiled GRR resampling: grouping (:func:`_group_kernel`), ``k_extra`` reserved
+    slots per selected particle and RSR (:func:`filters.resampling._rsr_counts`, offset ``v``)
+    for the other ``N - reserved``. Returns ``(indices (N,), cells, selected, qualifying
+    cells, reserved, capped)``; ``capped`` (``k_extra * selected > N``) leaves the indices
+    empty for the caller's capped path."""
+    n = w.shape[0]
+    cells, selected, qualifying = _group_kernel(
+        poses, w, levels, shift, w_floor, evenness, min_size
+    )
+    n_sel = 0
+    for i in range(n):
+        if selected[i]:
+            n_sel += 1
+    reserved = k_extra * n_sel
+    if reserved > n:
+        return np.empty(0, dtype=np.intp), cells, selected, qualifying, 0, True
+    counts = _rsr_counts(w, n - reserved, v)
+    idx = np.empty(n, dtype=np.intp)
+    j = 0
+    for i in range(n):
+        c = counts[i] + (k_extra if selected[i] else 0)
+        for _ in range(c):
+            idx[j] = i
+            j += 1
+    return idx, cells, selected, qualifying, reserved, False
 
 
 def _real_in(name: str, value: object, lo: float, hi: float, *, lo_open: bool) -> float:
@@ -258,8 +290,22 @@ class GrrResampler:
         """:meth:`resample` without input validation, for callers that guarantee normalised
         float64 weights ``(N,)`` and finite poses ``(N, 3)`` (the filters)."""
         assert poses is not None
+        n = weights.shape[0]
+        depth = self.depth_for(n)
+        levels = _leaf_level(n, depth)
+        v = 1.0 - rng.random()  # the one uniform RSR draws (same stream as ``rsr``)
+        idx, cells, selected, qualifying, reserved, capped = _grr_kernel(
+            poses, weights, levels, depth - levels, self.weight_floor / n * _ABOVE_MEAN,
+            float(self.evenness), int(self.min_group_size), int(self.extra_copies), v,
+        )
+        if not capped:
+            grr = GrrSelection(
+                selected=selected, cells=cells, depth=depth, qualifying_cells=qualifying,
+                reserved=reserved,
+            )
+            return ResampleResult(idx, grr=grr)
         selection, extra = self._select(weights, poses)
-        counts = _rsr_draw(weights, weights.shape[0] - selection.reserved, rng)
+        counts = _rsr_counts(weights, n - selection.reserved, v)
         if extra is not None:
             counts += extra
         return ResampleResult(_counts_to_indices(counts), grr=selection)
