@@ -214,6 +214,20 @@ def init_landmark(
 
 
 @_jit
+def solve_proposal(
+    info: FloatArray, eta: FloatArray, x_pred: FloatArray, pv: FloatArray, xv: FloatArray
+) -> None:
+    """``Pv = info^-1`` and ``xv = x_pred + Pv eta`` (heading wrapped), into ``pv``, ``xv``."""
+    _inv3(info, pv)
+    for i in range(3):
+        acc = x_pred[i]
+        for j in range(3):
+            acc += pv[i, j] * eta[j]
+        xv[i] = acc
+    xv[2] = _wrap(xv[2])
+
+
+@_jit
 def fs2_proposal(
     poses: FloatArray, u: FloatArray, dt: float, wb: float, model: int, q: FloatArray,
     floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, z: FloatArray,
@@ -254,13 +268,7 @@ def fs2_proposal(
                 z[o, 1], r,
             )
             add_information(info, eta, v0, v1, f00, f01, f10, f11, s00, s01, s11)
-        _inv3(info, pv[p])
-        for i in range(3):
-            acc = x_pred[p, i]
-            for j in range(3):
-                acc += pv[p, i, j] * eta[j]
-            xv[p, i] = acc
-        xv[p, 2] = _wrap(xv[p, 2])
+        solve_proposal(info, eta, x_pred[p], pv[p], xv[p])
     return x_pred, pv0, xv, pv
 
 

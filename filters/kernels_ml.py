@@ -31,6 +31,7 @@ from filters.kernels import (
     ekf_apply,
     init_landmark,
     landmark_terms,
+    solve_proposal,
 )
 
 FloatArray = NDArray[np.float64]
@@ -201,13 +202,7 @@ def fs2_proposal_assoc(
                 z[o, 1], r,
             )
             add_information(info, eta, v0, v1, f00, f01, f10, f11, s00, s01, s11)
-        _inv3(info, pv[p])
-        for i in range(3):
-            acc = x_pred[p, i]
-            for j in range(3):
-                acc += pv[p, i, j] * eta[j]
-            xv[p, i] = acc
-        xv[p, 2] = _wrap(xv[p, 2])
+        solve_proposal(info, eta, x_pred[p], pv[p], xv[p])
     return xv, pv
 
 

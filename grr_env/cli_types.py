@@ -27,6 +27,14 @@ def positive_float(text: str) -> float:
     return v
 
 
+def name_list(text: str) -> tuple[str, ...]:
+    """A non-empty comma-separated list of names."""
+    out = tuple(s.strip() for s in text.split(",") if s.strip())
+    if not out:
+        raise argparse.ArgumentTypeError("expected a comma-separated list of names")
+    return out
+
+
 def _int_at_least(text: str, lo: int) -> int:
     try:
         v = int(text)

@@ -65,7 +65,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from grr_env import metrics
-from grr_env.cli_types import non_negative_int, positive_int
+from grr_env.cli_types import name_list, non_negative_int, positive_int
 from grr_env.study.aggregate import (
     METRICS_BY_NAME,
     Analysis,
@@ -1121,11 +1121,6 @@ def _seconds(text: str) -> float:
     return v
 
 
-def _names(text: str) -> tuple[str, ...]:
-    names = tuple(s.strip() for s in text.split(",") if s.strip())
-    if not names:
-        raise argparse.ArgumentTypeError("expected a comma-separated list of names")
-    return names
 
 
 def register(subparsers: Any) -> None:
@@ -1148,7 +1143,7 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--resamplers",
-        type=_names,
+        type=name_list,
         default=("rsr", "grr"),
         help="resampler names, comma-separated; rsr (else the first) is the paired baseline",
     )
@@ -1156,7 +1151,7 @@ def register(subparsers: Any) -> None:
         "--filter",
         "--filters",
         dest="filters",
-        type=_names,
+        type=name_list,
         default=("fastslam2",),
         help="filter name(s), comma-separated",
     )

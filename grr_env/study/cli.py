@@ -19,7 +19,7 @@ import os
 import sys
 from typing import Any
 
-from grr_env.cli_types import non_negative_int, positive_float, positive_int
+from grr_env.cli_types import name_list, non_negative_int, positive_float, positive_int
 
 QUICK_RUNS = 10
 QUICK_BOOT = 2000
@@ -38,11 +38,6 @@ def _unit_float(text: str) -> float:
     return v
 
 
-def _names(text: str) -> tuple[str, ...]:
-    names = tuple(s.strip() for s in text.split(",") if s.strip())
-    if not names:
-        raise argparse.ArgumentTypeError("expected a comma-separated list of names")
-    return names
 
 
 def register(subparsers: Any) -> None:
@@ -60,13 +55,13 @@ def register(subparsers: Any) -> None:
         "--filter",
         "--filters",
         dest="filters",
-        type=_names,
+        type=name_list,
         default=("fastslam2",),
         help="filter name(s), comma-separated",
     )
     g.add_argument(
         "--resamplers",
-        type=_names,
+        type=name_list,
         default=("rsr", "grr"),
         help="resampler names, comma-separated; rsr (else the first) is the paired baseline",
     )
