@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any, Final, SupportsFloat
 
 import gymnasium as gym
+import numba
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
@@ -59,6 +60,57 @@ _RESERVED_FILTER_PARAMS: Final[tuple[str, ...]] = (
 
 #: ``options`` accepted by :meth:`GRRSlamEnv.reset`.
 RESET_OPTIONS: Final[tuple[str, ...]] = ("start_pose",)
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_observation(
+    buf: FloatArray, starts: NDArray[np.int64], mean: FloatArray, cov: FloatArray,
+    lm_means: FloatArray, lm_covs: FloatArray, seen: NDArray[np.bool_], ess_frac: float,
+    lo: FloatArray, hi: FloatArray,
+) -> None:
+    """Write the flat observation of a belief into ``buf`` (see
+    :meth:`GRRSlamEnv.belief_observation`); ``starts`` are the offsets of :data:`OBS_KEYS`."""
+    s_pose, s_std, s_corr, s_lm, s_lstd, s_lcorr, s_seen, s_ess = (
+        starts[0], starts[1], starts[2], starts[3], starts[4], starts[5], starts[6], starts[7]
+    )
+    std = np.empty(3)
+    for i in range(3):
+        buf[s_pose + i] = mean[i]
+        std[i] = math.sqrt(cov[i, i]) if cov[i, i] > 0.0 else 0.0
+        buf[s_std + i] = std[i]
+    for n, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+        d = std[i] * std[j]
+        buf[s_corr + n] = cov[i, j] / d if d > 0.0 else 0.0
+    buf[s_ess] = ess_frac
+    c, sn = math.cos(mean[2]), math.sin(mean[2])
+    cc, ss, cs = c * c, sn * sn, c * sn
+    for q in range(seen.shape[0]):
+        buf[s_seen + q] = 1.0 if seen[q] else 0.0
+        if not seen[q]:
+            buf[s_lm + 2 * q] = 0.0
+            buf[s_lm + 2 * q + 1] = 0.0
+            buf[s_lstd + 2 * q] = 0.0
+            buf[s_lstd + 2 * q + 1] = 0.0
+            buf[s_lcorr + q] = 0.0
+            continue
+        dx = lm_means[q, 0] - mean[0]
+        dy = lm_means[q, 1] - mean[1]
+        buf[s_lm + 2 * q] = dx * c + dy * sn  # forward
+        buf[s_lm + 2 * q + 1] = -dx * sn + dy * c  # left
+        pa, pb, pd = lm_covs[q, 0, 0], lm_covs[q, 0, 1], lm_covs[q, 1, 1]
+        ff = cc * pa + ss * pd + (2.0 * cs) * pb  # var(forward)
+        ll = (pa + pd) - ff  # var(left): the trace is rotation invariant
+        sf = math.sqrt(ff) if ff > 0.0 else 0.0
+        sl = math.sqrt(ll) if ll > 0.0 else 0.0
+        buf[s_lstd + 2 * q] = sf
+        buf[s_lstd + 2 * q + 1] = sl
+        fl = (cc - ss) * pb + cs * (pd - pa)  # cov(forward, left)
+        buf[s_lcorr + q] = fl / (sf * sl) if sf * sl > 0.0 else 0.0
+    for i in range(buf.shape[0]):
+        v = buf[i]
+        if math.isnan(v):
+            v = 0.0
+        buf[i] = min(max(v, lo[i]), hi[i])
 
 
 def default_config() -> dict[str, Any]:
@@ -477,6 +529,7 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             highs.append(box.high.astype(np.float64).reshape(-1))
             start += size
         self._obs_size = start
+        self._obs_starts = np.array([self._slices[k].start for k in OBS_KEYS], dtype=np.int64)
         self._flat_lo = np.concatenate(lows)
         self._flat_hi = np.concatenate(highs)
 
@@ -685,42 +738,10 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         """
         sl = self._slices
         buf = np.empty(self._obs_size)
-        mean = b.pose_mean
-        cov = b.pose_cov
-        std = np.sqrt(np.maximum(np.diagonal(cov), 0.0))
-        denom = std[[0, 0, 1]] * std[[1, 2, 2]]
-        off = cov[[0, 0, 1], [1, 2, 2]]
-        buf[sl["pose"]] = mean
-        buf[sl["pose_std"]] = std
-        buf[sl["pose_corr"]] = off / np.where(denom > 0, denom, np.inf)
-        seen = b.seen
-        buf[sl["landmark_seen"]] = seen
-        buf[sl["ess"]] = b.ess / b.n_particles
-        f = self.n_landmarks
-        rel = buf[sl["landmarks"]].reshape(f, 2)
-        lstd = buf[sl["landmark_std"]].reshape(f, 2)
-        lcorr = buf[sl["landmark_corr"]]
-        if seen.any():
-            # NaN rows (unseen) propagate and are zeroed below; no boolean-index copies
-            c, s_ = math.cos(mean[2]), math.sin(mean[2])
-            rot_t = np.array([[c, -s_], [s_, c]])  # (world -> robot frame) transposed
-            np.matmul(b.landmark_means - mean[:2], rot_t, out=rel)
-            P = b.landmark_covs  # symmetric (Belief's mixture covariances)
-            pa, pb, pd = P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]
-            cc, ss, cs = c * c, s_ * s_, c * s_
-            ff = cc * pa + ss * pd + (2.0 * cs) * pb  # var(forward)
-            ll = (pa + pd) - ff  # var(left): the trace is rotation invariant
-            np.sqrt(np.maximum(ff, 0.0), out=lstd[:, 0])
-            np.sqrt(np.maximum(ll, 0.0), out=lstd[:, 1])
-            dd = lstd[:, 0] * lstd[:, 1]
-            fl = (cc - ss) * pb + cs * (pd - pa)  # cov(forward, left)
-            np.divide(fl, np.where(dd > 0, dd, np.inf), out=lcorr)  # 0 where a std is 0
-        else:
-            rel.fill(0.0)
-            lstd.fill(0.0)
-            lcorr.fill(0.0)
-        buf[np.isnan(buf)] = 0.0
-        np.minimum(np.maximum(buf, self._flat_lo, out=buf), self._flat_hi, out=buf)
+        _fill_observation(
+            buf, self._obs_starts, b.pose_mean, b.pose_cov, b.landmark_means, b.landmark_covs,
+            b.seen, b.ess / b.n_particles, self._flat_lo, self._flat_hi,
+        )
         out = buf.astype(np.float32)
         return {k: out[s] for k, s in sl.items()}
 
