@@ -54,8 +54,8 @@ Let ``R_m = r_1 + .. + r_m`` and ``C_m = w_1 + .. + w_m``. Unrolling the update,
 So RSR is systematic resampling with offset ``V``: the counts are
 ``N_m = floor(N C_m - V) - floor(N C_{m-1} - V)``, which is ``floor(N w_m)`` or
 ``ceil(N w_m)`` (``floor(a) - floor(b)`` always lies in ``{floor(a-b), ceil(a-b)}``). The
-module computes ``R`` for all ``m`` at once with ``cumsum`` and ``floor``; the counts are
-``diff(R)`` and the indices ``repeat(arange(N), counts)`` — no Python loop.
+module computes ``R_m`` from the cumulative weights in one compiled pass (numba, no Python
+loop); the counts are the differences of ``R`` and the indices ``repeat(arange(N), counts)``.
 
 *The edge ``ΔU = 0``.* With ``V = 0`` the recursion starts from ``R_0 = floor(0) + 1 = 1``: a
 first particle of weight 0 gets a copy and the total becomes ``N + 1``. The offset here is
