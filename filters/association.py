@@ -77,7 +77,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from filters import kernels, kernels_ml
 from filters.belief import Belief
-from filters.fastslam import FastSLAM1, FastSLAM2, FastSLAMBase, FilterDivergedError
+from filters.fastslam import FastSLAM1, FastSLAM2, FastSLAMBase
 from filters.validation import check_control, check_dt
 
 FloatArray = NDArray[np.float64]
@@ -384,26 +384,9 @@ class _MLFastSLAM(FastSLAMBase):
         nonfinite = kernels_ml.nonfinite_assoc(
             self._poses, self._lm_mean, self._lm_cov, touched, logw
         )
-        n_bad = int(np.count_nonzero(nonfinite))
-        if n_bad == self.n_particles:
-            raise FilterDivergedError(
-                f"step {self._step + 1}: every particle's state became non-finite "
-                "(check controls, dt and noise covariances)"
-            )
-        if n_bad:
-            logw[nonfinite] = -np.inf
-            good = int(np.flatnonzero(~nonfinite)[0])
-            for arr in (
-                self._poses,
-                self._lm_mean,
-                self._lm_cov,
-                self._keys,
-                self._counters,
-                self._counts,
-                slots,
-                n_before,
-            ):
-                arr[nonfinite] = arr[good]
+        n_bad = self._drop_nonfinite(
+            nonfinite, logw, self._keys, self._counters, self._counts, slots, n_before
+        )
         removed = 0.0
         if self.params.prune:
             assert self.params.max_range is not None
@@ -422,22 +405,17 @@ class _MLFastSLAM(FastSLAMBase):
             )
             removed = float(dropped.mean())
 
-        logw_n, w, ok, log_evidence, self._ess = kernels.normalise_log_weights(logw)
-        self._weights_reset = not ok
-        self._logw = logw_n
-        self._step += 1
         self._assoc = assoc_keys
         self._n_obs += k
-        self._diag = {
-            "nonfinite_particles": float(n_bad),
-            "observations": float(k),
-            "log_evidence": log_evidence,
-            "new_landmarks": float(n_new.mean()) if k else 0.0,
-            "removed_landmarks": removed,
-            "map_size_mean": float(self._counts.mean()),
-            "capacity": float(self.capacity),
-        }
-        self._resample(w)
+        self._finish_step(
+            logw,
+            n_bad,
+            k,
+            new_landmarks=float(n_new.mean()) if k else 0.0,
+            removed_landmarks=removed,
+            map_size_mean=float(self._counts.mean()),
+            capacity=float(self.capacity),
+        )
 
     def _sample_and_associate(
         self, u: FloatArray, dt: float, z: FloatArray

@@ -292,6 +292,16 @@ class FastSLAMBase:
         nonfinite = kernels.nonfinite_particles(
             self._poses, self._lm_mean, self._lm_cov, ids, logw
         )
+        n_bad = self._drop_nonfinite(nonfinite, logw)
+        self._finish_step(logw, n_bad, obs.shape[0])
+
+    def _drop_nonfinite(
+        self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]
+    ) -> int:
+        """Give corrupted particles zero weight and a finite copy of a healthy particle's
+        state (``extra``: further per-particle arrays to copy), so that no NaN reaches the
+        belief (a zero weight times NaN is still NaN); raise :class:`FilterDivergedError` when
+        every particle is corrupted. Returns how many were dropped."""
         n_bad = int(np.count_nonzero(nonfinite))
         if n_bad == self.n_particles:
             raise FilterDivergedError(
@@ -299,24 +309,28 @@ class FastSLAMBase:
                 "(check controls, dt and noise covariances)"
             )
         if n_bad:
-            # Zero weight, and a finite copy of a healthy particle's state so that no NaN
-            # reaches the belief (a zero weight times NaN is still NaN).
             logw[nonfinite] = -np.inf
             good = int(np.flatnonzero(~nonfinite)[0])
-            self._poses[nonfinite] = self._poses[good]
-            self._lm_mean[nonfinite] = self._lm_mean[good]
-            self._lm_cov[nonfinite] = self._lm_cov[good]
+            for arr in (self._poses, self._lm_mean, self._lm_cov, *extra):
+                arr[nonfinite] = arr[good]
+        return n_bad
+
+    def _finish_step(
+        self, logw: FloatArray, n_bad: int, n_obs: int, **diagnostics: float
+    ) -> None:
+        """Normalise the step's log-weights, record the diagnostics and resample."""
         logw_n, w, ok, log_evidence, ess = kernels.normalise_log_weights(logw)
         self._weights_reset = not ok
         self._logw = logw_n
+        self._ess = ess
         self._step += 1
         self._diag = {
             "nonfinite_particles": float(n_bad),
-            "observations": float(obs.shape[0]),
+            "observations": float(n_obs),
             # log p(z_t | z_1:t-1) estimate: log of the weighted mean weight increment.
             "log_evidence": log_evidence,
+            **diagnostics,
         }
-        self._ess = ess
         self._resample(w)
 
     def _sample_poses(
