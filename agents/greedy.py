@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from agents.policies import observed_poses
 from filters.motion import wrap_angle
 from grr_env.env import DriveSpec
 from grr_env.geometry import min_wall_distance, segments_intersect
@@ -491,13 +492,7 @@ class GreedyExplorer:
             raise ValueError(
                 f"observation: expected a GRRSlam-v0 observation dict with keys {', '.join(keys)}"
             )
-        pose = np.asarray(observation["pose"], dtype=np.float64)
-        if pose.shape[-1] != 3 or pose.ndim not in (1, 2):
-            raise ValueError(
-                f"observation['pose']: expected shape (3,) or (n, 3), got {pose.shape}"
-            )
-        single = pose.ndim == 1
-        poses = pose[None] if single else pose
+        poses, single = observed_poses(observation)
         n = poses.shape[0]
         self._ensure(n)
         starts = None

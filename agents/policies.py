@@ -55,6 +55,17 @@ def _unwrap_spaces(env: Any) -> tuple[spaces.Space[Any], spaces.Space[Any]]:
     return obs_space, act_space
 
 
+def observed_poses(observation: Obs) -> tuple[NDArray[np.float64], bool]:
+    """``(poses (n, 3), single)`` from a GRRSlam-v0 observation's ``pose`` entry, one env's
+    ``(3,)`` or a vector env's ``(n, 3)``; ``ValueError`` naming the problem otherwise."""
+    assert isinstance(observation, dict)
+    pose = np.asarray(observation["pose"], dtype=np.float64)
+    if pose.shape[-1] != 3 or pose.ndim not in (1, 2):
+        raise ValueError(f"observation['pose']: expected shape (3,) or (n, 3), got {pose.shape}")
+    single = pose.ndim == 1
+    return (pose[None] if single else pose), single
+
+
 def _batch_size(observation: Obs, single_space: spaces.Space[Any] | None) -> int | None:
     """Number of envs in a batched observation, ``None`` for one env's observation."""
     if isinstance(observation, dict):
@@ -229,13 +240,7 @@ class WaypointAutopilot:
         """
         if not isinstance(observation, dict) or "pose" not in observation:
             raise ValueError("observation: expected a GRRSlam-v0 observation dict with 'pose'")
-        pose = np.asarray(observation["pose"], dtype=np.float64)
-        if pose.shape[-1] != 3 or pose.ndim not in (1, 2):
-            raise ValueError(
-                f"observation['pose']: expected shape (3,) or (n, 3), got {pose.shape}"
-            )
-        single = pose.ndim == 1
-        poses = pose[None] if single else pose
+        poses, single = observed_poses(observation)
         n = poses.shape[0]
         self._ensure(n)
         if self.pose_source == "truth":
