@@ -65,7 +65,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from grr_env import metrics
-from grr_env.cli_types import name_list, non_negative_int, positive_int
+from grr_env.cli_types import name_list, non_negative_int, positive_float, positive_int
 from grr_env.study.aggregate import (
     METRICS_BY_NAME,
     Analysis,
@@ -160,20 +160,9 @@ class ReplayConfig(StudyConfig):
 
     def validate_names(self) -> None:
         """Check the dataset directory, filter and resampler names (errors list valid ones)."""
-        import filters
-
         if not Path(self.dataset).is_dir():
             raise FileNotFoundError(f"no such dataset directory: {self.dataset}")
-        valid_f = list(filters.available_filters())
-        for f in self.filters:
-            if f not in valid_f:
-                raise ValueError(f"unknown filter {f!r}; valid: {', '.join(valid_f)}")
-        valid_r = list(filters.available_resamplers())
-        for r in self.resamplers:
-            if r not in valid_r:
-                raise ValueError(f"unknown resampler {r!r}; valid: {', '.join(valid_r)}")
-        for r in self.resamplers:
-            filters.get_resampler(r, **self.params_for(r))
+        self.validate_filters()
 
     def key_dict(self) -> dict[str, Any]:
         """What the configuration hash covers: the trace's content and the filter settings."""
@@ -1111,14 +1100,6 @@ def export_tum(trace: Trace, result: StudyResult, dr: Record, out_dir: Path) -> 
 
 
 
-def _seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number of seconds > 0, got {text}")
-    return v
 
 
 
@@ -1167,7 +1148,9 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--t-start", type=float, default=None, help="window start [s] from the log start"
     )
-    p.add_argument("--t-end", type=_seconds, default=None, help="window end [s] from the log start")
+    p.add_argument(
+        "--t-end", type=positive_float, default=None, help="window end [s] from the log start"
+    )
     p.add_argument(
         "--noise",
         choices=NOISE_MODES,

@@ -167,10 +167,16 @@ class StudyConfig:
 
     def validate_names(self) -> None:
         """Check world, route, filter and resampler names (errors list the valid ones)."""
-        import filters
 
         world = self.load_world()
         world.route(self.route)
+        self.validate_filters()
+
+    def validate_filters(self) -> None:
+        """Check the filter and resampler names and the resamplers' parameters (errors list
+        the valid names)."""
+        import filters
+
         valid_f = list(filters.available_filters())
         for f in self.filters:
             if f not in valid_f:
