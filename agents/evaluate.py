@@ -129,10 +129,15 @@ class EpisodeResult:
     nees: float
     collided: bool
     truncated: bool
+    #: ``(steps,)`` the position error [m] at every step (for :func:`equal_time_pose_rms`; not
+    #: in :meth:`as_dict`).
+    pose_errors: tuple[float, ...] = field(default=(), repr=False, compare=False)
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain dict of the fields."""
-        return asdict(self)
+        """Plain dict of the fields (without ``pose_errors``)."""
+        d = asdict(self)
+        d.pop("pose_errors", None)
+        return d
 
 
 @dataclass(frozen=True)
@@ -294,6 +299,7 @@ def run_episode(env: gym.Env[Any, Any], spec: PolicySpec, seed: int) -> EpisodeR
         nees=float(nees_ok.mean()) if nees_ok.size else math.nan,
         collided=bool(info.get("collided", False)),
         truncated=bool(truncated),
+        pose_errors=tuple(pose_err),
     )
 
 
@@ -423,6 +429,29 @@ def evaluate_paired(
     return PairedReport(policy=spec.name, reports=reports, baseline=base, differences=diffs)
 
 
+def equal_time_pose_rms(
+    a: EvalReport, b: EvalReport
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """Per episode, the RMS position error [m] of ``a`` and of ``b`` over the first ``K`` steps,
+    ``K`` the shorter of the two episodes on that seed (both drove for the same time).
+
+    A policy that survives longer drives longer and gathers more drift; this compares the two
+    over equal driving time. Returns ``(rms_a, rms_b, K)``, each ``(E,)``; ``ValueError`` if
+    the seeds differ.
+    """
+    if [e.seed for e in a.episodes] != [e.seed for e in b.episodes]:
+        raise ValueError("equal-time comparison needs the same episode seeds in both reports")
+    ra, rb, ks = [], [], []
+    for ea, eb in zip(a.episodes, b.episodes, strict=True):
+        k = min(len(ea.pose_errors), len(eb.pose_errors))
+        if k == 0:
+            raise ValueError(f"seed {ea.seed}: no per-step pose errors recorded")
+        ra.append(metrics.run_rms(np.asarray(ea.pose_errors[:k])))
+        rb.append(metrics.run_rms(np.asarray(eb.pose_errors[:k])))
+        ks.append(k)
+    return np.asarray(ra), np.asarray(rb), np.asarray(ks, dtype=np.int64)
+
+
 # ---------------------------------------------------------------------------------- printing
 
 _LABELS: dict[str, str] = {
@@ -477,6 +506,7 @@ __all__ = [
     "Policy",
     "PolicySpec",
     "baseline",
+    "equal_time_pose_rms",
     "evaluate",
     "evaluate_paired",
     "format_paired",

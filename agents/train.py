@@ -8,7 +8,10 @@ A run writes, in its output directory ``DIR``:
   the algorithm and the evaluation rebuilds the same env from it;
 * ``DIR/checkpoints/model_<steps>_steps.zip`` — every ``checkpoint_every`` timesteps;
 * ``DIR/tb/`` — TensorBoard logs when ``tensorboard=True`` (needs the ``tensorboard`` package;
-  it is in the ``rl`` extra).
+  it is in the ``rl`` extra);
+* ``DIR/learning_curve.png`` and ``DIR/learning_curve.csv`` — episode return, landmarks
+  discovered and collisions against timesteps (:mod:`agents.curve`), rewritten every 20
+  rollouts and at the end.
 
 Choices:
 
@@ -60,6 +63,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 import grr_env  # noqa: F401  (registers GRRSlam-v0 in this process)
+from agents.curve import LearningCurveCallback
 from agents.observations import WallRanges
 from agents.rewards import reward_preset, with_reward
 from grr_env.registration import ENV_ID
@@ -233,6 +237,11 @@ class TrainConfig:
         wr = self.wall_rays
         if isinstance(wr, bool) or not isinstance(wr, int) or wr < 0:
             raise ValueError(f"wall_rays: expected an int >= 0, got {wr!r}")
+        if wr > 0 and self.observation == "egocentric":
+            raise ValueError(
+                "wall_rays: the egocentric observation has its own wall ranges "
+                "(config['egocentric']['n_rays']); set wall_rays to 0 (--wall-rays 0)"
+            )
         if not isinstance(self.algo_kwargs, dict):
             raise TypeError(f"algo_kwargs: expected a dict, got {type(self.algo_kwargs).__name__}")
         if not self.net_arch or not all(
@@ -241,6 +250,13 @@ class TrainConfig:
             raise ValueError(
                 f"net_arch: expected a non-empty list of ints >= 1, got {self.net_arch!r}"
             )
+
+    @property
+    def observation(self) -> str:
+        """The env's observation (``env_kwargs["config"]["observation"]``, default
+        ``"belief"``)."""
+        cfg = self.env_kwargs.get("config") or {}
+        return str(cfg.get("observation", "belief")) if isinstance(cfg, dict) else "belief"
 
     def resolved_env_kwargs(self) -> dict[str, Any]:
         """The ``gym.make`` arguments of the run: ``env_kwargs`` with the reward preset."""
@@ -431,7 +447,14 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
     try:
         tb = str(out / "tb") if config.tensorboard else None
         model = build_model(config, env, tensorboard_log=tb)
-        callbacks: list[BaseCallback] = [EpisodeMetricsCallback()]
+        title = (
+            f"{config.algo} on {config.env_kwargs.get('world', 'paper')} "
+            f"({config.observation} observation), seed {config.seed}"
+        )
+        callbacks: list[BaseCallback] = [
+            EpisodeMetricsCallback(),
+            LearningCurveCallback(out, title=title),
+        ]
         if config.checkpoint_every is not None:
             callbacks.append(
                 CheckpointCallback(

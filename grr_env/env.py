@@ -21,6 +21,7 @@ import filters
 from filters.belief import Belief
 from filters.motion import wrap_angle
 from grr_env import metrics
+from grr_env import observation as ego
 from grr_env.render import HumanWindow, Renderer, Scene
 from grr_env.simulate import RobotSim, SimConfig, SimStep
 from grr_env.world import World, load_world, random_world
@@ -57,6 +58,9 @@ _RESERVED_FILTER_PARAMS: Final[tuple[str, ...]] = (
     "seed",
     "n_landmarks",
 )
+
+#: ``config["observation"]`` choices (see :class:`GRRSlamEnv`, Observation Space).
+OBSERVATIONS: Final[tuple[str, ...]] = ("belief", "egocentric")
 
 #: ``options`` accepted by :meth:`GRRSlamEnv.reset`.
 RESET_OPTIONS: Final[tuple[str, ...]] = ("start_pose",)
@@ -142,6 +146,10 @@ def default_config() -> dict[str, Any]:
         random_world: keyword arguments of :func:`grr_env.world.random_world`, used when the
             env is made with ``world="random"`` (a new world from ``np_random`` at every reset).
         render_height: frame height [px] (the width follows from the world's aspect).
+        observation: ``"belief"`` (world-frame belief, one slot per landmark id; what the
+            scripted drivers read) or ``"egocentric"`` (robot-frame, bounds independent of the
+            world: :mod:`grr_env.observation`; what the learned explorer reads).
+        egocentric: :class:`grr_env.observation.EgoParams` fields to override.
     """
     return {
         "sim": {},
@@ -161,10 +169,12 @@ def default_config() -> dict[str, Any]:
         "pose_margin": 5.0,
         "random_world": {},
         "render_height": 480,
+        "observation": "belief",
+        "egocentric": {},
     }
 
 
-_NESTED: Final[tuple[str, ...]] = ("sim", "reward", "filter_params", "random_world")
+_NESTED: Final[tuple[str, ...]] = ("sim", "reward", "filter_params", "random_world", "egocentric")
 
 
 def merge_config(config: dict[str, Any] | None) -> dict[str, Any]:
@@ -223,6 +233,12 @@ def merge_config(config: dict[str, Any] | None) -> dict[str, Any]:
         raise ValueError(f"config['pose_margin']: expected a finite number >= 0, got {v!r}")
     if not isinstance(cfg["reverse"], bool):
         raise ValueError(f"config['reverse']: expected a bool, got {cfg['reverse']!r}")
+    if cfg["observation"] not in OBSERVATIONS:
+        raise ValueError(
+            f"config['observation']: unknown {cfg['observation']!r}; "
+            f"valid: {', '.join(OBSERVATIONS)}"
+        )
+    ego.EgoParams.from_dict(cfg["egocentric"])  # ValueError naming the bad field
     h = cfg["render_height"]
     if isinstance(h, bool) or not isinstance(h, int | np.integer) or h < 96:
         raise ValueError(f"config['render_height']: expected an int >= 96, got {h!r}")
@@ -512,8 +528,15 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self._filter = self._make_filter(0)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        obs_space = self._make_observation_space()
-        self.observation_space = obs_space
+        self._egocentric = cfg["observation"] == "egocentric"
+        belief_space = self._make_observation_space()
+        self._ego_params = self._make_ego_params()
+        self._ego_layout = ego.layout(self._ego_params)
+        self._ego_state: dict[str, Any] = {}
+        self._motion = np.zeros((1, 2))
+        self.observation_space = (
+            ego.observation_space(self._ego_params) if self._egocentric else belief_space
+        )
         # flat layout of the observation (see belief_observation), bounds as float64 copies of
         # the float32 box bounds so that a clipped value cast to float32 stays inside the box
         self._slices: dict[str, slice] = {}
@@ -521,7 +544,7 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         highs: list[FloatArray] = []
         start = 0
         for key in OBS_KEYS:
-            box = obs_space.spaces[key]
+            box = belief_space.spaces[key]
             assert isinstance(box, spaces.Box)
             size = int(np.prod(box.shape))
             self._slices[key] = slice(start, start + size)
@@ -571,6 +594,41 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             n_landmarks=self.n_landmarks,
             **params,
         )
+
+    def _make_ego_params(self) -> ego.EgoParams:
+        p = ego.EgoParams.from_dict(self.config["egocentric"])
+        if p.explore_range is None:
+            d = p.to_dict()
+            d["explore_range"] = 0.75 * self.sim_config.max_range
+            p = ego.EgoParams.from_dict(d)
+        return p
+
+    def _reset_ego_state(self) -> None:
+        """The explored-cells grid and the padded walls of the current world (K = 1)."""
+        p = self._ego_params
+        xmin, _, ymin, _ = self.world.bounds
+        nx, ny = ego.grid_shape(self.world.bounds, p.cell)
+        walls = np.asarray(self.world.walls, dtype=np.float64).reshape(1, -1, 4)
+        st: dict[str, Any] = {
+            "walls": np.ascontiguousarray(walls),
+            "n_walls": np.array([walls.shape[1]], dtype=np.int64),
+            "origin": np.array([[xmin, ymin]], dtype=np.float64),
+            "dims": np.array([[nx, ny]], dtype=np.int64),
+            "free": np.zeros((1, nx, ny), dtype=np.bool_),
+            "explored": np.zeros((1, nx, ny), dtype=np.bool_),
+        }
+        ego.free_cells(
+            st["free"], st["walls"], st["n_walls"], st["origin"], st["dims"], p.cell, p.clearance
+        )
+        self._ego_state = st
+
+    def explored_cells(self) -> NDArray[np.bool_]:
+        """``(nx, ny)`` the egocentric observation's explored grid (a copy; cells of
+        ``config["egocentric"]["cell"]`` from the world's lower-left corner). Empty before the
+        first reset or with the belief observation."""
+        if not self._ego_state:
+            return np.zeros((0, 0), dtype=bool)
+        return np.array(self._ego_state["explored"][0])
 
     def _make_observation_space(self) -> spaces.Dict:
         f = self.n_landmarks
@@ -692,7 +750,10 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self._prev_seen = b.seen.copy()
         self._prev_h_lm = self._landmark_logdets(b)
         self._prev_h_pose = self._pose_logdet(b)
-        obs = self.belief_observation(b)
+        self._motion = np.zeros((1, 2))
+        if self._egocentric:
+            self._reset_ego_state()
+        obs = self._observe(b)
         info = self._info(b, start, dict.fromkeys(REWARD_TERMS, 0.0), False, np.zeros(2), 0)
         if self.render_mode == "human":
             self.render()
@@ -723,13 +784,41 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         reward = float(sum(self._weights[k] * terms[k] for k in REWARD_TERMS))
         terminated = bool(s.collided)
         truncated = (not terminated) and self._t >= self.max_steps
-        obs = self.belief_observation(b)
+        sim = self.sim_config
+        turn = sim.max_steer if sim.motion == "bicycle" else sim.max_turn_rate
+        self._motion = np.array(
+            [[s.applied_control[0] / sim.max_speed, s.applied_control[1] / turn]]
+        )
+        obs = self._observe(b)
         info = self._info(b, s.true_pose, terms, s.collided, command, s.observations.shape[0])
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, bool(truncated), info
 
     # ------------------------------------------------------------------ observation
+    def _observe(self, b: Belief) -> ObsDict:
+        return self.egocentric_observation(b) if self._egocentric else self.belief_observation(b)
+
+    def egocentric_observation(self, b: Belief) -> ObsDict:
+        """The egocentric observation dict of a belief (:mod:`grr_env.observation`, K = 1);
+        updates the explored grid from the belief's pose (call once per step)."""
+        if not self._ego_state:
+            self._reset_ego_state()
+        st = self._ego_state
+        p = self._ego_params
+        lay = self._ego_layout
+        buf = np.empty((1, lay.size))
+        ego.observe(
+            buf, st["explored"], st["free"], st["origin"], st["dims"], st["walls"],
+            st["n_walls"], b.pose_mean[None], b.pose_cov[None], b.landmark_means[None],
+            b.landmark_covs[None], b.seen[None], np.array([b.ess / b.n_particles]),
+            self._motion, lay.starts, lay.lo, lay.hi, p.n_landmarks, p.n_rays, p.ray_range,
+            p.cell, float(p.explore_range or 0.0), self.sim_config.fov, p.lookahead,
+            p.n_sectors, p.coverage_radius,
+        )
+        out = buf[0].astype(np.float32)
+        return {k: out[sl] for k, sl in lay.slices.items()}
+
     def belief_observation(self, b: Belief) -> ObsDict:
         """The observation dict of a belief (the env's observation function; new arrays).
 
