@@ -1,0 +1,35 @@
+"""Bit-for-bit regression: today's filters against the beliefs recorded before issue 16.
+
+The references (``tests/data/fastslam_reference.npz``, :mod:`tests.fastslam_references`) were
+recorded from the per-step FastSLAM 2.0. With an observation every step, both proposals must
+reproduce them exactly; on the sparse trace, the per-step proposal must.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tests import fastslam_references as refs
+
+_TRACES = refs.traces()
+_REF = np.load(refs.PATH)
+
+
+def _check(case: tuple[str, str, str, dict[str, Any]], **extra: Any) -> None:
+    tr, f, r, params = case
+    got = refs.record(_TRACES[tr], f, r, **params, **extra)
+    k = refs.key(tr, f, r, params)
+    for name, arr in got.items():
+        want = _REF[f"{k}/{name}"]
+        assert np.array_equal(arr, want, equal_nan=True), f"{k}/{name} differs"
+
+
+@pytest.mark.parametrize("case", refs.cases(), ids=lambda c: refs.key(*c))
+def test_default_filters_reproduce_the_recorded_beliefs(case) -> None:
+    """Every filter with its default options, where the default must not have changed."""
+    if case[0] == "sparse" and case[1] == "fastslam2":
+        pytest.skip("the default FastSLAM 2.0 proposal differs on sparse observations")
+    _check(case)
