@@ -61,8 +61,12 @@ def make(name: str = "fastslam2", **params: Any) -> FastSLAMBase:
     ``n_landmarks``, ``motion``, ``wheelbase``, ``control_cov``, ``obs_cov``,
     ``resample_threshold``, ``resampler_params``, ``pose_floor``, and ``association``:
     ``"known"`` (ids in the observations) or ``"ml"`` (per-particle maximum-likelihood
-    association, :mod:`filters.association`, with ``association_params``). Unknown names raise
-    ``ValueError`` listing the valid ones.
+    association, :mod:`filters.association`, with ``association_params``). FastSLAM 2.0 also
+    takes ``proposal``: ``"interval"`` (default: the motion prior is carried between
+    observations and the pose sampled once per observation) or ``"per_step"`` (sampled every
+    control step); ``"fastslam2_per_step"`` is the latter by name (see
+    :class:`filters.fastslam.FastSLAM2`). Unknown names raise ``ValueError`` listing the valid
+    ones.
     """
     factory = get_filter_factory(name)
     flt: FastSLAMBase = factory(**params)

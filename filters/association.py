@@ -486,7 +486,11 @@ class FastSLAM1ML(_MLFastSLAM, FastSLAM1):
 
 class FastSLAM2ML(_MLFastSLAM, FastSLAM2):
     """FastSLAM 2.0 with per-particle ML association (scored at the predicted pose with the
-    pose prior marginalised; the proposal uses each particle's own associations)."""
+    pose prior marginalised; the proposal uses each particle's own associations). It samples
+    every step from the one-step prior (``proposal="per_step"``, the only one it implements):
+    the motion prior is not carried between observations."""
+
+    proposals = ("per_step",)
 
     def _sample_and_associate(
         self, u: FloatArray, dt: float, z: FloatArray

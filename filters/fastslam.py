@@ -2,26 +2,21 @@
 
 Known data association: every observation carries its landmark id. The particle set is held in
 arrays — poses ``(N, 3)``, landmark means ``(N, F, 2)``, landmark covariances ``(N, F, 2, 2)``,
-log-weights ``(N,)`` — and every step is a fixed number of numpy operations over particles ×
-observations, whatever ``N``.
+log-weights ``(N,)``; FastSLAM 2.0 adds the carried motion-prior covariances ``(N, 3, 3)`` —
+and every step is a fixed number of compiled passes over particles × observations, whatever
+``N``.
 
 One step (:meth:`FastSLAMBase.step`)
 ------------------------------------
 1. **Sample poses.**
    *FastSLAM 1.0*: each particle draws its own noisy control ``u + e, e ~ N(0, Q)`` and moves by
    the motion model (the proposal is the motion prior).
-   *FastSLAM 2.0* (Montemerlo 2003; Thrun, Burgard & Fox, *Probabilistic Robotics* ch. 13; Tim
-   Bailey's simulator): the prior ``N(f(x, u), Pv0)`` with ``Pv0 = Gu Q Gu^T + diag(pose_floor^2)``
-   is refined by every observation of an already-mapped landmark,
-   ``Pv = (Pv0^-1 + sum_j Hv_j^T Sf_j^-1 Hv_j)^-1``,
-   ``xv = f(x, u) + Pv sum_j Hv_j^T Sf_j^-1 (z_j - h_j)``, ``Sf_j = Hf_j P_j Hf_j^T + R``,
-   all Jacobians taken at the predicted pose ``f(x, u)``. This is the information form of
-   Bailey's one-observation-at-a-time refinement linearised at the predicted pose (the two agree
-   exactly for one observation and to first order for several); the pose is then sampled from
-   ``N(xv, Pv)``. ``pose_floor`` keeps ``Pv0`` invertible: ``Gu Q Gu^T`` has rank 2 (two control
-   inputs drive three pose components).
+   *FastSLAM 2.0*: each particle's pose is drawn from its motion prior refined by the
+   observations of already-mapped landmarks (below). By default (``proposal="interval"``) the
+   prior is carried over the steps that observe no mapped landmark and the pose is sampled once,
+   at the next step that does; ``proposal="per_step"`` samples every step.
 2. **Weight.** ``log w += sum_j log N(z_j; h(x_s, mu_j), Hf P Hf^T + R)`` at the sampled pose
-   ``x_s``; FastSLAM 2.0 multiplies by ``prior / proposal = N(x_s; f(x,u), Pv0) / N(x_s; xv, Pv)``
+   ``x_s``; FastSLAM 2.0 multiplies by ``prior / proposal = N(x_s; x_pred, Pv0) / N(x_s; xv, Pv)``
    (Bailey's importance weight: likelihood × prior / proposal). First sightings do not weigh.
 3. **Update the map** at the sampled pose: an EKF update per observed landmark, and first
    sightings initialised from the inverse observation (``Gz R Gz^T`` covariance).
@@ -31,7 +26,77 @@ One step (:meth:`FastSLAMBase.step`)
    zero weight and are counted in ``Belief.diagnostics["nonfinite_particles"]``; if all do, the step
    raises :class:`FilterDivergedError`.
 5. **Resample** with the configured scheme (every step — the paper — or when
-   ``ESS < resample_threshold * N``).
+   ``ESS < resample_threshold * N``). Resampling copies everything a particle carries,
+   including a carried motion prior.
+
+FastSLAM 2.0: the proposal, and the motion prior carried between observations
+-----------------------------------------------------------------------------
+Sources: M. Montemerlo, *FastSLAM: A Factored Solution to the Simultaneous Localization and
+Mapping Problem With Unknown Data Association*, PhD thesis, CMU 2003, ch. 3 (and Montemerlo,
+Thrun, Koller & Wegbreit, IJCAI 2003); Thrun, Burgard & Fox, *Probabilistic Robotics* ch. 13.3;
+T. Bailey and J. Nieto, FastSLAM 2.0 simulator (MATLAB, 2006: ``fastslam2/predict.m``,
+``sample_proposal.m``, ``fastslam2_sim.m``).
+
+*Accumulated prior.* Let particle ``n`` have been sampled at step ``s`` (pose ``x_s``) and let
+steps ``s+1 .. t`` bring controls ``u_k`` but no observation of a mapped landmark. Linearising
+the motion model ``x_k = f(x_{k-1}, u_k + e_k)``, ``e_k ~ N(0, Q)``, at the noise-free
+predicted means ``x̄_k = f(x̄_{k-1}, u_k)``, ``x̄_s = x_s``, gives the Gaussian prior of the pose
+at step ``t`` given ``x_s`` (Bailey's ``predict``)::
+
+    Pv_s = 0,    Pv_k = Gx_k Pv_{k-1} Gx_k^T + Gu_k Q Gu_k^T + F,    k = s+1 .. t
+
+with ``Gx_k = d f / d x`` and ``Gu_k = d f / d u`` taken at ``(x̄_{k-1}, u_k)`` (the pose before
+the step, as Bailey does) and ``F = diag(pose_floor^2)``, a tiny per-step pose noise that keeps
+``Pv`` invertible after a single step (``Gu Q Gu^T`` has rank 2: two control inputs drive three
+pose components). Between samples the particle stores only ``(x̄_k, Pv_k)``; no random number is
+drawn.
+
+*Refined proposal* (at the step ``t`` that observes mapped landmarks ``j``, with per-particle
+landmark estimates ``(mu_j, P_j)``): with ``Hv_j, Hf_j`` the Jacobians of ``h`` with respect to
+pose and landmark at ``(x̄_t, mu_j)``, ``Sf_j = Hf_j P_j Hf_j^T + R`` and innovations
+``v_j = z_j - h(x̄_t, mu_j)`` (bearing wrapped)::
+
+    Pv = (Pv_t^-1 + sum_j Hv_j^T Sf_j^-1 Hv_j)^-1,    xv = x̄_t + Pv sum_j Hv_j^T Sf_j^-1 v_j
+
+and ``x_t ~ N(xv, Pv)``. This is the information form of Bailey's one-observation-at-a-time
+refinement; his re-linearises each observation at the mean refined by the previous ones, this
+linearises all at ``x̄_t``; the two agree exactly for one observation and to first order for
+several (the difference is second order in the prior's spread, which is small against the
+landmark ranges).
+
+*Weight over the interval.* The target density of the pose at ``t`` given ``x_s`` is the
+accumulated prior times the observation likelihood with the map marginalised,
+``p(z_t | x_t) = prod_j N(z_j; h(x_t, mu_j), Sf_j(x_t))``, and the particle's pose was drawn from
+``N(xv, Pv)``; the importance weight over the whole interval ``s+1 .. t`` is therefore (Bailey's
+``sample_proposal``; Montemerlo 2003, ch. 3, FastSLAM 2.0's importance weight with the
+one-step prior replaced by the accumulated one)::
+
+    w_t = w_s × p(z_t | x_t) N(x_t; x̄_t, Pv_t) / N(x_t; xv, Pv)
+
+The silent steps do not change the weights (no observation, no likelihood). After the sample
+``Pv`` is reset to zero (Bailey: ``Pv = zeros(3)``). With an observation of a mapped landmark
+at every step this *is* the per-step proposal (``Pv_{t-1} = 0``), bit for bit.
+
+*A step that observes only new landmarks* (none mapped, so nothing refines the prior): the pose
+is sampled from the accumulated prior ``N(x̄_t, Pv_t)`` — prior / proposal = 1, the weights are
+unchanged — and the landmarks are initialised from the sample (Bailey's ``fastslam2_sim``). So
+with an observation every step the result is again the per-step filter's, bit for bit.
+
+*Belief between observations.* :meth:`FastSLAM2.belief` reports the particles' predicted means
+as ``particle_poses`` and ``pose_cov`` is the covariance of the mixture
+``sum_n w_n N(x̄_n, Pv_n)``: the weighted spread of the means plus ``sum_n w_n Pv_n``, so the
+reported uncertainty keeps growing between observations as the particles' would.
+
+*Resampling between observations* (possible with ``resample_threshold=None``, which resamples
+every step) copies the predicted means and the accumulated covariances with their particles.
+With uniform weights RSR and GRR keep every particle; the random schemes duplicate some, whose
+copies diverge at the next sample.
+
+*Per-step proposal* (``proposal="per_step"``): every step samples from the one-step prior
+``N(f(x, u), Gu Q Gu^T + F)`` refined by that step's observations of mapped landmarks — the
+prior alone when there are none. Where observations are sparser than controls it refines only
+the last step's prior, and the proposal misses the noise of the steps before it, so the weights
+are more uneven (lower ESS) than they need be. Kept for comparison (``fastslam2_per_step``).
 
 A landmark observed twice in one step is handled in rounds (the second sighting updates the
 estimate the first produced); the proposal uses every sighting of a landmark mapped before the step.
@@ -39,6 +104,7 @@ estimate the first produced); the proposal uses every sighting of a landmark map
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from typing import Any, Self, cast
 
@@ -63,6 +129,9 @@ from filters.validation import (
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+
+#: FastSLAM 2.0 proposals (:class:`FastSLAM2` ``proposal=``); the first is the default.
+PROPOSALS: tuple[str, ...] = ("interval", "per_step")
 
 #: Default control noise Q: 0.1 m/s on speed, 3 degrees on steering (the simulator's defaults).
 DEFAULT_CONTROL_COV: tuple[tuple[float, float], ...] = (
@@ -122,7 +191,8 @@ class FastSLAMBase:
             resamples when ``ESS < f * N``.
         resampler_params: keyword arguments of the resampler (e.g. GRR's ``evenness``).
         pose_floor: ``(3,)`` or scalar standard deviations ``[m, m, rad]`` added in quadrature to
-            the FastSLAM 2.0 pose prior (keeps it invertible; unused by FastSLAM 1.0).
+            the FastSLAM 2.0 pose prior at every control step (keeps it invertible; unused by
+            FastSLAM 1.0).
         association: ``"known"`` (observations carry landmark ids; this class) or ``"ml"``
             (no ids: per-particle maximum-likelihood association). ``"ml"`` constructs the
             subclass :class:`filters.association.FastSLAM2ML` / ``FastSLAM1ML`` instead; see
@@ -424,30 +494,126 @@ class FastSLAM1(FastSLAMBase):
 
 
 class FastSLAM2(FastSLAMBase):
-    """FastSLAM 2.0: poses sampled from the observation-refined proposal (see module docs)."""
+    """FastSLAM 2.0: poses sampled from the observation-refined proposal (see module docs).
+
+    Args:
+        proposal: ``"interval"`` (default; Bailey's simulator) carries each particle's motion
+            prior — the predicted mean and the accumulated covariance — over steps without an
+            observation of a mapped landmark and samples once, at the next such step, from the
+            prior refined by the observations; ``"per_step"`` samples every step from the
+            one-step prior refined by that step's observations (the project's FastSLAM 2.0
+            before issue 16). The two coincide bit for bit when every step observes a mapped
+            landmark. See the module docstring.
+        **kwargs: see :class:`FastSLAMBase`.
+    """
 
     name = "fastslam2"
+    #: Proposals this class implements; the first is the default.
+    proposals: tuple[str, ...] = PROPOSALS
+
+    def __init__(self, *, proposal: str | None = None, **kwargs: Any) -> None:
+        valid = type(self).proposals
+        if proposal is None:
+            proposal = valid[0]
+        if proposal not in valid:
+            raise ValueError(
+                f"unknown proposal {proposal!r} for {type(self).__name__}; valid: "
+                + ", ".join(map(repr, valid))
+            )
+        self.proposal = proposal
+        self._carry = proposal == "interval"
+        super().__init__(**kwargs)
+
+    def reset(self, initial_pose: ArrayLike, initial_cov: ArrayLike | None = None) -> None:
+        """Start over (see :meth:`FastSLAMBase.reset`); no motion prior is carried."""
+        super().reset(initial_pose, initial_cov)
+        self._pv = np.zeros((self.n_particles, 3, 3))
+        self._pending = False
+
+    @property
+    def carried_covariances(self) -> FloatArray:
+        """``(N, 3, 3)`` accumulated pose-prior covariance of every particle since its pose was
+        last sampled (zeros right after an observation of a mapped landmark, and always with
+        ``proposal="per_step"``); :attr:`poses` are then the predicted means (read-only view)."""
+        return _readonly(self._pv)
 
     def _proposal(
         self, u: FloatArray, dt: float, ids: IntArray, z: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``(x_pred (N,3), Pv0 (N,3,3), xv (N,3), Pv (N,3,3))`` of the FastSLAM 2.0 proposal."""
-        out: tuple[FloatArray, FloatArray, FloatArray, FloatArray] = kernels.fs2_proposal(
+        """``(x_pred (N,3), Pv0 (N,3,3), xv (N,3), Pv (N,3,3))`` of the FastSLAM 2.0 proposal:
+        the prior carried one step further (``Pv0`` accumulated since the last sample; the
+        one-step prior when none is carried) and its refinement by ``ids``/``z``."""
+        zc = np.ascontiguousarray(z)
+        if self._pending:
+            out: tuple[FloatArray, FloatArray, FloatArray, FloatArray] = (
+                kernels.fs2_carry_proposal(
+                    self._poses, self._pv, u, dt, self.wheelbase, self._model_code,
+                    self.control_cov, self._floor_cov, self._lm_mean, self._lm_cov, ids, zc,
+                    self.obs_cov,
+                )
+            )
+            return out
+        out = kernels.fs2_proposal(
             self._poses, u, dt, self.wheelbase, self._model_code, self.control_cov,
-            self._floor_cov, self._lm_mean, self._lm_cov, ids, np.ascontiguousarray(z),
-            self.obs_cov,
+            self._floor_cov, self._lm_mean, self._lm_cov, ids, zc, self.obs_cov,
         )
         return out
 
     def _sample_poses(
         self, u: FloatArray, dt: float, ids: IntArray, z: FloatArray
     ) -> FloatArray:
+        if self._carry and ids.size == 0:
+            # No mapped landmark observed: carry the prior (sampled in _fuse if a new landmark
+            # is mapped this step, else at the next observation of a mapped landmark).
+            kernels.fs2_carry(
+                self._poses, self._pv, u, dt, self.wheelbase, self._model_code,
+                self.control_cov, self._floor_cov,
+            )
+            self._pending = True
+            return np.zeros(self.n_particles)
         x_pred, pv0, xv, pv = self._proposal(u, dt, ids, z)
         eps = self.rng.standard_normal((self.n_particles, 3))
         xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pv, eps, ids.size > 0)
         self._poses = xs
+        if self._pending:
+            self._pv.fill(0.0)
+            self._pending = False
         out: FloatArray = corr
         return out
+
+    def _fuse(self, ids: IntArray, z: FloatArray) -> FloatArray:
+        if ids.size and self._pending:
+            # Only new landmarks observed while a prior is carried: sample the pose from the
+            # accumulated prior (no observation refines it; prior / proposal = 1), then map.
+            eps = self.rng.standard_normal((self.n_particles, 3))
+            self._poses, _ = kernels.fs2_sample(
+                self._poses, self._pv, self._poses, self._pv, eps, False
+            )
+            self._pv.fill(0.0)
+            self._pending = False
+        return super()._fuse(ids, z)
+
+    def _drop_nonfinite(
+        self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]
+    ) -> int:
+        return super()._drop_nonfinite(nonfinite, logw, self._pv, *extra)
+
+    def _resample(self, w: FloatArray) -> None:
+        super()._resample(w)
+        if self._resampled and self._pending:
+            self._pv = self._pv[self._ancestors]
+
+    def belief(self) -> Belief:
+        """A snapshot of the posterior (see :meth:`FastSLAMBase.belief`). While a motion prior
+        is carried, ``particle_poses`` are the predicted means and ``pose_cov`` adds the
+        weighted mean of the particles' accumulated covariances to the spread of the means:
+        ``sum_n w_n (Pv_n + (x_n - x)(x_n - x)^T)``, the covariance of the mixture
+        ``sum_n w_n N(x_n, Pv_n)``."""
+        b = super().belief()
+        if not self._pending:
+            return b
+        carried = np.einsum("n,nij->ij", b.weights, self._pv)
+        return dataclasses.replace(b, pose_cov=b.pose_cov + carried)
 
 
 def _readonly(a: NDArray[Any]) -> NDArray[Any]:
@@ -456,5 +622,14 @@ def _readonly(a: NDArray[Any]) -> NDArray[Any]:
     return view
 
 
+def fastslam2_per_step(**params: Any) -> FastSLAM2:
+    """:class:`FastSLAM2` with ``proposal="per_step"`` (registered as ``"fastslam2_per_step"``,
+    so studies that pick filters by name can compare the two proposals on the same traces)."""
+    if "proposal" in params:
+        raise ValueError("fastslam2_per_step fixes proposal='per_step'; use 'fastslam2' to choose")
+    return FastSLAM2(proposal="per_step", **params)
+
+
 register_filter("fastslam1", FastSLAM1)
 register_filter("fastslam2", FastSLAM2)
+register_filter("fastslam2_per_step", fastslam2_per_step)

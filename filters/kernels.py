@@ -228,47 +228,145 @@ def solve_proposal(
 
 
 @_jit
+def _pose_jacobian(th: float, v: float, g: float, dt: float, model: int) -> tuple[float, float]:
+    """``(Gx[0, 2], Gx[1, 2])``: the off-identity entries of the pose Jacobian ``Gx`` of the
+    motion model at heading ``th`` (``Gx = I`` except ``d x' / d th`` and ``d y' / d th``)."""
+    a = g + th if model == BICYCLE else th + 0.5 * g * dt
+    return -v * dt * math.sin(a), v * dt * math.cos(a)
+
+
+@_jit
+def _prior(
+    pose: FloatArray, pv_prev: FloatArray, carry: bool, u: FloatArray, dt: float, wb: float,
+    model: int, q: FloatArray, floor: FloatArray, x_out: FloatArray, pv_out: FloatArray,
+    gu: FloatArray, gpg: FloatArray,
+) -> None:
+    """One control step of a particle's Gaussian pose prior: ``x_out = f(pose, u)`` and
+    ``pv_out = [Gx pv_prev Gx^T] + Gu Q Gu^T + floor`` (Jacobians at ``pose``; the bracket only
+    if ``carry``; ``gu (3,2)`` and ``gpg (3,3)`` are scratch). ``pv_out`` may be ``pv_prev``.
+    With ``pv_prev = 0`` the result is bit-identical to ``carry=False`` (adding exact zeros)."""
+    if carry:
+        g02, g12 = _pose_jacobian(pose[2], u[0], u[1], dt, model)
+        # Gx P Gx^T into gpg: rows 0, 1 of P gain g * row 2, then columns 0, 1 gain g * column 2
+        for j in range(3):
+            gpg[0, j] = pv_prev[0, j] + g02 * pv_prev[2, j]
+            gpg[1, j] = pv_prev[1, j] + g12 * pv_prev[2, j]
+            gpg[2, j] = pv_prev[2, j]
+        for i in range(3):
+            gpg[i, 0] += g02 * gpg[i, 2]
+            gpg[i, 1] += g12 * gpg[i, 2]
+    _predict(pose[0], pose[1], pose[2], u[0], u[1], dt, wb, model, x_out, gu)
+    for i in range(3):
+        for j in range(3):
+            acc = floor[i, j]
+            if carry:
+                acc += 0.5 * (gpg[i, j] + gpg[j, i])
+            for a in range(2):
+                for b in range(2):
+                    acc += gu[i, a] * q[a, b] * gu[j, b]
+            pv_out[i, j] = acc
+
+
+@_jit
+def _refine(
+    x_pred: FloatArray, pv0: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray,
+    z: FloatArray, r: FloatArray, info: FloatArray, eta: FloatArray, xv: FloatArray,
+    pv: FloatArray,
+) -> None:
+    """One particle's FastSLAM 2.0 proposal ``(xv (3,), pv (3,3))`` from its prior
+    ``N(x_pred, pv0)`` and the observations ``ids``/``z`` of its mapped landmarks
+    ``lm_mean (F,2)``, ``lm_cov (F,2,2)``: information form, Jacobians at ``x_pred``; with no
+    observation the proposal is the prior."""
+    k = ids.shape[0]
+    if k == 0:
+        xv[:] = x_pred
+        pv[:] = pv0
+        return
+    _inv3(pv0, info)
+    eta[:] = 0.0
+    xp, yp, tp = x_pred[0], x_pred[1], x_pred[2]
+    for o in range(k):
+        lid = ids[o]
+        v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = landmark_terms(
+            lm_mean[lid, 0], lm_mean[lid, 1], lm_cov[lid], xp, yp, tp, z[o, 0], z[o, 1], r,
+        )
+        add_information(info, eta, v0, v1, f00, f01, f10, f11, s00, s01, s11)
+    solve_proposal(info, eta, x_pred, pv, xv)
+
+
+@_jit
 def fs2_proposal(
     poses: FloatArray, u: FloatArray, dt: float, wb: float, model: int, q: FloatArray,
     floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, z: FloatArray,
     r: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """FastSLAM 2.0 proposal of every particle: ``(x_pred (N,3), Pv0 (N,3,3), xv (N,3),
-    Pv (N,3,3))``, Jacobians at the predicted pose, observations ``ids`` of mapped landmarks."""
+    """FastSLAM 2.0 per-step proposal of every particle: ``(x_pred (N,3), Pv0 (N,3,3),
+    xv (N,3), Pv (N,3,3))`` with the one-step prior ``Pv0 = Gu Q Gu^T + floor``, Jacobians at
+    the predicted pose, observations ``ids`` of mapped landmarks."""
     n = poses.shape[0]
-    k = ids.shape[0]
     x_pred = np.empty((n, 3))
     pv0 = np.empty((n, 3, 3))
     xv = np.empty((n, 3))
     pv = np.empty((n, 3, 3))
     gu = np.empty((3, 2))
+    tmp = np.empty((3, 3))
     info = np.empty((3, 3))
     eta = np.empty(3)
     for p in range(n):
-        _predict(poses[p, 0], poses[p, 1], poses[p, 2], u[0], u[1], dt, wb, model,
-                 x_pred[p], gu)
+        _prior(poses[p], pv0[p], False, u, dt, wb, model, q, floor, x_pred[p], pv0[p], gu, tmp)
+        _refine(x_pred[p], pv0[p], lm_mean[p], lm_cov[p], ids, z, r, info, eta, xv[p], pv[p])
+    return x_pred, pv0, xv, pv
+
+
+@_jit
+def fs2_carry(
+    poses: FloatArray, pv: FloatArray, u: FloatArray, dt: float, wb: float, model: int,
+    q: FloatArray, floor: FloatArray,
+) -> None:
+    """Carry every particle's pose prior one control step, in place: the mean
+    ``poses (N,3) <- f(poses, u)`` (noise-free) and the accumulated covariance
+    ``pv (N,3,3) <- Gx pv Gx^T + Gu Q Gu^T + floor`` (Jacobians at the pose before the step).
+    A particle whose covariance is no longer finite gets a NaN pose, so the filter's
+    finiteness check drops it."""
+    n = poses.shape[0]
+    gu = np.empty((3, 2))
+    tmp = np.empty((3, 3))
+    x = np.empty(3)
+    for p in range(n):
+        _prior(poses[p], pv[p], True, u, dt, wb, model, q, floor, x, pv[p], gu, tmp)
+        ok = True
         for i in range(3):
             for j in range(3):
-                acc = floor[i, j]
-                for a in range(2):
-                    for b in range(2):
-                        acc += gu[i, a] * q[a, b] * gu[j, b]
-                pv0[p, i, j] = acc
-        if k == 0:
-            xv[p] = x_pred[p]
-            pv[p] = pv0[p]
-            continue
-        _inv3(pv0[p], info)
-        eta[:] = 0.0
-        xp, yp, tp = x_pred[p, 0], x_pred[p, 1], x_pred[p, 2]
-        for o in range(k):
-            lid = ids[o]
-            v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = landmark_terms(
-                lm_mean[p, lid, 0], lm_mean[p, lid, 1], lm_cov[p, lid], xp, yp, tp, z[o, 0],
-                z[o, 1], r,
-            )
-            add_information(info, eta, v0, v1, f00, f01, f10, f11, s00, s01, s11)
-        solve_proposal(info, eta, x_pred[p], pv[p], xv[p])
+                ok = ok and math.isfinite(pv[p, i, j])
+        if ok:
+            poses[p] = x
+        else:
+            poses[p] = math.nan
+
+
+@_jit
+def fs2_carry_proposal(
+    poses: FloatArray, pv_acc: FloatArray, u: FloatArray, dt: float, wb: float, model: int,
+    q: FloatArray, floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray,
+    z: FloatArray, r: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """FastSLAM 2.0 proposal over an interval: the carried prior ``N(poses, pv_acc)`` (the
+    predicted means and accumulated covariances since the last sample) carried through this
+    step's control as in :func:`fs2_carry`, then refined by the observations as in
+    :func:`fs2_proposal`. Returns ``(x_pred, Pv0, xv, Pv)`` like :func:`fs2_proposal`; with
+    ``pv_acc = 0`` the result is bit-identical to it. The inputs are not modified."""
+    n = poses.shape[0]
+    x_pred = np.empty((n, 3))
+    pv0 = np.empty((n, 3, 3))
+    xv = np.empty((n, 3))
+    pv = np.empty((n, 3, 3))
+    gu = np.empty((3, 2))
+    tmp = np.empty((3, 3))
+    info = np.empty((3, 3))
+    eta = np.empty(3)
+    for p in range(n):
+        _prior(poses[p], pv_acc[p], True, u, dt, wb, model, q, floor, x_pred[p], pv0[p], gu, tmp)
+        _refine(x_pred[p], pv0[p], lm_mean[p], lm_cov[p], ids, z, r, info, eta, xv[p], pv[p])
     return x_pred, pv0, xv, pv
 
 

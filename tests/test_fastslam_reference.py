@@ -33,3 +33,26 @@ def test_default_filters_reproduce_the_recorded_beliefs(case) -> None:
     if case[0] == "sparse" and case[1] == "fastslam2":
         pytest.skip("the default FastSLAM 2.0 proposal differs on sparse observations")
     _check(case)
+
+
+_FS2_CASES = [c for c in refs.cases() if c[1] == "fastslam2"]
+
+
+@pytest.mark.parametrize("case", _FS2_CASES, ids=lambda c: refs.key(*c))
+def test_per_step_proposal_reproduces_the_recorded_beliefs(case) -> None:
+    """``proposal="per_step"`` is the FastSLAM 2.0 of before issue 16, on every trace, and so
+    is the registered ``fastslam2_per_step``."""
+    _check(case, proposal="per_step")
+    tr, _, r, params = case
+    got = refs.record(_TRACES[tr], "fastslam2_per_step", r, **params)
+    for name, arr in got.items():
+        assert np.array_equal(arr, _REF[f"{refs.key(*case)}/{name}"], equal_nan=True), name
+
+
+def test_interval_proposal_differs_where_observations_are_sparse() -> None:
+    """The default (carried prior) is a different filter on the sparse trace: the references
+    are not reproduced there (while they are on the paper trace, above)."""
+    case = ("sparse", "fastslam2", "rsr", {})
+    got = refs.record(_TRACES["sparse"], "fastslam2", "rsr")
+    want = _REF[f"{refs.key(*case)}/pose_mean"]
+    assert not np.array_equal(got["pose_mean"], want)
