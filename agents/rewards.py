@@ -35,6 +35,18 @@ deterministic policy parks at the start (speed 0 for 1,952 steps, return 25.6, 5
 
 The only terms that are not potential-based shaping are then ``discovery`` (bounded by the
 landmark count) and ``collision``.
+
+:data:`EXPLORER` (``"explorer"``, the shipped policy's, ``agents/pretrained/exploration``) is
+:data:`EXPLORATION` with ``collision`` -5. With the egocentric observation
+(:mod:`grr_env.observation`: wall ranges and a frontier direction) driving pays from the first
+rollouts, so the "stand still is safest" trap that argued for -1 is gone, while the goal is to
+crash no more often than the greedy explorer: measured on random worlds (20 dev episodes, seeds
+500-519, never used for the final table), PPO with -1 after 200k steps found 28.4 landmarks
+(greedy 31.6) but hit a wall in 14 of 20 episodes (greedy 9). With gamma 0.995 (a 200-step,
+20 m horizon) the landmarks a crash forfeits later in the episode are mostly discounted away, so
+-1 undervalues survival; -5 prices a crash at five landmarks — about what a crash mid-episode
+costs within the horizon. It stays a small fraction of an episode's discovery (20-50), so
+exploring still dominates.
 """
 
 from __future__ import annotations
@@ -57,10 +69,15 @@ EXPLORATION: Final[dict[str, float]] = {
     "step": 0.0,
 }
 
+#: Preset of the shipped learned explorer (``agents/pretrained/exploration``; see the module
+#: docstring): :data:`EXPLORATION` with a five-landmark collision penalty.
+EXPLORER: Final[dict[str, float]] = {**EXPLORATION, "collision": -5.0}
+
 #: Presets by name; ``"env"`` means the env's own defaults (no override).
 PRESETS: Final[dict[str, dict[str, float] | None]] = {
     ENV_DEFAULT: None,
     "exploration": EXPLORATION,
+    "explorer": EXPLORER,
 }
 
 assert set(EXPLORATION) == set(REWARD_TERMS), "the preset must weight every env reward term"
@@ -88,4 +105,4 @@ def with_reward(env_kwargs: dict[str, Any], preset: str) -> dict[str, Any]:
     return out
 
 
-__all__ = ["ENV_DEFAULT", "EXPLORATION", "PRESETS", "reward_preset", "with_reward"]
+__all__ = ["ENV_DEFAULT", "EXPLORATION", "EXPLORER", "PRESETS", "reward_preset", "with_reward"]

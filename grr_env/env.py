@@ -352,7 +352,38 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
 
     ## Observation Space
 
-    A `Dict` of `float32` `Box`es, computed from the filter's belief alone (`filters.Belief`:
+    `config["observation"]` selects one of two observations, both computed from the filter's
+    belief (never the ground truth):
+
+    - `"belief"` (default): world coordinates, one slot per landmark id (below). Its bounds
+      come from the world's size and landmark count, so a policy trained on one world size is
+      refused on another; the scripted drivers (`agents.policies`, `agents.greedy`) read it.
+    - `"egocentric"`: the estimated robot frame with fixed bounds, the same space on every
+      world (`grr_env.observation`, parameters `config["egocentric"]`): what the learned
+      explorer (`agents/pretrained/exploration`) reads.
+
+    | Key (egocentric) | Shape | Content                                              |
+    |------------------|-------|------------------------------------------------------|
+    | `pose_std`       | (3,)  | pose std along estimated forward, left [m]; heading  |
+    | `ess`            | (1,)  | effective sample size / N                            |
+    | `landmarks`      | (5k,) | k = 8 nearest mapped landmarks (6)                   |
+    | `wall_ranges`    | (16,) | ranges to the known walls from the estimated pose (7)|
+    | `frontier`       | (8,)  | two cues to the nearest unexplored free cell (8)     |
+    | `coverage`       | (8,)  | unexplored fraction of free cells within 6 m, 8 sectors|
+    | `motion`         | (2,)  | applied speed / max speed, steering / its limit      |
+
+    (6) forward, left [m] in the robot frame (clipped to +-12 m), their std [m], 1 if the slot
+    is used; nearest first. (7) 16 rays from the heading anticlockwise, capped at 10 m.
+    (8) cos, sin of the bearing to the point 2 m along the shortest grid path, the path length
+    [m] (<= 50), 1 if one is reachable; first any path, then paths that do not start by
+    turning round.
+
+    The explored grid (0.5 m cells; a cell is explored once seen, in range, field of view and
+    line of sight, from the *estimated* pose) is the env's memory of where it has been; it
+    restarts at every reset (`GRRSlamEnv.explored_cells()` returns it).
+
+    The `"belief"` observation is a `Dict` of `float32` `Box`es, computed from the belief
+    (`filters.Belief`:
     weighted-mean pose, pose covariance, per-landmark mixture mean and covariance, ESS). `F` is
     the world's landmark count (50), one fixed slot per landmark id. Every value is clipped into
     its box (bounds below; `B = (xmin, xmax, ymin, ymax)` the world bounds, `m = pose_margin`

@@ -458,8 +458,12 @@ def test_reward_presets() -> None:
     assert set(EXPLORATION) == set(REWARD_TERMS)
     assert EXPLORATION["accuracy"] == 0.0 and EXPLORATION["step"] == 0.0  # no per-step term
     assert reward_preset("env") is None
-    with pytest.raises(ValueError, match="unknown reward preset 'fast'; valid: env, exploration"):
+    with pytest.raises(
+        ValueError, match="unknown reward preset 'fast'; valid: env, exploration, explorer"
+    ):
         reward_preset("fast")
+    explorer = reward_preset("explorer")
+    assert explorer is not None and explorer == {**EXPLORATION, "collision": -5.0}
     kw = with_reward({"config": {"max_steps": 5, "reward": {"discovery": 2.0}}}, "exploration")
     assert kw["config"]["max_steps"] == 5
     assert kw["config"]["reward"] == {**EXPLORATION, "discovery": 2.0}  # given weights win

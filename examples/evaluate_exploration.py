@@ -1,0 +1,244 @@
+"""Evaluate a trained exploration policy against the greedy explorer and the random policy.
+
+Run from the project root (the shipped policy by default)::
+
+    .venv/bin/python examples/evaluate_exploration.py --workers 2
+    .venv/bin/python examples/evaluate_exploration.py --model runs/x --random-episodes 20
+
+What it runs, all with the model's own env settings (filter, resampler, particles, reward) and
+episode seeds ``seed, seed + 1, ...`` (default 1000: never used in training, whose envs are
+seeded ``0, 1, ...`` once and then run on):
+
+1. the policy, greedy and random on random worlds (``--random-episodes``) and on the paper world
+   (``--paper-episodes``), paired by seed (same world, same start, same noise stream);
+2. the policy with RSR and with GRR belief on random worlds (``--filter-episodes``).
+
+Greedy and random read the ``belief`` observation (they need world coordinates), the policy its
+own (``egocentric``); the rewards are the same for all. Paired differences are
+:func:`grr_env.study.stats.paired_mean_difference` (mean difference, bootstrap 95% interval,
+Wilcoxon signed-rank p). The RMS pose error is also compared over equal driving time (the first
+``K`` steps, ``K`` the shorter episode of the pair; :func:`agents.evaluate.equal_time_pose_rms`).
+
+Writes ``OUT/results.json`` and ``OUT/results.md`` (the tables). Greedy and random results do
+not depend on the model and are cached in ``--cache`` (keyed by their env arguments, episodes
+and seed; ``--only-baselines`` fills the cache, e.g. while a model trains).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MODEL = Path("agents/pretrained/exploration")
+
+#: (metric, label, format) rows of the tables.
+ROWS: tuple[tuple[str, str, str], ...] = (
+    ("landmarks", "landmarks discovered", ".1f"),
+    ("collided", "collision rate", ".2f"),
+    ("pose_rms", "RMS pose error [m]", ".3f"),
+    ("map_error", "final map error [m]", ".3f"),
+    ("steps", "steps", ".0f"),
+    ("ret", "return", ".1f"),
+)
+
+
+def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
+    """One evaluation in a worker: ``(label, policy, world, episodes, seed, resampler)``."""
+    import torch
+
+    torch.set_num_threads(1)
+    from agents.evaluate import evaluate, model_policy, resolve_policy
+
+    label, policy, world, episodes, seed, resampler = args
+    t0 = time.perf_counter()
+    baseline = policy in ("greedy", "random")
+    spec = resolve_policy(policy) if baseline else model_policy(policy)
+    kw = json.loads(json.dumps(_model_env_kwargs(MODEL_PATH[0]) if baseline else spec.env_kwargs))
+    if baseline:  # the same env and rewards, with the belief observation the baselines read
+        kw.setdefault("config", {})["observation"] = "belief"
+        kw["config"].pop("egocentric", None)
+    kw["world"] = world
+    if resampler is not None:
+        kw["resampler"] = resampler
+    key = {"policy": policy, "env_kwargs": kw, "episodes": episodes, "seed": seed}
+    cache = CACHE_DIR[0] / (label.replace("/", "_") + ".json") if baseline else None
+    if cache is not None and cache.is_file():
+        doc = json.loads(cache.read_text())
+        if doc.get("key") == key:  # a baseline does not depend on the model: reuse it
+            return dict(doc["result"])
+    rep = evaluate(spec, episodes, seed, env_kwargs=kw)
+    result = {
+        "label": label,
+        "episodes": [e.as_dict() for e in rep.episodes],
+        "pose_errors": [list(e.pose_errors) for e in rep.episodes],
+        "env_kwargs": rep.env_kwargs,
+        "seconds": time.perf_counter() - t0,
+    }
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps({"key": key, "result": result}, default=str))
+    return result
+
+
+def _model_env_kwargs(model: str) -> dict[str, Any]:
+    """The env arguments of the run in ``model`` (from its ``config.json``; no model needed)."""
+    from agents.train import CONFIG_FILE, TrainConfig
+
+    doc = json.loads((Path(model) / CONFIG_FILE).read_text())
+    return TrainConfig.from_dict(doc["train"]).resolved_env_kwargs()
+
+
+MODEL_PATH: list[str] = [str(MODEL)]
+CACHE_DIR: list[Path] = [Path("runs/eval_cache")]
+
+
+def _init(model: str, cache: str) -> None:
+    MODEL_PATH[0] = model
+    CACHE_DIR[0] = Path(cache)
+
+
+def _values(res: dict[str, Any], metric: str) -> np.ndarray:
+    return np.array([float(e[metric]) for e in res["episodes"]], dtype=np.float64)
+
+
+def _equal_time(a: dict[str, Any], b: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ra, rb, ks = [], [], []
+    for ea, eb in zip(a["pose_errors"], b["pose_errors"], strict=True):
+        k = min(len(ea), len(eb))
+        ra.append(math.sqrt(float(np.mean(np.square(ea[:k])))))
+        rb.append(math.sqrt(float(np.mean(np.square(eb[:k])))))
+        ks.append(k)
+    return np.array(ra), np.array(rb), np.array(ks)
+
+
+def _mean_ci(v: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
+    """Mean and its 95% bootstrap percentile interval (finite values)."""
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return math.nan, math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    boots = rng.choice(v, size=(5000, v.size), replace=True).mean(axis=1)
+    return float(v.mean()), float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5))
+
+
+def _table(world: str, res: dict[str, dict[str, Any]], lines: list[str]) -> dict[str, Any]:
+    from grr_env.study.stats import paired_mean_difference
+
+    pol, gr, rnd = res["policy"], res["greedy"], res["random"]
+    n = len(pol["episodes"])
+    lines.append(f"\n### {world} world, {n} paired episodes (seeds "
+                 f"{pol['episodes'][0]['seed']}-{pol['episodes'][-1]['seed']})\n")
+    lines.append("| metric | policy | greedy | random | policy − greedy [95% CI], p "
+                 "| policy − random [95% CI], p |")
+    lines.append("|---|---|---|---|---|---|")
+    out: dict[str, Any] = {}
+    for m, label, fmt in ROWS:
+        cells = []
+        for r in (pol, gr, rnd):
+            mean, lo, hi = _mean_ci(_values(r, m))
+            cells.append(f"{mean:{fmt}} [{lo:{fmt}}, {hi:{fmt}}]")
+        diffs = []
+        for other in (gr, rnd):
+            d = paired_mean_difference(_values(pol, m), _values(other, m))
+            diffs.append(f"{d.diff:+{fmt}} [{d.diff_low:+{fmt}}, {d.diff_high:+{fmt}}], "
+                         f"p = {d.p:.2g}")
+            out.setdefault(m, {})["vs_" + ("greedy" if other is gr else "random")] = d.as_dict()
+        lines.append(f"| {label} | " + " | ".join(cells + diffs) + " |")
+    ra, rb, ks = _equal_time(pol, gr)
+    d = paired_mean_difference(ra, rb)
+    lines.append(
+        f"| RMS pose error, equal driving time [m] | {d.treatment:.3f} | {d.baseline:.3f} | "
+        f"| {d.diff:+.3f} [{d.diff_low:+.3f}, {d.diff_high:+.3f}], p = {d.p:.2g} "
+        f"(K = {ks.mean():.0f} steps on average) | |"
+    )
+    out["equal_time_pose_rms_vs_greedy"] = d.as_dict()
+    col = [int(sum(e["collided"] for e in r["episodes"])) for r in (pol, gr, rnd)]
+    lines.append(f"\nCollisions: policy {col[0]}/{n}, greedy {col[1]}/{n}, random {col[2]}/{n}.")
+    g_lm = _values(gr, "landmarks").mean()
+    p_lm = _values(pol, "landmarks").mean()
+    lines.append(f"Policy landmarks / greedy landmarks: {p_lm / g_lm:.3f}.")
+    out["collisions"] = col
+    out["landmark_ratio"] = p_lm / g_lm
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model", default=str(MODEL))
+    ap.add_argument("--random-episodes", type=int, default=40)
+    ap.add_argument("--paper-episodes", type=int, default=10)
+    ap.add_argument("--filter-episodes", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=Path("docs/results/exploration"))
+    ap.add_argument("--cache", default="runs/eval_cache",
+                    help="baseline results are cached here (they do not depend on the model)")
+    ap.add_argument("--only-baselines", action="store_true",
+                    help="run (and cache) the greedy and random evaluations only")
+    args = ap.parse_args()
+
+    m = args.model
+    jobs = [
+        ("random/policy", m, "random", args.random_episodes, args.seed, None),
+        ("random/greedy", "greedy", "random", args.random_episodes, args.seed, None),
+        ("random/random", "random", "random", args.random_episodes, args.seed, None),
+        ("paper/policy", m, "paper", args.paper_episodes, args.seed, None),
+        ("paper/greedy", "greedy", "paper", args.paper_episodes, args.seed, None),
+        ("paper/random", "random", "paper", args.paper_episodes, args.seed, None),
+    ]
+    if args.filter_episodes:
+        jobs += [
+            ("filter/rsr", m, "random", args.filter_episodes, args.seed, "rsr"),
+            ("filter/grr", m, "random", args.filter_episodes, args.seed, "grr"),
+        ]
+    if args.only_baselines:
+        jobs = [j for j in jobs if j[1] in ("greedy", "random")]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(m, args.cache)) as pool:
+        done = {r["label"]: r for r in pool.map(_job, jobs)}
+    wall = time.perf_counter() - t0
+    if args.only_baselines:
+        print(f"cached {', '.join(done)} in {args.cache} ({wall:.0f} s)")
+        return
+
+    timing = ", ".join(f"{k} {v['seconds']:.0f} s" for k, v in done.items())
+    lines = [f"Model `{m}`; evaluated in {wall:.0f} s with {args.workers} workers ({timing})."]
+    summary: dict[str, Any] = {}
+    for world in ("random", "paper"):
+        res = {p: done[f"{world}/{p}"] for p in ("policy", "greedy", "random")}
+        summary[world] = _table(world, res, lines)
+    if args.filter_episodes:
+        from grr_env.study.stats import paired_mean_difference
+
+        a, b = done["filter/grr"], done["filter/rsr"]
+        n = len(a["episodes"])
+        lines.append(f"\n### The policy with GRR vs RSR belief, random worlds, {n} paired "
+                     "episodes\n")
+        lines.append("| metric | GRR | RSR | GRR − RSR [95% CI], p |")
+        lines.append("|---|---|---|---|")
+        summary["filter"] = {}
+        for mm, label, fmt in ROWS:
+            d = paired_mean_difference(_values(a, mm), _values(b, mm))
+            lines.append(f"| {label} | {d.treatment:{fmt}} | {d.baseline:{fmt}} | "
+                         f"{d.diff:+{fmt}} [{d.diff_low:+{fmt}}, {d.diff_high:+{fmt}}], "
+                         f"p = {d.p:.2g} |")
+            summary["filter"][mm] = d.as_dict()
+    text = "\n".join(lines) + "\n"
+    print(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "results.md").write_text(text)
+    (args.out / "results.json").write_text(
+        json.dumps({"summary": summary, "runs": done}, indent=1, default=str) + "\n"
+    )
+    print(f"wrote {args.out / 'results.md'} and {args.out / 'results.json'}")
+
+
+if __name__ == "__main__":
+    main()
