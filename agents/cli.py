@@ -111,7 +111,9 @@ def register_train(subparsers: Any) -> None:
     p.add_argument("--algo", default="ppo", help="ppo | sac (default: ppo)")
     p.add_argument("--timesteps", type=positive_int, default=50_000, help="total env steps")
     p.add_argument("--n-envs", type=positive_int, default=2, help="parallel envs (default 2)")
-    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument(
+        "--seed", type=non_negative_int, default=0, help="seed of the model; env k gets seed + k"
+    )
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument(
         "--vec-env",
@@ -156,7 +158,12 @@ def register_train(subparsers: Any) -> None:
         default=16,
         help="rays of the wall-range observation added to the belief (0: belief only)",
     )
-    p.add_argument("--torch-threads", type=positive_int, default=1)
+    p.add_argument(
+        "--torch-threads",
+        type=positive_int,
+        default=1,
+        help="torch CPU threads (torch.set_num_threads)",
+    )
     p.add_argument("--verbose", type=int, choices=(0, 1, 2), default=0)
     _add_env_args(p, "resampler to train with (env default: grr)")
     p.set_defaults(func=_cmd_train)
@@ -233,7 +240,9 @@ def register_evaluate(subparsers: Any) -> None:
         "differences are reported.",
     )
     p.add_argument("policy", metavar="MODEL|autopilot|random|greedy")
-    p.add_argument("--episodes", type=positive_int, default=10)
+    p.add_argument(
+        "--episodes", type=positive_int, default=10, help="episodes per policy and resampler"
+    )
     p.add_argument(
         "--seed",
         type=non_negative_int,

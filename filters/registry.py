@@ -328,7 +328,7 @@ def _lookup(table: _Table, name: object) -> Callable[..., Any]:
         return entry
     ep = table.scan().get(key)
     if ep is None:
-        raise ValueError(f"unknown {table.kind} {key!r}; available: {', '.join(table.names())}")
+        raise ValueError(f"unknown {table.kind} {key!r}; valid: {', '.join(table.names())}")
     try:
         obj = ep.load()
     except Exception as exc:

@@ -14,6 +14,8 @@ import sys
 from collections.abc import Sequence
 from importlib.metadata import entry_points
 
+from grr_env.cli_types import HelpFormatter
+
 BUILTIN_COMMANDS: tuple[str, ...] = (
     "grr_env.study.cli",
     "grr_env.replay",
@@ -31,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
         importlib.import_module(module_name).register(sub)
     for ep in entry_points(group="grr_slam.commands"):
         ep.load()(sub)
+    for sub_parser in sub.choices.values():  # one help style for every sub-command
+        sub_parser.formatter_class = HelpFormatter
     return parser
 
 
@@ -40,9 +44,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(list(argv) if argv is not None else None)
     try:
         code = args.func(args)
-    except (ValueError, FileNotFoundError, KeyError) as exc:
-        parser.exit(2, f"grr-slam {args.command}: error: {exc}\n")
+    except (ValueError, KeyError, OSError) as exc:
+        # bad input, a bad path, a full or read-only disk: one line, no traceback
+        parser.exit(2, f"grr-slam {args.command}: error: {_one_line(exc)}\n")
     return int(code or 0)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
 
 
 if __name__ == "__main__":

@@ -43,3 +43,30 @@ def _int_at_least(text: str, lo: int) -> int:
     if v < lo:
         raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {v}")
     return v
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Help with each option's default said once and readably.
+
+    Appends ``(default: X)`` unless the help text already speaks of its default or there is
+    none to state (``None``, ``False`` flags); sequences print comma-separated
+    (``fastslam2``, not ``('fastslam2',)``). :func:`grr_env.cli.build_parser` sets it on every
+    sub-command.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        d = action.default
+        if (
+            not action.option_strings
+            or d is None
+            or d is False
+            or d is argparse.SUPPRESS
+            or "default" in text.lower()
+        ):
+            return text
+        if isinstance(d, list | tuple):
+            shown = ",".join(str(v) for v in d)
+        else:
+            shown = str(d)
+        return f"{text} (default: {shown.replace('%', '%%')})"

@@ -19,16 +19,16 @@ import os
 import sys
 from typing import Any
 
-from grr_env.cli_types import name_list, non_negative_int, positive_float, positive_int
+from grr_env.cli_types import (
+    HelpFormatter,
+    name_list,
+    non_negative_int,
+    positive_float,
+    positive_int,
+)
 
 QUICK_RUNS = 10
 QUICK_BOOT = 2000
-
-
-
-
-
-
 
 
 def _unit_float(text: str) -> float:
@@ -38,15 +38,13 @@ def _unit_float(text: str) -> float:
     return v
 
 
-
-
 def register(subparsers: Any) -> None:
     """Add the ``compare`` sub-command."""
     p = subparsers.add_parser(
         "compare",
         help="RSR vs GRR (and other resamplers) over seeds: Table III, Figs. 5-7, paired stats",
         description=(__doc__ or "").split("\n\n")[0],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     g = p.add_argument_group("study")
     g.add_argument("--world", default="paper", help="built-in world name or world JSON path")
@@ -66,7 +64,13 @@ def register(subparsers: Any) -> None:
         help="resampler names, comma-separated; rsr (else the first) is the paired baseline",
     )
     g.add_argument("--particles", type=positive_int, default=50, help="particles N")
-    g.add_argument("--runs", type=positive_int, default=None, help="runs (seeds); default 50")
+    g.add_argument(
+        "--runs",
+        type=positive_int,
+        default=None,
+        help="paired runs (seeds; each replays every filter x resampler); default 50, "
+        f"--quick {QUICK_RUNS}",
+    )
     g.add_argument("--seed", type=non_negative_int, default=0, help="study seed")
     g.add_argument(
         "--max-steps",
@@ -160,10 +164,15 @@ def register(subparsers: Any) -> None:
     )
     e.add_argument("--no-plots", action="store_true", help="skip the figures")
     e.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the outputs of another configuration in --out (refused otherwise)",
+    )
+    e.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="progress bar (default: only on a terminal)",
+        help="progress bar (default: a bar on a terminal, else a line per finished tenth)",
     )
     a = p.add_argument_group("analysis (applied when summarising; no re-run needed)")
     a.add_argument(
@@ -271,19 +280,32 @@ def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         failure_min_error=args.failure_min_error,
         n_boot=n_boot,
     )
-    run_kw = {"workers": args.workers, "scheduler": args.scheduler, "progress": args.progress}
+    run_kw = {
+        "workers": args.workers,
+        "scheduler": args.scheduler,
+        "progress": args.progress,
+        "overwrite": args.overwrite,
+    }
     if args.sweep:
         rows = run_sweep(config, args.out, analysis, **run_kw)
         print(f"sweep: {len(rows)} rows -> {os.path.join(args.out, 'sweep.md')}")
         return 0
     res = compare(config, args.out, analysis=analysis, plots=not args.no_plots, **run_kw)
-    total = sum(len(v) for v in res.result.records.values())
     print(
-        f"compare: {total} runs ({res.result.n_run_now} new) -> {res.summary_md}",
+        f"compare: {runs_phrase(config)} ({res.result.n_run_now} new) -> {res.summary_md}",
         file=sys.stdout,
     )
     _print_headline(res.rows, config)
     return 0
+
+
+def runs_phrase(config: Any) -> str:
+    """``50 paired runs (100 filter runs)``: seeds, and replays over filters x resamplers."""
+    n = config.n_filter_runs
+    if n == config.runs:
+        return f"{config.runs} runs"
+    paired = "paired " if len(config.resamplers) > 1 else ""
+    return f"{config.runs} {paired}runs ({n} filter runs)"
 
 
 def _print_headline(rows: Any, config: Any) -> None:

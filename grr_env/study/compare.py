@@ -7,6 +7,7 @@ from pathlib import Path
 
 from grr_env.study.aggregate import Analysis, Row, summarize
 from grr_env.study.config import StudyConfig
+from grr_env.study.outputs import claim, publish
 from grr_env.study.report import write_summary
 from grr_env.study.runner import StudyResult, run_study
 
@@ -31,9 +32,15 @@ def compare(
     scheduler: str | None = None,
     progress: bool | None = None,
     plots: bool = True,
+    overwrite: bool = False,
 ) -> CompareResult:
     """Run ``config`` into ``out_dir`` (skipping finished runs), then write ``summary.csv``,
     ``summary.md`` and (``plots``) the figures there.
+
+    ``out_dir`` holding another configuration's outputs is refused
+    (:class:`grr_env.study.outputs.OutputConflict`, a ``ValueError``) unless ``overwrite``,
+    which removes them first; figures of an earlier compare not drawn again are removed
+    (:mod:`grr_env.study.outputs`).
 
     Example::
 
@@ -42,6 +49,8 @@ def compare(
         print(res.summary_md.read_text())
     """
     a = analysis or Analysis()
+    config.validate_names()
+    claim(out_dir, "compare", config, overwrite=overwrite)
     result = run_study(config, out_dir, workers=workers, scheduler=scheduler, progress=progress)
     rows = summarize(config, result.records, a)
     figures: list[str] = []
@@ -50,4 +59,5 @@ def compare(
 
         figures = study_figures(config, result.records, out_dir, a)
     csv_path, md_path = write_summary(out_dir, config, rows, a, figures)
+    publish(out_dir, "compare", config, [csv_path.name, md_path.name, *figures])
     return CompareResult(result, rows, csv_path, md_path, figures)

@@ -25,11 +25,13 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from grr_env.study.records import RecordKey
 
 #: Bumped whenever the content of a run record changes meaning.
 RECORD_VERSION: int = 1
@@ -269,17 +271,44 @@ class StudyConfig:
         """Stable 12-hex-digit hash of :meth:`key_dict`."""
         return stable_hash(self.key_dict())
 
+    def params_tag(self, resampler: str) -> str:
+        """``default`` or the 8-digit hash of ``resampler``'s parameters (in the run key)."""
+        params = self.params_for(resampler)
+        return stable_hash(params, 8) if params else "default"
+
     def run_key(self, filter_name: str, resampler: str, run_index: int) -> str:
         """File stem of one run: ``<filter>__<resampler>-<params hash>__r<index>``."""
-        params = self.params_for(resampler)
-        tag = stable_hash(params, 8) if params else "default"
-        return f"{filter_name}__{resampler}-{tag}__r{int(run_index):04d}"
+        return f"{filter_name}__{resampler}-{self.params_tag(resampler)}__r{int(run_index):04d}"
+
+    def record_key(
+        self, filter_name: str, resampler: str, run_index: int, config_hash: str | None = None
+    ) -> RecordKey:
+        """What the record of one run must say about itself (:mod:`grr_env.study.records`);
+        ``config_hash``: :meth:`config_hash` if already known (it reads the world)."""
+        return RecordKey(
+            config_hash=config_hash or self.config_hash(),
+            filter=filter_name,
+            resampler=resampler,
+            params=self.params_tag(resampler),
+            run_index=int(run_index),
+        )
+
+    @property
+    def n_filter_runs(self) -> int:
+        """Filter runs of the study: runs x filters x resamplers."""
+        return int(self.runs) * len(self.filters) * len(self.resamplers)
+
+    def iter_run_keys(self) -> Iterator[tuple[int, str, str, str]]:
+        """``(run index, filter, resampler, run key)`` of every run, generated lazily (run
+        index outermost), so any run count costs constant memory."""
+        combos = self.combos()
+        for i in range(self.runs):
+            for f, r in combos:
+                yield i, f, r, self.run_key(f, r, i)
 
     def all_run_keys(self) -> list[tuple[int, str, str, str]]:
-        """``(run index, filter, resampler, run key)`` of every run of the study."""
-        return [
-            (i, f, r, self.run_key(f, r, i)) for i in range(self.runs) for f, r in self.combos()
-        ]
+        """:meth:`iter_run_keys` as a list (for small studies)."""
+        return list(self.iter_run_keys())
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able description (written beside the records)."""

@@ -59,6 +59,7 @@ key                            shape  meaning
 
 from __future__ import annotations
 
+import itertools
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -71,6 +72,7 @@ import numpy as np
 from filters.motion import wrap_angle
 from grr_env import metrics
 from grr_env.study.config import StudyConfig, run_seeds
+from grr_env.study.records import RecordKey, stamp
 from grr_env.study.store import Record, RunStore
 
 #: Record keys that hold wall-clock measurements (excluded from determinism checks).
@@ -303,13 +305,64 @@ def run_seed(task: SeedTask) -> list[tuple[str, Record]]:
     return out
 
 
+#: Steps of the warm-up replay (enough for observations, resampling and GRR's grouping).
+WARM_STEPS: int = 30
+
+
+def warm_up(config: StudyConfig) -> None:
+    """Compile (or load from numba's cache) every kernel the study's runs call, before any
+    timed step: replay :data:`WARM_STEPS` steps of each (filter, resampler) of ``config`` on a
+    short simulated trace. :func:`run_study` calls it in every worker before its first run (and
+    in this process when it runs the study itself); its results are discarded.
+
+    The trace is ``config``'s own run 0 (a configuration whose world cannot be simulated, such
+    as a replay of recorded data, warms on the built-in ``paper`` world: the kernels depend on
+    the array types, not on the world)."""
+    kw: dict[str, Any] = {
+        "filters": config.filters,
+        "resamplers": config.resamplers,
+        "particles": config.particles,
+        "resampler_params": config.resampler_params,
+        "resample_threshold": config.resample_threshold,
+        "association": config.association,
+        "association_params": config.association_params,
+        "runs": 1,
+        "max_steps": WARM_STEPS,
+    }
+    try:
+        cfg = StudyConfig(world=config.world, route=config.route, sim=config.sim, **kw)
+        trace = simulate_trace(cfg, 0)
+    except (ValueError, KeyError, TypeError, FileNotFoundError):
+        cfg = StudyConfig(**kw)
+        trace = simulate_trace(cfg, 0)
+    for filter_name, resampler in cfg.combos():
+        replay(trace, cfg, filter_name, resampler, filter_seed=0, keep_frame=True)
+
+
+def iter_pending_tasks(
+    config: StudyConfig,
+    store: RunStore,
+    on_done: Callable[[int], None] | None = None,
+) -> Iterator[SeedTask]:
+    """Seed tasks for the runs of ``config`` without a sound record in ``store``, generated
+    lazily in run order (memory does not grow with ``config.runs``). Each record on disk is
+    checked (:meth:`RunStore.load_checked`: a damaged one is rejected and its run is pending
+    again); ``on_done(1)`` is called for every sound one."""
+    h = store.config_hash
+    for i, group in itertools.groupby(config.iter_run_keys(), key=lambda k: k[0]):
+        combos: list[tuple[str, str, str]] = []
+        for _, f, r, key in group:
+            if store.load_checked(key, config.record_key(f, r, i, h)) is None:
+                combos.append((f, r, key))
+            elif on_done is not None:
+                on_done(1)
+        if combos:
+            yield SeedTask(config, i, tuple(combos))
+
+
 def pending_tasks(config: StudyConfig, store: RunStore) -> list[SeedTask]:
-    """Seed tasks for the runs of ``config`` without a record in ``store``."""
-    by_run: dict[int, list[tuple[str, str, str]]] = {}
-    for i, f, r, key in config.all_run_keys():
-        if not store.done(key):
-            by_run.setdefault(i, []).append((f, r, key))
-    return [SeedTask(config, i, tuple(c)) for i, c in sorted(by_run.items())]
+    """:func:`iter_pending_tasks` as a list (for small studies)."""
+    return list(iter_pending_tasks(config, store))
 
 
 @dataclass
@@ -326,6 +379,46 @@ class StudyResult:
         return self.records[(filter_name, resampler)]
 
 
+class _Progress:
+    """Finished filter runs: a tqdm bar (``mode="bar"``), a stderr line per finished tenth of
+    the study (``"lines"``, for logs and pipes), or nothing (``"off"``)."""
+
+    def __init__(self, total: int, mode: str, label: str) -> None:
+        self.total, self.mode, self.label = total, mode, label
+        self.done = 0
+        self._tenth = 0
+        self._bar: Any = None
+        if mode == "bar":
+            from tqdm.auto import tqdm
+
+            self._bar = tqdm(total=total, unit="run", desc=label, leave=False)
+
+    def __call__(self, n: int = 1) -> None:
+        self.done += n
+        if self._bar is not None:
+            self._bar.update(n)
+        elif self.mode == "lines":
+            tenth = self.done * 10 // max(self.total, 1)
+            if tenth > self._tenth:
+                self._tenth = tenth
+                pct = self.done * 100 // max(self.total, 1)
+                print(
+                    f"{self.label}: {self.done}/{self.total} filter runs done ({pct}%)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _progress_mode(progress: bool | None) -> str:
+    if progress is None:
+        return "bar" if sys.stderr.isatty() else "lines"
+    return "bar" if progress else "off"
+
+
 def run_study(
     config: StudyConfig,
     out_dir: str | Path,
@@ -334,55 +427,72 @@ def run_study(
     scheduler: str | None = None,
     progress: bool | None = None,
     task_fn: Callable[[SeedTask], list[tuple[str, Record]]] | None = None,
+    warm: Callable[[StudyConfig], None] | None = warm_up,
+    label: str = "compare",
 ) -> StudyResult:
     """Run (or resume) ``config`` into ``out_dir``; returns every run's record.
+
+    Tasks are generated lazily and executed with a bounded number in flight; each record is
+    stamped with its key and lengths (:func:`grr_env.study.records.stamp`) and written
+    atomically as it arrives; records on disk are checked, and damaged ones are rejected and
+    recomputed (:meth:`RunStore.load_checked`).
 
     Args:
         config: the study.
         out_dir: output folder; records go to ``out_dir/runs/<config-hash>/``.
         workers: local worker processes (``None``: the core count; 1 runs in this process).
         scheduler: a dask.distributed scheduler address; overrides ``workers``.
-        progress: tqdm bar over runs (``None``: only on a terminal; ``False``: never).
+        progress: ``True`` a tqdm bar, ``False`` nothing, ``None`` (default) a bar on a
+            terminal and otherwise one stderr line per finished tenth of the study.
         task_fn: the seed-task function (default :func:`run_seed`; tests wrap it).
+        warm: called with ``config`` in every worker before its first run (default
+            :func:`warm_up`: no compile time inside a timed run); ``None``: no warm-up.
+        label: the progress lines' prefix.
     """
-    from tqdm.auto import tqdm
-
     from grr_env.study.executors import execute
 
     config.validate_names()
     store = RunStore(out_dir, config)
-    all_keys = config.all_run_keys()
-    tasks = pending_tasks(config, store)
-    todo = sum(len(t.combos) for t in tasks)
-    disable = (not sys.stderr.isatty()) if progress is None else not progress
-    bar = tqdm(
-        total=len(all_keys),
-        initial=len(all_keys) - todo,
-        unit="run",
-        desc="compare",
-        disable=disable,
-        leave=False,
-    )
+    bar = _Progress(config.n_filter_runs, _progress_mode(progress), label)
+    expected: dict[str, RecordKey] = {}
+    h = store.config_hash
+
+    def tasks() -> Iterator[SeedTask]:
+        for task in iter_pending_tasks(config, store, on_done=bar):
+            for f, r, key in task.combos:
+                expected[key] = config.record_key(f, r, task.run_index, h)
+            yield task
+
     n_now = 0
     try:
-        for results in execute(task_fn or run_seed, tasks, workers=workers, scheduler=scheduler):
+        for results in execute(
+            task_fn or run_seed,
+            tasks(),
+            workers=workers,
+            scheduler=scheduler,
+            initializer=warm,
+            initargs=(config,),
+        ):
             for key, rec in results:
-                store.save(key, rec)
+                store.save(key, stamp(rec, expected.pop(key)))
                 n_now += 1
-                bar.update(1)
+                bar(1)
     finally:
         bar.close()
     return load_study(config, out_dir, n_run_now=n_now)
 
 
 def load_study(config: StudyConfig, out_dir: str | Path, n_run_now: int = 0) -> StudyResult:
-    """Load a finished study's records (``FileNotFoundError`` naming the first missing run)."""
+    """Load a finished study's records, each checked (:meth:`RunStore.load_checked`);
+    ``FileNotFoundError`` names the first run without a sound record."""
     store = RunStore(out_dir, config)
+    h = store.config_hash
     records: dict[tuple[str, str], list[Record]] = {c: [] for c in config.combos()}
-    for _, f, r, key in config.all_run_keys():
-        if not store.done(key):
-            raise FileNotFoundError(f"run {key} of configuration {store.config_hash} not finished")
-        records[(f, r)].append(store.load(key))
+    for i, f, r, key in config.iter_run_keys():
+        rec = store.load_checked(key, config.record_key(f, r, i, h))
+        if rec is None:
+            raise FileNotFoundError(f"run {key} of configuration {h} not finished")
+        records[(f, r)].append(rec)
     return StudyResult(config, Path(out_dir), records, n_run_now)
 
 

@@ -3,8 +3,13 @@
 A record is a flat mapping of names to numpy arrays (scalars as 0-d arrays). :meth:`RunStore.save`
 writes it to a temporary file in the same folder, flushes and fsyncs it, then renames it into
 place with :func:`os.replace` — so a record file either exists complete or not at all, even if
-the process is killed with SIGKILL midway. Resuming a study skips the keys whose file exists.
-The folder also holds ``config.json``, the configuration that produced it.
+the process is killed with SIGKILL midway (or the disk fills: the temporary is removed and the
+error propagates). The folder also holds ``config.json``, the configuration that produced it.
+
+Records prove themselves (:mod:`grr_env.study.records`): :meth:`RunStore.load_checked` reads a
+record and checks it against the key its file name and configuration give; a record that cannot
+be read or fails the check is named on stderr (one line: file and reason), moved to
+``runs/<hash>/rejected/`` and reported as absent, so the study recomputes it — it is never used.
 """
 
 from __future__ import annotations
@@ -12,7 +17,8 @@ from __future__ import annotations
 import json
 import os
 import re
-from collections.abc import Iterable, Mapping
+import sys
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +26,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from grr_env.study.config import StudyConfig
+from grr_env.study.records import RecordKey, check
 
 Record = dict[str, NDArray[Any]]
+
+#: Sub-folder of ``runs/<hash>/`` holding the records that failed their check.
+REJECTED_DIR = "rejected"
+
+
+def _stderr_line(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
 
 _TMP_RE = re.compile(r"^\.(?P<stem>.+)\.(?P<pid>\d+)\.tmp\.npz$")
 
@@ -42,6 +57,7 @@ class RunStore:
     def __init__(self, out_dir: str | Path, config: StudyConfig) -> None:
         self.out_dir = Path(out_dir)
         self.config_hash = config.config_hash()
+        self.particles = int(config.particles)
         self.dir = self.out_dir / "runs" / self.config_hash
         self.dir.mkdir(parents=True, exist_ok=True)
         self._write_config(config)
@@ -86,16 +102,68 @@ class RunStore:
                 fh.flush()
                 os.fsync(fh.fileno())
             os.replace(tmp, final)
+        except OSError as exc:  # full or read-only disk: name the record, leave nothing
+            raise OSError(exc.errno, f"cannot write record: {exc.strerror}", str(final)) from exc
         finally:
             tmp.unlink(missing_ok=True)
         _fsync_dir(self.dir)
         return final
 
     def load(self, key: str) -> Record:
-        """Read ``key``'s record (``FileNotFoundError`` if it is not finished)."""
+        """Read ``key``'s record as it is on disk, unchecked (``FileNotFoundError`` if it is not
+        finished); the study reads through :meth:`load_checked`."""
         path = self.path(key)
         with np.load(path, allow_pickle=False) as z:
             return {k: np.array(z[k]) for k in z.files}
+
+    def load_checked(
+        self,
+        key: str,
+        expected: RecordKey,
+        warn: Callable[[str], None] = _stderr_line,
+    ) -> Record | None:
+        """``key``'s record if it is on disk and sound, else ``None``.
+
+        A record that cannot be read (truncated, empty, not a zip) or fails
+        :func:`grr_env.study.records.check` against ``expected`` is moved to
+        ``rejected/`` and named through ``warn`` (one line: file and reason).
+        """
+        path = self.path(key)
+        if not path.exists():
+            return None
+        try:
+            rec = self.load(key)
+        except Exception as exc:  # any read failure means "damaged"
+            reason = (
+                f"unreadable ({type(exc).__name__}: {exc})"
+                if str(exc)
+                else (f"unreadable ({type(exc).__name__})")
+            )
+        else:
+            why = check(rec, expected, n_particles=self.particles)
+            if why is None:
+                return rec
+            reason = why
+        moved = self.reject(key)
+        rel = os.path.relpath(path, self.out_dir)
+        warn(
+            f"grr-slam: rejected record {rel}: {reason}; moved to "
+            f"{os.path.relpath(moved, self.out_dir)}, recomputing"
+        )
+        return None
+
+    def reject(self, key: str) -> Path:
+        """Move ``key``'s record into ``rejected/`` (a numbered name if one is there already)."""
+        src = self.path(key)
+        folder = self.dir / REJECTED_DIR
+        folder.mkdir(exist_ok=True)
+        dest = folder / src.name
+        k = 1
+        while dest.exists():
+            dest = folder / f"{src.name}.{k}"
+            k += 1
+        os.replace(src, dest)
+        return dest
 
 
 def _fsync_dir(path: Path) -> None:
@@ -113,11 +181,14 @@ def _fsync_dir(path: Path) -> None:
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:  # a full disk leaves no partial temporary behind
+        tmp.unlink(missing_ok=True)
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:

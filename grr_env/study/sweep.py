@@ -31,6 +31,7 @@ import numpy as np
 
 from grr_env.study.aggregate import Analysis, per_run_values
 from grr_env.study.config import StudyConfig, stable_hash
+from grr_env.study.outputs import claim, publish
 from grr_env.study.plots import sweep_figure
 from grr_env.study.runner import run_study
 from grr_env.study.stats import paired_mean_difference, paired_spread_difference
@@ -214,11 +215,15 @@ def run_sweep(
     base: StudyConfig,
     out_dir: str | Path,
     analysis: Analysis | None = None,
+    overwrite: bool = False,
     **run_kw: Any,
 ) -> list[dict[str, Any]]:
-    """Run every sweep point (resuming finished runs) and write the sweep outputs."""
+    """Run every sweep point (resuming finished runs) and write the sweep outputs
+    (``out_dir`` holding another study's outputs: as :func:`grr_env.study.compare.compare`)."""
     a = analysis or Analysis()
     out = Path(out_dir)
+    base.validate_names()
+    claim(out, "sweep", base, overwrite=overwrite)
     rows: list[dict[str, Any]] = []
     for point, cfg in sweep_configs(base):
         rows.extend(_point_rows(cfg, out, a, point, **run_kw))
@@ -243,6 +248,7 @@ def run_sweep(
         ]  # fmt: skip
         figures.append(sweep_figure(panels, out / fname, label))
     atomic_write_text(out / "sweep.md", _markdown(base, rows, figures))
+    publish(out, "sweep", base, ["sweep.csv", "sweep.md", *(Path(f).name for f in figures)])
     return rows
 
 
