@@ -231,7 +231,7 @@ def test_an_output_folder_cannot_mix_studies(
     assert not _run_dir(out, b).exists()  # refused before any run
     # with --overwrite: the old summary and every old figure are gone (the new one has none)
     assert cli([*args, "--overwrite"]) == 0
-    assert "compare: 2 paired runs (4 filter runs) (4 new)" in capsys.readouterr().out
+    assert "compare: 2 paired runs (4 filter runs, 4 new)" in capsys.readouterr().out
     assert sorted(p.name for p in out.glob("*.png")) == []
     assert f"`{b.config_hash()}`" in (out / "summary.md").read_text()
     assert json.loads((out / MANIFEST).read_text())["config_hash"] == b.config_hash()
@@ -549,12 +549,14 @@ def test_progress_lines_when_stderr_is_not_a_terminal(
 ) -> None:
     cfg = _config(world_path, runs=4, max_steps=10)
     run_study(cfg, tmp_path / "a", workers=1)  # progress=None; capsys is not a terminal
-    lines = [ln for ln in capsys.readouterr().err.splitlines() if "filter runs done" in ln]
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("compare: 8 filter runs (4 x 2 filter/resampler pairs) in ")
+    lines = [ln for ln in err if "filter runs done" in ln]
     done = [int(ln.split()[1].split("/")[0]) for ln in lines]
     assert 1 <= len(lines) <= 10 and done == sorted(done) and len(set(done)) == len(done)
     assert lines[-1] == "compare: 8/8 filter runs done (100%)"
     run_study(cfg, tmp_path / "b", workers=1, progress=False)
-    assert "filter runs done" not in capsys.readouterr().err
+    assert "filter runs" not in capsys.readouterr().err
 
 
 def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:

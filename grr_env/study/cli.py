@@ -292,20 +292,21 @@ def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         return 0
     res = compare(config, args.out, analysis=analysis, plots=not args.no_plots, **run_kw)
     print(
-        f"compare: {runs_phrase(config)} ({res.result.n_run_now} new) -> {res.summary_md}",
+        f"compare: {runs_phrase(config, res.result.n_run_now)} -> {res.summary_md}",
         file=sys.stdout,
     )
     _print_headline(res.rows, config)
     return 0
 
 
-def runs_phrase(config: Any) -> str:
-    """``50 paired runs (100 filter runs)``: seeds, and replays over filters x resamplers."""
+def runs_phrase(config: Any, new: int) -> str:
+    """``50 paired runs (100 filter runs, 3 new)``: seeds, replays over filters x resamplers,
+    and how many of those were computed now (the rest were on disk)."""
     n = config.n_filter_runs
     if n == config.runs:
-        return f"{config.runs} runs"
+        return f"{config.runs} runs ({new} new)"
     paired = "paired " if len(config.resamplers) > 1 else ""
-    return f"{config.runs} {paired}runs ({n} filter runs)"
+    return f"{config.runs} {paired}runs ({n} filter runs, {new} new)"
 
 
 def _print_headline(rows: Any, config: Any) -> None:

@@ -453,7 +453,16 @@ def run_study(
 
     config.validate_names()
     store = RunStore(out_dir, config)
-    bar = _Progress(config.n_filter_runs, _progress_mode(progress), label)
+    mode = _progress_mode(progress)
+    bar = _Progress(config.n_filter_runs, mode, label)
+    if mode == "lines":
+        print(
+            f"{label}: {config.n_filter_runs} filter runs ({config.runs} x "
+            f"{len(config.combos())} filter/resampler pairs) in {store.dir}; "
+            "a line per finished tenth",
+            file=sys.stderr,
+            flush=True,
+        )
     expected: dict[str, RecordKey] = {}
     h = store.config_hash
 
