@@ -37,6 +37,13 @@ key                  shape        meaning
 ``frame_*``                       one step's particle cloud for the Fig. 5 frame
 ==================== ============ =====================================================
 
+:func:`run_study` stamps every record with its key and lengths (``schema_version``,
+``key_*``, ``n_steps``, ``n_particles``, ``n_landmarks``; :mod:`grr_env.study.records`) and
+checks each one it reads: a damaged record is rejected and recomputed. Every array with an axis
+is per-step (first axis ``T``) unless its name starts with ``final_`` or ``frame_``, so arrays
+added here later are checked too. Each worker runs :func:`warm_up` before its first run, so no
+compile time lands in ``step_time``.
+
 With unknown data association (``config.association == "ml"``) the landmark estimate is the best
 particle's map, labelled by :class:`filters.association.AssociationScorer` (see
 :mod:`grr_env.metrics`): ``feature_rms``, ``n_seen`` (true landmarks represented) and
