@@ -8,7 +8,9 @@ entry-point group (see :mod:`grr_env.cli`).
     grr-slam evaluate greedy --episodes 10 --resampler rsr,grr --json greedy.json
 
 Errors (an unknown algorithm, a missing model file, a model whose observation space does not
-match the env) exit with status 2 and a one-line message naming the problem.
+match the env, a model file whose weights are not plain tensors) exit with status 2 and a
+one-line message naming the problem. A model is loaded with :func:`agents.train.load_model`,
+which never unpickles the file (:mod:`agents.safe_load`).
 """
 
 from __future__ import annotations
@@ -240,7 +242,12 @@ def register_evaluate(subparsers: Any) -> None:
         default=1000,
         help="first episode seed (default 1000, apart from training seeds)",
     )
-    p.add_argument("--algo", default=None, help="ppo | sac, for a model without config.json")
+    p.add_argument(
+        "--algo",
+        default=None,
+        help="ppo | sac, for a model without config.json: the network is then rebuilt from the "
+        "training defaults (the model file is never unpickled; see agents.safe_load)",
+    )
     p.add_argument(
         "--deterministic",
         action=argparse.BooleanOptionalAction,

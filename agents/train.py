@@ -483,7 +483,10 @@ def read_run_config(model_path: str | Path) -> TrainConfig | None:
                 raise ValueError(f"{cfg_path}: not valid JSON ({exc})") from exc
             if not isinstance(doc, dict) or not isinstance(doc.get("train"), dict):
                 raise ValueError(f"{cfg_path}: expected an object with a 'train' section")
-            return TrainConfig.from_dict(doc["train"])
+            try:
+                return TrainConfig.from_dict(doc["train"])
+            except (ValueError, TypeError) as exc:
+                raise ValueError(f"{cfg_path}: not a valid train config ({exc})") from exc
     return None
 
 
@@ -532,36 +535,62 @@ def load_model(
     algo: str | None = None,
     torch_threads: int = 1,
 ) -> tuple[BaseAlgorithm, TrainConfig | None]:
-    """Load a trained model and the config saved beside it.
+    """Load a trained model and the config saved beside it, **without unpickling** anything
+    from the model file (:mod:`agents.safe_load`: the network is rebuilt from the config with
+    :func:`build_model` and only the zip's ``policy.pth`` tensors are read).
+
+    Without a ``config.json`` (beside the model, or one level up for a checkpoint) the network
+    is rebuilt from :class:`TrainConfig` defaults for ``algo`` (the default env, 16 wall rays,
+    ``net_arch`` :data:`DEFAULT_NET_ARCH`); a model trained otherwise then fails with a
+    ``ValueError`` naming the mismatching weights, and the remedy is to put the run's
+    ``config.json`` beside it. Without both, the call is refused: the architecture cannot be
+    read from the zip without unpickling it.
 
     Args:
         path: ``DIR``, ``DIR/model.zip`` or a checkpoint ``.zip``.
         env: when given, its spaces are checked against the model's (``ValueError`` naming the
             differing keys).
-        algo: the algorithm, when there is no ``config.json`` beside the model.
+        algo: the algorithm, when there is no ``config.json`` beside the model (with one, it
+            must agree with the config's).
         torch_threads: ``torch.set_num_threads`` value.
 
     Returns:
         ``(model, config)``; ``config`` is ``None`` when no ``config.json`` was found.
+
+    Raises:
+        FileNotFoundError: no model file at ``path``.
+        ValueError: naming the file: no config and no ``algo``, an unknown algorithm, a zip
+            without ``policy.pth``, weights that are not plain tensors or do not fit the config.
     """
+    from agents.safe_load import safe_load
+
     torch.set_num_threads(torch_threads)
     model_path = resolve_model_path(path)
     cfg = read_run_config(model_path)
-    name = algo if algo is not None else (cfg.algo if cfg is not None else None)
-    if name is None:
-        raise ValueError(
-            f"{model_path}: no {CONFIG_FILE} beside it to tell the algorithm; pass algo "
-            f"({', '.join(ALGORITHMS)})"
-        )
-    if name not in ALGORITHMS:
-        raise ValueError(f"algo: unknown algorithm {name!r}; valid: {', '.join(ALGORITHMS)}")
-    try:
-        model = ALGORITHMS[name].load(model_path, device="cpu")
-    except Exception as exc:  # a corrupt zip or another algorithm's model
-        raise ValueError(f"{model_path}: cannot load as a {name} model ({exc})") from exc
+    build_cfg = _load_config(model_path, cfg, algo)
+    model = safe_load(model_path, build_cfg)
     if env is not None:
         check_spaces(model, env)
     return model, cfg
+
+
+def _load_config(model_path: Path, cfg: TrainConfig | None, algo: str | None) -> TrainConfig:
+    """The config :func:`load_model` rebuilds the network from (see there)."""
+    if algo is not None and algo not in ALGORITHMS:
+        raise ValueError(f"algo: unknown algorithm {algo!r}; valid: {', '.join(ALGORITHMS)}")
+    if cfg is not None:
+        if algo is not None and algo != cfg.algo:
+            raise ValueError(
+                f"{model_path}: its {CONFIG_FILE} says algo {cfg.algo!r}, but {algo!r} was asked"
+            )
+        return cfg
+    if algo is None:
+        raise ValueError(
+            f"{model_path}: no {CONFIG_FILE} beside it to rebuild the network from (the model "
+            "file itself is never unpickled); copy the run's config.json beside it, or pass algo "
+            f"({', '.join(ALGORITHMS)}) to rebuild from the training defaults"
+        )
+    return TrainConfig(algo=algo)
 
 
 def default_env_kwargs() -> dict[str, Any]:

@@ -236,8 +236,9 @@ def test_model_without_config_needs_the_algorithm(tmp_path: Path, trained: Path)
     lone.write_bytes((trained / "model.zip").read_bytes())
     with pytest.raises(ValueError, match=r"no config\.json beside it"):
         load_model(lone)
-    model, cfg = load_model(lone, algo="ppo")
-    assert cfg is None and model.observation_space is not None
+    # rebuilt from the TrainConfig defaults for ppo, which this net_arch [16] model does not fit
+    with pytest.raises(ValueError, match="do not fit the network rebuilt from its config"):
+        load_model(lone, algo="ppo")
 
 
 def test_observation_space_mismatch_is_a_clear_error(
