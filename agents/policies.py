@@ -130,6 +130,24 @@ class RandomPolicy:
         return a, None
 
 
+def _is_env(obj: object) -> bool:
+    """Whether ``obj`` looks like an env, a Gymnasium vector env or an SB3 ``VecEnv`` (rather
+    than a :class:`DriveSpec` or a sequence of them)."""
+    return (
+        hasattr(obj, "unwrapped")
+        or hasattr(obj, "env_method")
+        or (hasattr(obj, "call") and hasattr(obj, "num_envs"))
+    )
+
+
+def _iterable(obj: object) -> bool:
+    try:
+        iter(obj)  # type: ignore[call-overload]
+    except TypeError:
+        return False
+    return True
+
+
 class WaypointAutopilot:
     """Drives an env's route from the belief's pose estimate (see the module docstring).
 
@@ -140,8 +158,9 @@ class WaypointAutopilot:
             pose of ``envs``).
         envs: for ``pose_source="truth"``: the unwrapped env objects, one per observation row.
 
-    Build it with :meth:`from_env` from an env, a Gymnasium vector env or a stable-baselines3
-    ``VecEnv``. With ``world="random"`` the route changes at every reset: rebuild the autopilot
+    ``WaypointAutopilot(env)`` with an env (a ``GRRSlamEnv``, wrapped or not, a Gymnasium
+    vector env or a stable-baselines3 ``VecEnv``) in place of ``spec`` is :meth:`from_env`.
+    With ``world="random"`` the route changes at every reset: rebuild the autopilot
     (``from_env``) after each reset of a single env.
     """
 
@@ -149,13 +168,20 @@ class WaypointAutopilot:
 
     def __init__(
         self,
-        spec: DriveSpec | Sequence[DriveSpec],
+        spec: DriveSpec | Sequence[DriveSpec] | Any,
         pose_source: str = "belief",
         envs: Sequence[Any] | None = None,
     ) -> None:
-        specs = [spec] if isinstance(spec, DriveSpec) else list(spec)
+        if not isinstance(spec, DriveSpec) and _is_env(spec):
+            built = type(self).from_env(spec, pose_source)
+            spec = built.specs
+            envs = built._envs if envs is None else envs
+        specs = [spec] if isinstance(spec, DriveSpec) else list(spec) if _iterable(spec) else []
         if not specs or not all(isinstance(s, DriveSpec) for s in specs):
-            raise TypeError("spec: expected a DriveSpec or a non-empty sequence of them")
+            raise TypeError(
+                "spec: expected a DriveSpec, a non-empty sequence of them, or a GRRSlam-v0 env "
+                "(wrapped or vectorised)"
+            )
         if pose_source not in self.POSE_SOURCES:
             raise ValueError(
                 f"pose_source: unknown {pose_source!r}; valid: {', '.join(self.POSE_SOURCES)}"
@@ -164,7 +190,7 @@ class WaypointAutopilot:
             raise ValueError("pose_source='truth' needs the env objects (use from_env)")
         self.specs: list[DriveSpec] = specs
         self.pose_source = pose_source
-        self._envs = list(envs) if envs is not None else []
+        self._envs: list[Any] = list(envs) if envs is not None else []
         self._followers: list[WaypointFollower] = []
 
     @classmethod

@@ -40,6 +40,7 @@ estimate the first produced); the proposal uses every sighting of a landmark map
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any, Self, cast
 
 import numpy as np
@@ -53,6 +54,7 @@ from filters.motion import step as motion_step
 from filters.registry import register_filter
 from filters.resampling import Resampler, get_resampler
 from filters.validation import (
+    MAX_COORDINATE,
     check_control,
     check_cov,
     check_dt,
@@ -78,6 +80,37 @@ DEFAULT_OBS_COV: tuple[tuple[float, float], ...] = (
 
 class FilterDivergedError(FloatingPointError):
     """Every particle's state became non-finite: the filter cannot continue."""
+
+
+@dataclass(frozen=True)
+class _Moments:
+    """:meth:`FastSLAMBase.belief`'s moments of one state (``state``: the arrays they came
+    from, compared by identity together with ``step``)."""
+
+    state: tuple[NDArray[Any], ...]
+    step: int
+    weights: FloatArray
+    pose_mean: FloatArray
+    pose_cov: FloatArray
+    landmark_means: FloatArray
+    landmark_covs: FloatArray
+
+    def is_current(self, flt: FastSLAMBase) -> bool:
+        """Whether ``flt`` still holds the state these moments describe."""
+        now = (flt._poses, flt._lm_mean, flt._lm_cov, flt._logw, flt._seen)
+        return self.step == flt._step and all(a is b for a, b in zip(now, self.state, strict=True))
+
+
+def mark_far_poses(poses: FloatArray) -> FloatArray:
+    """``poses (N, 3)`` with every particle beyond ``|x|, |y| <=``
+    :data:`~filters.validation.MAX_COORDINATE` (or non-finite) set to NaN, in place: float64
+    cannot resolve a landmark near such a pose (zero distances in the EKF), so the particle has
+    diverged; the step's non-finite check then drops it (all of them:
+    :class:`FilterDivergedError`). Call on freshly sampled poses, before the map update."""
+    if not np.abs(poses[:, :2]).max() <= MAX_COORDINATE:  # NaN fails this test too
+        far = ~(np.abs(poses[:, :2]) <= MAX_COORDINATE).all(axis=1)
+        poses[far] = np.nan
+    return poses
 
 
 def _cholesky(cov: FloatArray) -> FloatArray:
@@ -306,7 +339,8 @@ class FastSLAMBase:
         if n_bad == self.n_particles:
             raise FilterDivergedError(
                 f"step {self._step + 1}: every particle's state became non-finite "
-                "(check controls, dt and noise covariances)"
+                f"or left |x|, |y| <= {MAX_COORDINATE:g} m (check controls, dt and noise "
+                "covariances); reset the filter"
             )
         if n_bad:
             logw[nonfinite] = -np.inf
@@ -332,6 +366,38 @@ class FastSLAMBase:
             **diagnostics,
         }
         self._resample(w)
+        self._moments = self._checked_moments()
+
+    def _checked_moments(self) -> _Moments:
+        """The belief's weighted moments of the current state; :class:`FilterDivergedError`
+        when any is non-finite although every particle is (a spread beyond ~1e154 m, e.g. from
+        a huge control or range, overflows the squared deviations). Kept for :meth:`belief`
+        until the state changes."""
+        w = np.exp(self._logw)
+        mean, pose_cov, lm_mean, lm_cov = kernels.belief_moments(
+            w, self._poses, self._lm_mean, self._lm_cov, self._seen
+        )
+        k = min(self._seen.shape[0], lm_mean.shape[0])  # the ML filter's map has its own size
+        seen = self._seen[:k]
+        if not (
+            np.isfinite(pose_cov).all()
+            and np.isfinite(mean).all()
+            and np.isfinite(lm_mean[:k][seen]).all()
+            and np.isfinite(lm_cov[:k][seen]).all()
+        ):
+            raise FilterDivergedError(
+                f"step {self._step}: the belief's moments overflowed (particles or landmarks "
+                "spread beyond float64's range; check controls, ranges and dt); reset the filter"
+            )
+        return _Moments(
+            (self._poses, self._lm_mean, self._lm_cov, self._logw, self._seen),
+            self._step,
+            w,
+            mean,
+            pose_cov,
+            lm_mean,
+            lm_cov,
+        )
 
     def _sample_poses(
         self, u: FloatArray, dt: float, ids: IntArray, z: FloatArray
@@ -381,13 +447,21 @@ class FastSLAMBase:
 
     # ------------------------------------------------------------------ belief
     def belief(self) -> Belief:
-        """A snapshot of the current posterior (see :class:`filters.belief.Belief`)."""
-        w = np.exp(self._logw)
+        """A snapshot of the current posterior (see :class:`filters.belief.Belief`).
+
+        Every float array is finite (landmark moments are NaN only where unseen): a step whose
+        moments overflow raises :class:`FilterDivergedError` (so does this method on a filter
+        left in that state).
+        """
+        m = getattr(self, "_moments", None)
+        if m is None or not m.is_current(self):
+            m = self._checked_moments()
+            self._moments = m
         poses = self._poses
         seen = self._seen.copy()
-        mean, pose_cov, lm_mean, lm_cov = kernels.belief_moments(
-            w, poses, self._lm_mean, self._lm_cov, seen
-        )
+        w = m.weights.copy()
+        mean, pose_cov = m.pose_mean.copy(), m.pose_cov.copy()
+        lm_mean, lm_cov = m.landmark_means.copy(), m.landmark_covs.copy()
         return Belief(
             step=self._step,
             pose_mean=mean,
@@ -419,7 +493,9 @@ class FastSLAM1(FastSLAMBase):
         self, u: FloatArray, dt: float, ids: IntArray, z: FloatArray
     ) -> FloatArray:
         noisy = u + self.rng.standard_normal((self.n_particles, 2)) @ self._chol_q.T
-        self._poses = motion_step(self.motion, self._poses, noisy, dt, self.wheelbase)
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected below
+            poses = motion_step(self.motion, self._poses, noisy, dt, self.wheelbase)
+        self._poses = mark_far_poses(poses)
         return np.zeros(self.n_particles)
 
 

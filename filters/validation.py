@@ -60,9 +60,22 @@ def check_dt(value: object) -> float:
     return dt
 
 
+#: Smallest range an observation may have [m]: a micrometre, far below any range sensor's
+#: resolution. The EKF's Jacobians scale with ``1 / range`` (``1 / range**2`` for the bearing),
+#: so a range like 1e-300 would overflow or divide by zero; such a row is a ``ValueError``.
+MIN_RANGE: float = 1e-6
+
+#: Largest ``|x|`` or ``|y|`` of a particle's position [m] (a million km). float64 resolves
+#: positions to ``|x| * 2.2e-16``; beyond about ``MIN_RANGE / 4.4e-16 = 2.3e9`` m a landmark at
+#: :data:`MIN_RANGE` can no longer be told from the pose (zero distance, a division by zero in
+#: the EKF). A particle driven beyond it (a huge control) counts as diverged.
+MAX_COORDINATE: float = 1e9
+
+
 def check_observations(value: ArrayLike, n_landmarks: int) -> FloatArray:
-    """``(k, 3)`` finite rows ``(id, range, bearing)``; ids integral in ``[0, n_landmarks)``,
-    ranges > 0. An empty input gives a ``(0, 3)`` array."""
+    """``(k, 3)`` finite rows ``(id, range [m], bearing [rad])``; ids integral in
+    ``[0, n_landmarks)``, ranges >= :data:`MIN_RANGE`. An empty input gives a ``(0, 3)`` array.
+    ``ValueError`` naming the first bad row."""
     arr = _as_float_array("observations", value)
     if arr.size == 0:
         return np.zeros((0, 3))
@@ -84,6 +97,13 @@ def check_observations(value: ArrayLike, n_landmarks: int) -> FloatArray:
         )
     if reason == 4:
         raise ValueError(f"observations row {row}: range must be > 0, got {arr[row, 1]}")
+    short = np.flatnonzero(arr[:, 1] < MIN_RANGE)
+    if short.size:
+        row = int(short[0])
+        raise ValueError(
+            f"observations row {row}: range {arr[row, 1]} m is below the minimum "
+            f"{MIN_RANGE} m (a landmark cannot be measured that close)"
+        )
     return arr
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Final, SupportsFloat
 
@@ -60,6 +61,75 @@ _RESERVED_FILTER_PARAMS: Final[tuple[str, ...]] = (
 
 #: ``options`` accepted by :meth:`GRRSlamEnv.reset`.
 RESET_OPTIONS: Final[tuple[str, ...]] = ("start_pose",)
+
+
+# ---------------------------------------------------------------------- episode rules
+# Small named checks shared by every env that follows GRRSlam-v0's episode rules (a vector
+# env mirrors them by calling these).
+
+
+def check_reset_options(options: object) -> FloatArray | None:
+    """The start pose ``(3,)`` of ``reset``'s ``options`` (``None`` when not given).
+
+    Raises:
+        TypeError: ``options`` is neither ``None`` nor a mapping.
+        ValueError: unknown keys; a start pose that is not 3 finite numbers.
+    """
+    if options is None:
+        return None
+    if not isinstance(options, Mapping):
+        raise TypeError(
+            f"reset options: expected a mapping such as {{'start_pose': (x, y, theta)}} or "
+            f"None, got {type(options).__name__} {options!r}"
+        )
+    unknown = sorted(map(str, set(options) - set(RESET_OPTIONS)))
+    if unknown:
+        raise ValueError(
+            f"reset options: unknown key(s) {', '.join(map(repr, unknown))}; "
+            f"valid: {', '.join(RESET_OPTIONS)}"
+        )
+    if options.get("start_pose") is None:
+        return None
+    try:
+        start = np.asarray(options["start_pose"], dtype=np.float64)
+    except (TypeError, ValueError):
+        start = np.full(0, np.nan)
+    if start.shape != (3,) or not np.isfinite(start).all():
+        raise ValueError(
+            f"reset options['start_pose']: expected 3 finite numbers, "
+            f"got {options['start_pose']!r}"
+        )
+    return start
+
+
+def check_start_pose(world: World, pose: FloatArray, robot_radius: float) -> None:
+    """``ValueError`` unless ``pose``'s position lies inside ``world.bounds`` and farther than
+    ``robot_radius`` [m] from every wall (a start there would collide at once).
+
+    Only the wall segments are known, so a point in a region closed off by walls (e.g. inside a
+    block between two corridors) but clear of them is accepted.
+    """
+    x, y = float(pose[0]), float(pose[1])
+    xmin, xmax, ymin, ymax = world.bounds
+    if not (xmin <= x <= xmax and ymin <= y <= ymax):
+        raise ValueError(
+            f"reset options['start_pose']: ({x:g}, {y:g}) lies outside world {world.name!r} "
+            f"(x in [{xmin:g}, {xmax:g}], y in [{ymin:g}, {ymax:g}])"
+        )
+    if world.walls.shape[0]:
+        d = float(world.wall_distance(np.array([[x, y]]))[0])
+        if d <= robot_radius:
+            raise ValueError(
+                f"reset options['start_pose']: ({x:g}, {y:g}) is {d:.3g} m from a wall of "
+                f"world {world.name!r}, within the robot radius {robot_radius:g} m (it would "
+                "collide at once)"
+            )
+
+
+def check_episode_running(ended: str | None) -> None:
+    """``RuntimeError`` when the episode has ended (``ended`` says how); ``reset`` first."""
+    if ended is not None:
+        raise RuntimeError(f"the episode has ended ({ended}); call reset() before step()")
 
 
 @numba.njit(cache=True, nogil=True)
@@ -404,6 +474,12 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
     2. Truncation: `max_steps` steps (default: about one autopilot lap of the route, 1,952 on
        the paper world).
 
+    Once the episode has ended, `step` raises `RuntimeError` until `reset`. `reset`'s
+    `options` must be `None` or a mapping (else `TypeError`); `options["start_pose"]` must lie
+    inside the world's bounds and farther than `robot_radius` from every wall (else
+    `ValueError`; the env then needs a successful `reset`). The rules are the module functions
+    `check_reset_options`, `check_start_pose` and `check_episode_running`.
+
     ## Info
 
     `true_pose` (3,) [m, m, rad]; `pose_error` [m] (xy distance of the weighted-mean estimate
@@ -545,6 +621,7 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self._true_pose = np.zeros(3)
         self._true_landmarks = self._padded_landmarks()
         self._t = 0
+        self._ended: str | None = None  # how the episode ended (None: running)
         self._true_path = _Path(self.max_steps + 1)
         self._est_path = _Path(self.max_steps + 1)
         self._prev_seen = np.zeros(self.n_landmarks, dtype=bool)
@@ -650,22 +727,8 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[ObsDict, dict[str, Any]]:
         """Start an episode; see the class docstring (Seeding, Starting State)."""
+        start = check_reset_options(options)
         super().reset(seed=seed)
-        start: FloatArray | None = None
-        if options:
-            unknown = sorted(set(options) - set(RESET_OPTIONS))
-            if unknown:
-                raise ValueError(
-                    f"reset options: unknown key(s) {', '.join(map(repr, unknown))}; "
-                    f"valid: {', '.join(RESET_OPTIONS)}"
-                )
-            if options.get("start_pose") is not None:
-                start = np.asarray(options["start_pose"], dtype=np.float64)
-                if start.shape != (3,) or not np.isfinite(start).all():
-                    raise ValueError(
-                        f"reset options['start_pose']: expected 3 finite numbers, "
-                        f"got {options['start_pose']!r}"
-                    )
         rng = self.np_random
         filter_seed = int(rng.integers(0, 2**63 - 1))
         if self._random_world:
@@ -675,6 +738,12 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             self._renderer = None
         if start is None:
             start = self.world.start_pose(self.route)
+        else:
+            try:
+                check_start_pose(self.world, start, self.sim_config.robot_radius)
+            except ValueError:
+                self._sim = None  # a failed reset leaves the env needing a reset
+                raise
         start = start.copy()
         start[2] = float(wrap_angle(start[2]))
         self._sim = RobotSim(self.world, self.sim_config, rng, start)
@@ -683,6 +752,7 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self._last = None
         self._true_pose = start.copy()
         self._t = 0
+        self._ended = None
         b = self._filter.belief()
         self._belief = b
         self._true_path.clear()
@@ -702,6 +772,7 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         """Advance one ``dt``; see the class docstring (Action Space, Rewards, Episode End)."""
         if self._sim is None:
             raise RuntimeError("call reset() before step()")
+        check_episode_running(self._ended)
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
             raise ValueError(f"action: expected shape (2,), got {a.shape}")
@@ -723,6 +794,12 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         reward = float(sum(self._weights[k] * terms[k] for k in REWARD_TERMS))
         terminated = bool(s.collided)
         truncated = (not terminated) and self._t >= self.max_steps
+        if terminated or truncated:
+            self._ended = (
+                f"terminated at step {self._t}: collision"
+                if terminated
+                else f"truncated at max_steps = {self.max_steps}"
+            )
         obs = self.belief_observation(b)
         info = self._info(b, s.true_pose, terms, s.collided, command, s.observations.shape[0])
         if self.render_mode == "human":

@@ -208,11 +208,15 @@ def test_observation_is_a_function_of_the_filter_inputs_alone() -> None:
     pristine = copy.deepcopy(env.filter)
     obs = None
     for t in range(120):
-        obs, *_ = env.step(np.array([1.0, 0.2 * math.sin(t / 15)], np.float32))
+        obs, _, terminated, truncated, _ = env.step(
+            np.array([1.0, 0.2 * math.sin(t / 15)], np.float32)
+        )
         s = env.last_sim_step
         assert s is not None
         pristine.step(s.noisy_control, s.observations, env.sim_config.dt)
-    assert obs is not None
+        if terminated or truncated:
+            break
+    assert obs is not None and t > 20
     replayed = env.belief_observation(pristine.belief())
     assert data_equivalence(obs, replayed, exact=True)
 
@@ -537,3 +541,60 @@ def test_sb3_subproc_vec_env() -> None:
         assert len(specs) == 2
     finally:
         vec.close()
+
+
+# ---------------------------------------------------------------------------------- episode rules
+
+
+def test_step_after_the_episode_ended_raises_until_reset() -> None:
+    env = GRRSlamEnv(config={"max_steps": 3})
+    env.reset(seed=0)
+    for _ in range(3):
+        _, _, terminated, truncated, _ = env.step(np.zeros(2, np.float32))
+    assert truncated and not terminated
+    with pytest.raises(RuntimeError, match=r"ended \(truncated at max_steps = 3\).*reset\(\)"):
+        env.step(np.zeros(2, np.float32))
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))  # running again
+
+    # terminated: drive at full speed into the wall the start faces
+    env = GRRSlamEnv()
+    env.reset(seed=0, options={"start_pose": [12.5, 10.75, math.pi / 2]})
+    for _ in range(200):
+        _, reward, terminated, truncated, _ = env.step(np.array([1.0, 0.0], np.float32))
+        if terminated or truncated:
+            break
+    assert terminated and reward < 0
+    for _ in range(2):  # stays refused, the reward is not paid again
+        with pytest.raises(RuntimeError, match=r"terminated at step \d+: collision"):
+            env.step(np.array([1.0, 0.0], np.float32))
+    env.reset(seed=1)
+    _, _, terminated, _, _ = env.step(np.zeros(2, np.float32))
+    assert not terminated
+
+
+def test_start_pose_outside_the_world_or_at_a_wall_is_refused() -> None:
+    env = GRRSlamEnv()
+    _, xmax, ymin, _ = env.world.bounds
+    for pose in ([xmax + 1.0, 10.0, 0.0], [10.0, ymin - 0.01, 0.0], [1e6, 1e6, 0.0]):
+        with pytest.raises(ValueError, match="lies outside world 'paper'"):
+            env.reset(seed=0, options={"start_pose": pose})
+    wall = env.world.walls[0]
+    on_wall = [0.5 * (wall[0] + wall[2]), 0.5 * (wall[1] + wall[3]), 0.0]
+    with pytest.raises(ValueError, match="m from a wall of world 'paper', within the robot"):
+        env.reset(seed=0, options={"start_pose": on_wall})
+    with pytest.raises(RuntimeError, match="reset"):  # a failed reset leaves no episode
+        env.step(np.zeros(2, np.float32))
+    obs, _ = env.reset(seed=0, options={"start_pose": [12.5, 10.75, 0.0]})  # a free spot
+    np.testing.assert_allclose(obs["pose"], [12.5, 10.75, 0.0], atol=1e-5)
+
+
+def test_reset_options_must_be_a_mapping() -> None:
+    env = GRRSlamEnv()
+    for bad in ("start_pose", ["start_pose"], 3):
+        with pytest.raises(TypeError, match="reset options: expected a mapping"):
+            env.reset(seed=0, options=bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"expected 3 finite numbers, got 'abc'"):
+        env.reset(seed=0, options={"start_pose": "abc"})
+    env.reset(seed=0, options={})
+    env.reset(seed=0, options={"start_pose": None})

@@ -235,16 +235,18 @@ def test_log_domain_weights_survive_what_would_underflow_linear_weights() -> Non
 
 
 def test_every_particle_impossible_resets_weights_and_flags_it() -> None:
-    """A range of 1e160 m against a landmark 3 m away: the Mahalanobis distance overflows to inf,
+    """A range of 1e154 m against a landmark 3 m away: the Mahalanobis distance overflows to inf,
     every particle's likelihood is exactly zero. The weights go back to uniform, the belief says
-    so, and nothing is NaN."""
+    so, and nothing is NaN. (At 1e160 m the landmark's moments overflow too: that step raises
+    FilterDivergedError, see tests/test_fuzz_filters.py.)"""
     flt = filters.make("fastslam1", n_particles=20, seed=0, n_landmarks=4, obs_cov=R,
                        control_cov=Q, wheelbase=WB)
     flt.reset(np.zeros(3))
     flt.step([0.5, 0.0], [[0, 3.0, 0.0]], 0.1)
-    flt.step([0.5, 0.0], [[0, 1e160, 0.0]], 0.1)
+    flt.step([0.5, 0.0], [[0, 1e154, 0.0]], 0.1)
     b = flt.belief()
     assert b.weights_reset
+    assert np.all(np.isfinite(b.landmark_means[0])) and np.all(np.isfinite(b.landmark_covs[0]))
     np.testing.assert_allclose(b.weights, 1 / 20)
     assert np.all(np.isfinite(b.pose_mean)) and np.all(np.isfinite(b.pose_cov))
     assert np.all(np.isfinite(b.log_weights))

@@ -192,3 +192,22 @@ def test_belief_driven_autopilot_laps_the_paper_world_with_exact_sensing() -> No
     assert not any(i["collided"] for i in infos)
     assert infos[-1]["n_seen"] == env.world.n_landmarks
     assert pilot._followers[0].done
+
+
+def test_autopilot_built_from_a_wrapped_env_drives_like_from_env() -> None:
+    from agents.observations import WallRanges
+
+    wrapped = WallRanges(gym.make(ENV_ID, n_particles=5), n_rays=4)
+    obs, _ = wrapped.reset(seed=0)
+    direct = WaypointAutopilot(wrapped)
+    reference = WaypointAutopilot.from_env(wrapped)
+    truth = WaypointAutopilot(wrapped, pose_source="truth")
+    assert truth._envs == [wrapped.unwrapped]
+    for _ in range(30):
+        a, _ = direct.predict(obs)
+        np.testing.assert_array_equal(a, reference.predict(obs)[0])
+        obs, *_ = wrapped.step(a)
+    with pytest.raises(TypeError, match="or a GRRSlam-v0 env"):
+        WaypointAutopilot(42)
+    with pytest.raises(TypeError, match="not a GRRSlam-v0 env"):
+        WaypointAutopilot(gym.make("CartPole-v1"))
