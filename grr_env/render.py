@@ -7,11 +7,14 @@ A frame has two panels (the paper's Figs. 4, 2 and 5 side by side):
   the landmarks observed this step (light green rays from the true pose), the true path and pose
   (green), the estimated path and pose (red; the pose as a dot with a heading tick), the particles
   (orange) and the square the zoom panel shows (thin grey).
-* **zoom** (right, square, on the particle cloud, and the true pose when it is near; a green
+* **zoom** (right, square, on the particle cloud, and the true pose when it is near; a teal
   line runs from the estimate toward the true pose):
   the particles as the resampler saw them this step (orange, darker for a larger weight), for GRR
   the KD cells at the group depth (grey rectangles) and the selected particles (magenta rings),
   the true pose (green) and the estimate (red), walls and landmarks nearby, and a scale bar.
+  The whole panel turns pink on a step that collided. The line from the estimate toward the
+  true pose is teal.
+* **legend** (:data:`LEGEND`, bottom right of the zoom): one entry for every kind of mark.
 
 Text (step, errors, ESS, GRR selection) is drawn with matplotlib's FreeType bindings; everything
 else is numpy array indexing (no figure, no Python loop over particles or landmarks): a
@@ -65,6 +68,26 @@ RAY: Color = (175, 225, 175)
 FRAME: Color = (170, 170, 170)
 TEXT: Color = (20, 20, 20)
 COLLIDED: Color = (255, 225, 225)
+ERROR: Color = (0, 165, 165)
+
+#: The legend, drawn in the zoom panel: one entry per kind of mark in a frame (``(map)``:
+#: drawn in the map panel only, ``(zoom)``: in the zoom panel only).
+LEGEND: tuple[tuple[str, Color], ...] = (
+    ("true path, pose", TRUE),
+    ("estimated path, pose", EST),
+    ("estimate to true pose", ERROR),
+    ("particles", PARTICLE),
+    ("particles, w > 1/N (zoom)", PARTICLE_DARK),
+    ("GRR selected (zoom)", SELECTED),
+    ("GRR KD cells (zoom)", CELL),
+    ("landmark estimates", EST_LM),
+    ("95% ellipses", ELLIPSE),
+    ("true landmarks (x)", TRUE_LM),
+    ("walls", WALL),
+    ("observed now (map)", RAY),
+    ("zoom window (map)", FRAME),
+    ("collision this step", COLLIDED),
+)
 
 
 @dataclass(frozen=True)
@@ -500,7 +523,7 @@ class Renderer:
             cv.stamp(v, s.seen_poses[s.grr.selected, :2], _ring_offsets(5.0), SELECTED)
         if np.all(np.isfinite(s.true_pose)) and np.all(np.isfinite(s.est_pose)):
             # estimate -> truth (clipped at the panel edge when the truth lies outside)
-            cv.segments(v, np.concatenate([s.est_pose[:2], s.true_pose[:2]])[None], TRUE)
+            cv.segments(v, np.concatenate([s.est_pose[:2], s.true_pose[:2]])[None], ERROR)
         self._draw_pose(cv, v, s.true_pose, TRUE, 18.0)
         self._draw_pose(cv, v, s.est_pose, EST, 18.0)
         # scale bar, bottom left
@@ -514,19 +537,29 @@ class Renderer:
         r = v.py0 + 4
         for line in s.lines:
             r += cv.text(v.px0 + 6, r, line) + 3
-        legend = (
-            ("true", TRUE),
-            ("estimate", EST),
-            ("particles (dark: w > 1/N)", PARTICLE_DARK),
-            ("GRR selected", SELECTED),
-            ("landmark estimate, 95%", EST_LM),
-        )
-        r = v.py0 + v.ph - 6 - 14 * len(legend)
-        c = v.px0 + v.pw - 185
-        for label, color in legend:
-            cv.img[r + 3 : r + 10, c : c + 7] = color
+        self._draw_legend(cv, v)
+
+    def _draw_legend(self, cv: _Canvas, v: _View) -> None:
+        """:data:`LEGEND` in one or two columns on a white box, bottom right of ``v``'s panel
+        (left of it stays free for the scale bar)."""
+        line = 13
+        col_w = 11 + max(_text_bitmap(label).shape[1] for label, _ in LEGEND) + 8
+        n_cols = 2 if v.pw - 150 >= 2 * col_w else 1
+        n_rows = -(-len(LEGEND) // n_cols)
+        box_w, box_h = n_cols * col_w + 4, n_rows * line + 6
+        c0 = v.px0 + v.pw - box_w - 4
+        r0 = v.py0 + v.ph - box_h - 4
+        cv.img[r0 : r0 + box_h, c0 : c0 + box_w] = WHITE
+        cv.img[r0, c0 : c0 + box_w] = FRAME
+        cv.img[r0 + box_h - 1, c0 : c0 + box_w] = FRAME
+        cv.img[r0 : r0 + box_h, c0] = FRAME
+        cv.img[r0 : r0 + box_h, c0 + box_w - 1] = FRAME
+        for i, (label, color) in enumerate(LEGEND):
+            c = c0 + 4 + (i // n_rows) * col_w
+            r = r0 + 3 + (i % n_rows) * line
+            cv.img[r + 2 : r + 9, c : c + 7] = TEXT  # a dark rim, so pale swatches show
+            cv.img[r + 3 : r + 8, c + 1 : c + 6] = color
             cv.text(c + 11, r, label)
-            r += 14
 
 
 class HumanWindow:

@@ -28,7 +28,7 @@ def has_color(frame: np.ndarray, color: tuple[int, int, int]) -> bool:
     return count_color(frame, color) > 0
 
 
-LEGEND_SWATCH = 7 * 7  # pixels of one legend entry's colour square
+LEGEND_SWATCH = 5 * 5  # pixels of one legend entry's colour square (inside its rim)
 
 
 def drive(env: GRRSlamEnv, steps: int, seed: int = 0) -> dict[str, object]:
@@ -152,3 +152,39 @@ def test_segments_are_clipped_to_their_panel() -> None:
 def test_renderer_rejects_tiny_frames() -> None:
     with pytest.raises(ValueError, match="96"):
         render.Renderer((0.0, 1.0, 0.0, 1.0), np.zeros((0, 4)), height=50)
+
+
+def test_every_mark_has_a_legend_entry() -> None:
+    palette = {
+        name: value
+        for name, value in vars(render).items()
+        if name.isupper()
+        and isinstance(value, tuple)
+        and len(value) == 3
+        and all(isinstance(c, int) for c in value)
+    }
+    legend = dict((color, label) for label, color in render.LEGEND)
+    assert len(legend) == len(render.LEGEND), "two legend entries share a colour"
+    unlabelled = [n for n, c in palette.items() if c not in legend and n not in ("WHITE", "TEXT")]
+    assert not unlabelled, f"colours drawn without a legend entry: {unlabelled}"
+    assert "collision" in legend[render.COLLIDED]
+
+    env = GRRSlamEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    calm = env.render()
+    assert calm is not None
+    assert count_color(calm, render.COLLIDED) == LEGEND_SWATCH  # only the swatch
+    for color in legend:
+        assert count_color(calm, color) >= LEGEND_SWATCH, legend[color]
+    # drive into the wall the start faces: the zoom turns pink
+    env.reset(seed=0, options={"start_pose": [12.5, 10.75, math.pi / 2]})
+    for _ in range(200):
+        _, _, term, _, _ = env.step(np.array([1.0, 0.0], np.float32))
+        if term:
+            break
+    assert term
+    hit = env.render()
+    assert hit is not None
+    assert count_color(hit, render.COLLIDED) > 100 * LEGEND_SWATCH
+    # the estimate-to-truth line is drawn beyond its legend swatch
+    assert count_color(hit, render.ERROR) > LEGEND_SWATCH
