@@ -534,7 +534,7 @@ def load_model(
     env: Any = None,
     algo: str | None = None,
     torch_threads: int = 1,
-) -> tuple[BaseAlgorithm, TrainConfig | None]:
+) -> tuple[BaseAlgorithm, TrainConfig]:
     """Load a trained model and the config saved beside it, **without unpickling** anything
     from the model file (:mod:`agents.safe_load`: the network is rebuilt from the config with
     :func:`build_model` and only the zip's ``policy.pth`` tensors are read).
@@ -555,7 +555,9 @@ def load_model(
         torch_threads: ``torch.set_num_threads`` value.
 
     Returns:
-        ``(model, config)``; ``config`` is ``None`` when no ``config.json`` was found.
+        ``(model, config)``: ``config`` is the one the network was rebuilt from: the run's
+        ``config.json``, or ``TrainConfig(algo=algo)`` without one (so an evaluation rebuilds
+        the env and observation wrapper the network expects).
 
     Raises:
         FileNotFoundError: no model file at ``path``.
@@ -571,7 +573,7 @@ def load_model(
     model = safe_load(model_path, build_cfg)
     if env is not None:
         check_spaces(model, env)
-    return model, cfg
+    return model, build_cfg
 
 
 def _load_config(model_path: Path, cfg: TrainConfig | None, algo: str | None) -> TrainConfig:

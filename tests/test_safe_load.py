@@ -75,11 +75,11 @@ def _run_dir_copy(trained: Path, dst: Path, **replace: bytes | None) -> Path:
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
-    """A PPO run trained for 128 steps in-process, and the in-memory model."""
+    """A PPO run trained for 256 steps in-process (4 updates), and the in-memory model."""
     out = tmp_path_factory.mktemp("ppo")
     cfg = TrainConfig(
         algo="ppo",
-        timesteps=128,
+        timesteps=256,
         n_envs=1,
         seed=3,
         env_kwargs=dict(SMALL),
@@ -262,9 +262,19 @@ def test_model_without_config(tmp_path: Path, trained: tuple[Path, Any]) -> None
     (tmp_path / "d").mkdir()
     model.save(tmp_path / "d" / "m.zip")
     loaded, cfg = load_model(tmp_path / "d" / "m.zip", algo="ppo")
-    assert cfg is None
+    assert cfg == defaults  # what the network was rebuilt from
     for p, q in zip(model.policy.parameters(), loaded.policy.parameters(), strict=True):
         assert torch.equal(p, q)
+    # the issue's reproduction: `grr-slam evaluate evil.zip --algo ppo`, a lone zip whose data
+    # JSON carries a pickle payload
+    sentinel = tmp_path / "pwned.txt"
+    data = json.loads(zipfile.ZipFile(tmp_path / "d" / "m.zip").read("data"))
+    data["observation_space"][":serialized:"] = base64.b64encode(_payload(sentinel)).decode()
+    evil = tmp_path / "evil.zip"
+    _rewrite_zip(tmp_path / "d" / "m.zip", evil, {"data": json.dumps(data).encode()})
+    argv = ["evaluate", str(evil), "--algo", "ppo", "--episodes", "1", "--quiet"]
+    assert cli_main([*argv, "--max-steps", "3", "--n-particles", "5"]) == 0
+    assert not sentinel.exists()
 
 
 def test_sac_round_trip(tmp_path: Path) -> None:
