@@ -12,9 +12,11 @@ geometric bonus:
    exceeds ``weight_floor`` times the mean weight (``w > weight_floor / N``; paper: the mean),
    and its weights are even: ``(max - min) / max < evenness`` (paper: 30 %).
 4. Every member of a qualifying group gets ``extra_copies`` reserved slots (the paper's
-   "resampled additionally"); the remaining ``N - reserved`` slots are drawn by RSR
-   (:func:`filters.resampling.rsr`, ``M = N - reserved``) over *all* particles' weights. The
-   particle count stays ``N``.
+   "resampled additionally"); the remaining ``N - reserved`` slots are drawn by the *base*
+   scheme over *all* particles' weights: RSR by default (the paper's;
+   :func:`filters.resampling.rsr`, ``M = N - reserved``), or ``base`` = ``"residual"``,
+   ``"systematic"``, ``"stratified"``, ``"multinomial"``
+   (:data:`filters.resampling.SCHEME_COUNTS`). The particle count stays ``N``.
 5. What was selected is reported as a :class:`filters.belief.GrrSelection`.
 
 Choices the paper leaves open, made here:
@@ -28,8 +30,9 @@ Choices the paper leaves open, made here:
   by index), ``extra_copies`` each, until all ``N`` are reserved — the last may get fewer — and
   RSR draws none. ``GrrSelection.selected`` still marks every member of a qualifying group;
   ``GrrSelection.reserved`` is the number of slots actually reserved.
-* Randomness: GRR draws exactly one uniform per resampling, like RSR; when no group qualifies
-  its indices equal RSR's from the same generator state, bit for bit.
+* Randomness: with the RSR base GRR draws exactly one uniform per resampling, like RSR; with
+  any base, when no group qualifies its indices equal the base scheme's from the same
+  generator state, bit for bit. The RSR base runs as one compiled pass (:func:`_grr_kernel`).
 * GRR is deliberately *biased* (``E[copies]`` exceeds ``N w`` for selected particles); that is
   its point, not an accident.
 """
@@ -48,6 +51,8 @@ from numpy.typing import NDArray
 from filters.belief import GrrSelection
 from filters.kdtree import MAX_DEPTH, _leaf_level, depth_for_fraction
 from filters.resampling import (
+    CLASSIC_SCHEMES,
+    SCHEME_COUNTS,
     ResampleResult,
     _counts_to_indices,
     _rsr_counts,
@@ -70,18 +75,15 @@ _ABOVE_MEAN = 1.0 + 1e-9
 
 
 @numba.njit(cache=True, nogil=True)
-def _group_kernel(
-    poses: FloatArray, w: FloatArray, levels: int, shift: int, w_floor: float,
-    evenness: float, min_size: int,
-) -> tuple[IntArray, NDArray[np.bool_], IntArray]:
-    """KD grouping and the weight conditions in one compiled pass.
+def _kd_blocks(
+    poses: FloatArray, levels: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """The KD split of :func:`filters.kdtree.kd_groups`, compiled: ``(order, starts, sizes)``.
 
-    Splits exactly as :func:`filters.kdtree.kd_groups` (median, ``x`` at even levels, ``y`` at
-    odd, ties by particle index, left child ``ceil(n/2)``) for ``levels`` levels; cell ids are
-    the level-``levels`` blocks shifted left by ``shift`` (cells below the leaf level).
-    Returns the cell of each particle ``(N,)``, the selected mask ``(N,)`` and the ids of the
-    qualifying cells: size ``>= min_size``, every weight ``> w_floor``,
-    ``max - min < evenness * max``.
+    Splits at the median, ``x`` at even levels, ``y`` at odd, ties by particle index, left
+    child ``ceil(n/2)``, for ``levels`` levels. Along ``order (N,)`` the ``2**levels`` cells
+    are contiguous blocks ``order[starts[b] : starts[b] + sizes[b]]`` (some empty beyond the
+    leaf level), in cell-id order.
     """
     n = poses.shape[0]
     x = poses[:, 0]
@@ -120,6 +122,33 @@ def _group_kernel(
             new_sizes[2 * b + 1] = m - left
         starts = new_starts
         sizes = new_sizes
+    return order, starts, sizes
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cell_tests(
+    m: int, lo: float, hi: float, w_floor: float, evenness: float, min_size: int
+) -> tuple[bool, bool, bool]:
+    """GRR's three conditions on one non-empty cell of ``m`` members with weights in
+    ``[lo, hi]``: ``(every weight > w_floor, hi - lo < evenness * hi, m >= min_size)``.
+    The one definition of the conditions (the resampler and the diagnostics both use it)."""
+    return lo > w_floor, hi - lo < evenness * hi, m >= min_size
+
+
+@numba.njit(cache=True, nogil=True)
+def _group_kernel(
+    poses: FloatArray, w: FloatArray, levels: int, shift: int, w_floor: float,
+    evenness: float, min_size: int,
+) -> tuple[IntArray, NDArray[np.bool_], IntArray]:
+    """KD grouping (:func:`_kd_blocks`) and the weight conditions in one compiled pass.
+
+    Cell ids are the level-``levels`` blocks shifted left by ``shift`` (cells below the leaf
+    level). Returns the cell of each particle ``(N,)``, the selected mask ``(N,)`` and the ids
+    of the qualifying cells: size ``>= min_size``, every weight ``> w_floor``,
+    ``max - min < evenness * max`` (:func:`_cell_tests`).
+    """
+    n = poses.shape[0]
+    order, starts, sizes = _kd_blocks(poses, levels)
     nb = starts.shape[0]
     cells = np.empty(n, dtype=np.intp)
     selected = np.zeros(n, dtype=np.bool_)
@@ -135,12 +164,53 @@ def _group_kernel(
             cells[p] = b << shift
             lo = min(lo, w[p])
             hi = max(hi, w[p])
-        if m > 0 and m >= min_size and lo > w_floor and hi - lo < evenness * hi:
+        if m == 0:
+            continue
+        above, even, large = _cell_tests(m, lo, hi, w_floor, evenness, min_size)
+        if above and even and large:
             qual_ids[n_qual] = b << shift
             n_qual += 1
             for i in range(s, s + m):
                 selected[order[i]] = True
     return cells, selected, qual_ids[:n_qual].copy()
+
+
+@numba.njit(cache=True, nogil=True)
+def _conditions_kernel(
+    poses: FloatArray, w: FloatArray, levels: int, shift: int, w_floor: float,
+    evenness: float, min_size: int,
+) -> tuple[IntArray, IntArray, IntArray, NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+    """Per non-empty cell: ``(cell of each particle (N,), ids (G,), sizes (G,), above (G,),
+    even (G,), large (G,))`` — the split of :func:`_kd_blocks`, the tests of
+    :func:`_cell_tests`."""
+    n = poses.shape[0]
+    order, starts, sizes = _kd_blocks(poses, levels)
+    nb = starts.shape[0]
+    cells = np.empty(n, dtype=np.intp)
+    ids = np.empty(nb, dtype=np.intp)
+    g_size = np.empty(nb, dtype=np.intp)
+    above = np.zeros(nb, dtype=np.bool_)
+    even = np.zeros(nb, dtype=np.bool_)
+    large = np.zeros(nb, dtype=np.bool_)
+    g = 0
+    for b in range(nb):
+        s = starts[b]
+        m = sizes[b]
+        if m == 0:
+            continue
+        lo = np.inf
+        hi = -np.inf
+        for i in range(s, s + m):
+            p = order[i]
+            cells[p] = b << shift
+            lo = min(lo, w[p])
+            hi = max(hi, w[p])
+        ids[g] = b << shift
+        g_size[g] = m
+        above[g], even[g], large[g] = _cell_tests(m, lo, hi, w_floor, evenness, min_size)
+        g += 1
+    return cells, ids[:g].copy(), g_size[:g].copy(), above[:g].copy(), even[:g].copy(), \
+        large[:g].copy()
 
 
 @numba.njit(cache=True, nogil=True)
@@ -173,6 +243,48 @@ def _grr_kernel(
             idx[j] = i
             j += 1
     return idx, cells, selected, qualifying, reserved, False
+
+
+@dataclass(frozen=True)
+class GroupConditions:
+    """GRR's conditions, group by group, for one set of weights and poses.
+
+    Attributes:
+        cells: ``(N,)`` KD cell of each particle (as :attr:`GrrSelection.cells`).
+        depth: the KD depth of the groups.
+        ids: ``(G,)`` ids of the non-empty cells (the groups), ascending.
+        sizes: ``(G,)`` members of each group.
+        all_above_mean: ``(G,)`` every member's weight exceeds ``weight_floor`` x the mean.
+        even: ``(G,)`` ``(max w - min w) / max w < evenness``.
+        large_enough: ``(G,)`` at least ``min_group_size`` members.
+    """
+
+    cells: IntArray
+    depth: int
+    ids: IntArray
+    sizes: IntArray
+    all_above_mean: BoolArray
+    even: BoolArray
+    large_enough: BoolArray
+
+    @property
+    def qualifying(self) -> BoolArray:
+        """``(G,)`` groups passing all three conditions (GRR selects their members)."""
+        return np.asarray(self.all_above_mean & self.even & self.large_enough)
+
+    @property
+    def status(self) -> IntArray:
+        """``(G,)`` the first condition each group fails, in :data:`GROUP_STATUS` order:
+        0 too small, 1 a member not above the mean, 2 uneven, 3 qualifying."""
+        out = np.full(self.ids.shape[0], 3, dtype=np.intp)
+        out[~self.even] = 2
+        out[~self.all_above_mean] = 1
+        out[~self.large_enough] = 0
+        return out
+
+
+#: Names of :attr:`GroupConditions.status` codes 0..3.
+GROUP_STATUS: tuple[str, ...] = ("too small", "member not above the mean", "uneven", "qualifying")
 
 
 def _real_in(name: str, value: object, lo: float, hi: float, *, lo_open: bool) -> float:
@@ -210,6 +322,8 @@ class GrrResampler:
             ``>= 0`` (paper 1.0, the mean weight).
         extra_copies: reserved slots per selected particle, ``>= 0`` (0 makes GRR equal RSR).
         min_group_size: fewest members a qualifying group has, ``>= 1`` (default 2).
+        base: the scheme drawing the ``N - reserved`` other slots, one of
+            :data:`filters.resampling.CLASSIC_SCHEMES` (default ``"rsr"``, the paper's).
     """
 
     group_fraction: float = 0.2
@@ -218,6 +332,7 @@ class GrrResampler:
     weight_floor: float = 1.0
     extra_copies: int = 1
     min_group_size: int = 2
+    base: str = "rsr"
 
     name = "grr"
     needs_poses = True
@@ -230,6 +345,12 @@ class GrrResampler:
         _real_in("weight_floor", self.weight_floor, 0.0, math.inf, lo_open=False)
         _int_at_least("extra_copies", self.extra_copies, 0)
         _int_at_least("min_group_size", self.min_group_size, 1)
+        if not isinstance(self.base, str):
+            raise TypeError(f"base must be a scheme name (str), got {type(self.base).__name__}")
+        if self.base not in CLASSIC_SCHEMES:
+            raise ValueError(
+                f"base: unknown scheme {self.base!r}; valid: {', '.join(CLASSIC_SCHEMES)}"
+            )
 
     def depth_for(self, n_particles: int) -> int:
         """KD depth used for ``n_particles``: ``depth`` if set, else from ``group_fraction``."""
@@ -242,6 +363,27 @@ class GrrResampler:
         w = check_weights(weights)
         p = check_poses(poses, w.shape[0])
         return self._select(w, p)[0]
+
+    def group_conditions(self, weights: FloatArray, poses: FloatArray) -> GroupConditions:
+        """Which of GRR's conditions each KD group of ``weights (N,)``, ``poses (N, 3)`` passes
+        (no randomness; the same grouping and tests as :meth:`select`)."""
+        w = check_weights(weights)
+        p = check_poses(poses, w.shape[0])
+        return self.group_conditions_unchecked(w, p)
+
+    def group_conditions_unchecked(self, w: FloatArray, poses: FloatArray) -> GroupConditions:
+        """:meth:`group_conditions` for normalised float64 weights and finite poses."""
+        n = w.shape[0]
+        depth = self.depth_for(n)
+        levels = _leaf_level(n, depth)
+        cells, ids, sizes, above, even, large = _conditions_kernel(
+            poses, w, levels, depth - levels, self.weight_floor / n * _ABOVE_MEAN,
+            float(self.evenness), int(self.min_group_size),
+        )  # fmt: skip
+        return GroupConditions(
+            cells=cells, depth=depth, ids=ids, sizes=sizes, all_above_mean=above, even=even,
+            large_enough=large,
+        )  # fmt: skip
 
     def _select(self, w: FloatArray, poses: FloatArray) -> tuple[GrrSelection, IntArray | None]:
         """Selection and the reserved slots per particle ``(N,)`` (``None`` when none)."""
@@ -290,6 +432,12 @@ class GrrResampler:
         """:meth:`resample` without input validation, for callers that guarantee normalised
         float64 weights ``(N,)`` and finite poses ``(N, 3)`` (the filters)."""
         assert poses is not None
+        if self.base != "rsr":
+            selection, extra = self._select(weights, poses)
+            counts = SCHEME_COUNTS[self.base](weights, weights.shape[0] - selection.reserved, rng)
+            if extra is not None:
+                counts = counts + extra
+            return ResampleResult(_counts_to_indices(counts), grr=selection)
         n = weights.shape[0]
         depth = self.depth_for(n)
         levels = _leaf_level(n, depth)

@@ -339,6 +339,28 @@ def _empty() -> IntArray:
     return np.zeros(0, dtype=np.intp)
 
 
+def _repeat_counts(draw: Callable[[FloatArray, int, np.random.Generator], IntArray]) -> Callable[
+    [FloatArray, int, np.random.Generator], IntArray
+]:
+    def counts(w: FloatArray, n_out: int, rng: np.random.Generator) -> IntArray:
+        return np.bincount(draw(w, n_out, rng), minlength=w.shape[0]).astype(np.intp)
+
+    return counts
+
+
+#: Copy counts ``(N,)`` summing to ``n_out`` of each classic scheme, ``fn(w, n_out, rng)`` on
+#: validated normalised weights; consumes the generator exactly as the scheme's resampler does
+#: for ``n_out`` draws, so ``np.repeat(arange(N), fn(w, N, rng))`` equals its indices bit for
+#: bit. GRR draws its non-reserved slots with these (:class:`filters.grr.GrrResampler` ``base``).
+SCHEME_COUNTS: dict[str, Callable[[FloatArray, int, np.random.Generator], IntArray]] = {
+    "rsr": _rsr_draw,
+    "systematic": _repeat_counts(_systematic_draw),
+    "stratified": _repeat_counts(_stratified_draw),
+    "multinomial": _repeat_counts(_multinomial_draw),
+    "residual": _repeat_counts(_residual_draw),
+}
+
+
 # ---------------------------------------------------------------------------------------------
 # Public functional forms
 

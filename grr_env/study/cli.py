@@ -93,6 +93,13 @@ def register(subparsers: Any) -> None:
         help="GRR evenness threshold (default: GRR's, the paper's 0.3)",
     )
     g.add_argument(
+        "--grr-base",
+        default=None,
+        metavar="NAME",
+        help="scheme drawing GRR's non-reserved slots: rsr (GRR's default, the paper's), "
+        "residual, systematic, stratified or multinomial",
+    )
+    g.add_argument(
         "--motion-noise",
         type=positive_float,
         default=1.0,
@@ -207,8 +214,12 @@ def build_config(args: argparse.Namespace) -> Any:
         grr["group_fraction"] = args.group_fraction
     if args.evenness is not None:
         grr["evenness"] = args.evenness
+    if args.grr_base is not None and args.grr_base != "rsr":  # rsr: the default, same run keys
+        grr["base"] = args.grr_base
     if grr and "grr" not in args.resamplers:
-        raise ValueError("--group-fraction/--evenness are GRR parameters: add grr to --resamplers")
+        raise ValueError(
+            "--group-fraction/--evenness/--grr-base are GRR parameters: add grr to --resamplers"
+        )
     sim: dict[str, Any] = {}
     if args.clutter_rate is not None:
         if args.association != "ml":
