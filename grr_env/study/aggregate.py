@@ -302,12 +302,43 @@ BEYOND: tuple[MetricSpec, ...] = (
     MetricSpec("eep_mean", "EEP (eq. 3), mean over steps", "m", _eep_mean),
     MetricSpec("eep_var", "EEP (eq. 3), variance over steps", "m²", _eep_var),
     MetricSpec("mean_particle_distance", "mean particle distance to truth", "m", _dist_all),
-    MetricSpec("grr_selected", "GRR-selected particles per step", "", _grr_selected),
     MetricSpec("grr_dist_selected", "distance to truth, GRR-selected", "m", _grr_dist_sel),
     MetricSpec("grr_dist_all", "distance to truth, all (same steps)", "m", _grr_dist_all),
     MetricSpec("failures", "sudden estimation failures per run", "", _failures),
     MetricSpec("diverged", "runs where the filter diverged", "", _diverged),
 )
+
+#: GRR's mechanism (:mod:`grr_env.study.diagnostics`), every resampler's runs; the paper
+#: reports the first two for its RSR runs and the selected count for GRR.
+MECHANISM: tuple[MetricSpec, ...] = (
+    MetricSpec(
+        "rejection_ratio", "share of particles with no copy, per resampling", "",
+        _mean_of("rejection_ratio"), {"rsr": 0.2394},
+    ),
+    MetricSpec(
+        "weight_cv", "weight std / mean at resampling", "", _mean_of("weight_cv"),
+        {"rsr": 0.2841},
+    ),
+    MetricSpec(
+        "groups_all_above_mean", "KD groups with every member above the mean weight", "",
+        _mean_of("groups_all_above_mean"),
+    ),
+    MetricSpec(
+        "groups_even", "KD groups with even weights ((max − min)/max < evenness)", "",
+        _mean_of("groups_even"),
+    ),
+    MetricSpec(
+        "groups_qualifying", "KD groups passing every GRR condition", "",
+        _mean_of("groups_qualifying"),
+    ),
+    MetricSpec(
+        "weight_position_corr", "Spearman corr. of weight and distance to the true pose", "",
+        _mean_of("weight_position_corr"),
+    ),
+    MetricSpec(
+        "grr_selected", "GRR-selected particles per step", "", _grr_selected, {"grr": 6.2}
+    ),
+)  # fmt: skip
 
 #: Unknown data association (``association="ml"`` studies; :mod:`grr_env.metrics`).
 ASSOCIATION: tuple[MetricSpec, ...] = (
@@ -339,7 +370,7 @@ ASSOCIATION: tuple[MetricSpec, ...] = (
     ),
 )
 
-ALL_METRICS: tuple[MetricSpec, ...] = TABLE_III + BEYOND
+ALL_METRICS: tuple[MetricSpec, ...] = TABLE_III + MECHANISM + BEYOND
 RUN_METRICS: tuple[MetricSpec, ...] = tuple(m for m in ALL_METRICS if m.fn is not None)
 SPREAD_METRICS: tuple[MetricSpec, ...] = tuple(m for m in ALL_METRICS if m.fn is None)
 METRICS_BY_NAME: dict[str, MetricSpec] = {m.name: m for m in ALL_METRICS + ASSOCIATION}

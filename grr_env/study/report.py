@@ -27,6 +27,7 @@ from grr_env.study.aggregate import (
     AGGREGATE_LABELS,
     ASSOCIATION,
     BEYOND,
+    MECHANISM,
     METRICS_BY_NAME,
     TABLE_III,
     Analysis,
@@ -97,7 +98,10 @@ def _table(
     config: StudyConfig,
     filt: str,
     with_paper: bool,
+    paper_column: bool = False,
 ) -> list[str]:
+    """One markdown table; ``with_paper``: the paper's GRR and RSR columns and its change;
+    ``paper_column``: one column with the paper's figure and the resampler it is for."""
     base = config.baseline
     order = [base] + [r for r in config.resamplers if r != base]
     others = order[1:]
@@ -109,6 +113,8 @@ def _table(
     head += [f"{r.upper()} (paper)" for r in paper_cols]
     if with_paper:
         head.append("change (paper)")
+    if paper_column:
+        head.append("paper")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for spec in specs:
         cells = [_label(spec)]
@@ -135,6 +141,10 @@ def _table(
                 cells.append(_pct(spec.paper_change))
             else:
                 cells.append("–")
+        if paper_column:
+            cells.append(
+                ", ".join(f"{_fmt(v)} ({k.upper()})" for k, v in (spec.paper or {}).items()) or "–"
+            )
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
@@ -195,6 +205,16 @@ def summary_markdown(
             "",
             "† wall clock: the filter's step time summed over the run (the paper's run time",
             "covers its whole simulation on a 3 GHz PC); not deterministic.",
+            "",
+            f"## GRR's mechanism — {filt}",
+            "",
+            "The paper's own diagnostics beside ours, for every resampler's runs: rejection and",
+            "weight CV at each resampling, and the share of KD groups (GRR's grouping and",
+            "parameters) passing each of GRR's conditions at each step (`grr_env.study.",
+            "diagnostics`). A scheme giving each particle ⌊Nw⌋ or ⌈Nw⌉ copies (RSR) has",
+            "weight CV ≥ 2 × rejection ratio on the same weights.",
+            "",
+            *_table(MECHANISM, rows, config, filt, with_paper=False, paper_column=True),
             "",
             f"## Beyond the paper — {filt}",
             "",

@@ -29,6 +29,9 @@ key                  shape        meaning
 ``dist_all``         (T,)         mean distance of the particles the resampler saw [m]
 ``grr_selected``     (T,)         GRR's selected-particle count (NaN: not GRR / none ran)
 ``grr_dist_selected`` (T,)        mean distance of GRR's selected particles [m] (NaN: none)
+``rejection_ratio``, ``weight_cv``, ``groups_all_above_mean``, ``groups_even``,
+``groups_qualifying``, ``weight_position_corr``
+                     (T,)         GRR's mechanism, every resampler (grr_env.study.diagnostics)
 ``weights_reset``    (T,)         all weights underflowed this step
 ``final_feature_errors`` (F,)     per-landmark error at the end [m] (NaN: unseen)
 ``diverged_at``      ()           step where the filter diverged (-1: never)
@@ -70,6 +73,7 @@ import numpy as np
 
 from filters.motion import wrap_angle
 from grr_env import metrics
+from grr_env.study import diagnostics
 from grr_env.study.config import StudyConfig, run_seeds
 from grr_env.study.store import Record, RunStore
 
@@ -159,6 +163,7 @@ def replay(
     step_time = nan.copy()
     final_fe = np.full(f, np.nan)
     diverged_at = -1
+    diag = diagnostics.StepDiagnostics(t_steps, diagnostics.grouping_for(config))
     frame: dict[str, Any] = {}
     frame_rank = -1
     frame_from = t_steps // 2
@@ -183,6 +188,7 @@ def replay(
             break
         step_time[t] = time.perf_counter() - t0
         b = flt.belief()
+        diag.record(t, b, truth[t])
         pose_mean[t] = b.pose_mean
         pose_cov[t] = b.pose_cov
         lm_means, lm_seen = b.landmark_means, b.seen
@@ -251,6 +257,7 @@ def replay(
         "step_time": step_time,
         "run_time": np.asarray(float(np.nansum(step_time))),
     }
+    rec.update(diag.arrays())
     rec.update(frame)
     if ml:
         rec.update(
