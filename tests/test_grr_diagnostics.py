@@ -147,3 +147,45 @@ def test_study_records_and_summary_carry_the_diagnostics(tmp_path: object) -> No
     assert np.isfinite(rows[("groups_qualifying", "rsr")].mean)
     md = res.summary_md.read_text()
     assert "## GRR's mechanism" in md and "0.2394 (RSR)" in md and "6.2000 (GRR)" in md
+
+
+def test_fig5_frame_fills_its_canvas_and_colours_cells_by_the_failed_condition(
+    tmp_path: object,
+) -> None:
+    import matplotlib.colors as mcolors
+    from matplotlib.patches import Rectangle
+
+    from grr_env.study.plots import STATUS_COLORS, frame_figure, grr_frame_figure
+
+    poses, label = _four_clusters()
+    poses[:, :2] = poses[:, :2] * [1.0, 0.05]  # a flat cloud: 20 m wide, 1 m high
+    raw = np.ones(N)
+    raw[label == 0] = 5.0
+    raw[label == 1] = 2.5
+    raw[np.flatnonzero(label == 1)[0]] = 2.0
+    raw[label == 2] = np.linspace(0.2, 1.0, 13)
+    w = raw / raw.sum()
+    sel = GrrResampler().select(w, poses)
+    rec = {
+        "frame_poses": poses, "frame_weights": w, "frame_selected": sel.selected,
+        "frame_cells": sel.cells, "frame_depth": np.asarray(2), "frame_step": np.asarray(7),
+        "frame_true_pose": np.array([50.0, 0.0, 0.0]),  # far outside the cloud
+    }  # fmt: skip
+    fig = frame_figure(rec)
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    cax = ax.child_axes[0]
+    box, cbox = ax.get_position(), cax.get_position()
+    assert cbox.height == pytest.approx(box.height, rel=0.01)  # colorbar as tall as the axes
+    tight = fig.get_tightbbox(fig.canvas.get_renderer())
+    ext = ax.get_window_extent()
+    assert ext.width * ext.height / (tight.width * tight.height * fig.dpi**2) > 0.45
+    fills = [p for p in ax.patches if isinstance(p, Rectangle)]
+    got = sorted(mcolors.to_hex(p.get_facecolor()[:3]) for p in fills)
+    # cell 0 qualifies; 1 (a member at 2.0 < the mean 2.18), 2 and 3 have members below the mean
+    want = sorted(mcolors.to_hex(STATUS_COLORS[k]) for k in (3, 1, 1, 1))
+    assert got == want
+    mean_line = next(ln for ln in ax.lines if ln.get_label() == "weighted mean")
+    assert mean_line.get_zorder() > max(c.get_zorder() for c in ax.collections)
+    path = tmp_path / "f.png"  # type: ignore[operator]
+    assert grr_frame_figure(rec, path) == "f.png" and path.stat().st_size > 10_000

@@ -8,13 +8,15 @@
 * ``paired_rms.png`` — per-run RMS pose and feature error, treatment against baseline, one dot
   per seed (points below the diagonal: the treatment did better on that seed).
 * ``grr_frame.png`` — the paper's Fig. 5: one step's particle cloud with the KD cells at GRR's
-  depth, the selected particles circled and the true pose.
+  depth, each filled by the GRR condition it fails, the selected particles circled, the
+  weighted mean and the true pose.
 
 With several filters the names get a ``_<filter>`` suffix.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -25,7 +27,8 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.patches import Rectangle
+from matplotlib.patches import Patch, Rectangle
+from matplotlib.transforms import offset_copy
 
 from grr_env import metrics
 from grr_env.study.aggregate import Analysis, stack, time_axis
@@ -208,57 +211,138 @@ def paired_figure(
     return _save(fig, path)
 
 
-def grr_frame_figure(record: Record, path: Path, title: str = "") -> str | None:
-    """Fig. 5: particles, KD cells at GRR's depth, selected particles circled, true pose."""
+#: Fill colours of the KD cells in the Fig. 5 frame, by :data:`filters.grr.GROUP_STATUS` code.
+STATUS_COLORS: tuple[str, ...] = ("0.75", "tab:red", "tab:orange", "tab:green")
+STATUS_LABELS: tuple[str, ...] = (
+    "too small (< min_group_size)",
+    "a member not above the mean weight",
+    "uneven ((max − min)/max ≥ evenness)",
+    "qualifying (selected)",
+)
+
+
+def _fit_aspect(
+    x0: float, x1: float, y0: float, y1: float, lo: float = 0.45, hi: float = 1.6
+) -> tuple[float, float, float, float]:
+    """Widen the shorter side of ``[x0, x1] x [y0, y1]`` so its height/width lies in
+    ``[lo, hi]`` (a frame neither a strip nor a column), keeping the centre."""
+    w, h = x1 - x0, y1 - y0
+    if h < lo * w:
+        c, h = 0.5 * (y0 + y1), lo * w
+        y0, y1 = c - h / 2, c + h / 2
+    elif h > hi * w:
+        c, w = 0.5 * (x0 + x1), h / hi
+        x0, x1 = c - w / 2, c + w / 2
+    return x0, x1, y0, y1
+
+
+def grr_frame_figure(
+    record: Record, path: Path, title: str = "", grouping: Any | None = None
+) -> str | None:
+    """Draw :func:`frame_figure` into ``path`` (PNG, trimmed to its content); ``None`` when the
+    record holds no GRR frame."""
+    fig = frame_figure(record, title, grouping)
+    if fig is None:
+        return None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight", pad_inches=0.08)
+    plt.close(fig)
+    return path.name
+
+
+def frame_figure(record: Record, title: str = "", grouping: Any | None = None) -> Any | None:
+    """Fig. 5: one step's particles (colour: weight) in the KD cells at GRR's depth, each cell
+    filled by the first GRR condition it fails (:attr:`filters.grr.GroupConditions.status`), the
+    selected particles circled, the weighted mean on top and the true pose (an arrow with its
+    distance when it lies outside the cloud's frame).
+
+    ``grouping``: the :class:`filters.grr.GrrResampler` whose conditions colour the cells (the
+    study's GRR; default: the paper's at the record's depth).
+    """
+    from filters.grr import GrrResampler
     from filters.kdtree import kd_partition
 
     if "frame_poses" not in record or int(np.asarray(record["frame_depth"])) < 0:
         return None
-    poses = np.asarray(record["frame_poses"])
-    w = np.asarray(record["frame_weights"])
+    poses = np.asarray(record["frame_poses"], dtype=np.float64)
+    w = np.asarray(record["frame_weights"], dtype=np.float64)
     sel = np.asarray(record["frame_selected"], dtype=bool)
     depth = int(np.asarray(record["frame_depth"]))
-    truth = np.asarray(record["frame_true_pose"])
-    pts = np.vstack([poses[:, :2], truth[None, :2]])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    pad = np.maximum(0.08 * (hi - lo), 0.02)
-    bounds = (lo[0] - pad[0], hi[0] + pad[0], lo[1] - pad[1], hi[1] + pad[1])
-    part = kd_partition(poses, depth, bounds=bounds)
-    fig, ax = plt.subplots(figsize=(6.5, 6))
-    for rect in part.rects:
+    truth = np.asarray(record["frame_true_pose"], dtype=np.float64)
+    grr = grouping if grouping is not None else GrrResampler(depth=depth)
+    if grr.depth_for(w.shape[0]) != depth:
+        grr = dataclasses.replace(grr, depth=depth)
+    cond = grr.group_conditions(w, poses)
+    lo, hi = poses[:, :2].min(axis=0), poses[:, :2].max(axis=0)
+    pad = np.maximum(0.06 * (hi - lo), 0.01)
+    x0, x1, y0, y1 = _fit_aspect(lo[0] - pad[0], hi[0] + pad[0], lo[1] - pad[1], hi[1] + pad[1])
+    part = kd_partition(poses, depth, bounds=(x0, x1, y0, y1))
+    ax_w = 6.0
+    ax_h = ax_w * (y1 - y0) / (x1 - x0)
+    fig = plt.figure(figsize=(ax_w + 1.6, ax_h + 2.1))
+    ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
+    status = cond.status
+    for cid, st in zip(cond.ids, status, strict=True):
+        rect = part.rects[cid]
         if np.all(np.isfinite(rect)):
             ax.add_patch(
                 Rectangle(
                     (rect[0], rect[2]), rect[1] - rect[0], rect[3] - rect[2],
-                    fill=False, lw=0.6, ec="0.5",
+                    fc=STATUS_COLORS[st], alpha=0.22, ec="0.45", lw=0.6, zorder=1,
                 )
             )  # fmt: skip
     for seg, d in zip(part.segments, part.segment_depth, strict=True):
-        ax.plot(seg[:, 0], seg[:, 1], color="0.3", lw=1.6 - 0.3 * d)
-    sizes = 8 + 60 * w / max(float(w.max()), 1e-300)
-    sc = ax.scatter(poses[:, 0], poses[:, 1], s=sizes, c=w, cmap="viridis", zorder=3)
-    ax.scatter(
-        poses[sel, 0], poses[sel, 1], s=sizes[sel] + 80, facecolors="none",
-        edgecolors="tab:red", lw=1.4, zorder=4, label=f"GRR-selected ({int(sel.sum())})",
+        ax.plot(seg[:, 0], seg[:, 1], color="0.25", lw=max(0.6, 1.6 - 0.3 * d), zorder=2)
+    sizes = 10 + 60 * w / max(float(w.max()), 1e-300)
+    sc = ax.scatter(poses[:, 0], poses[:, 1], s=sizes, c=w, cmap="viridis", zorder=3,
+                    edgecolors="k", linewidths=0.3)  # fmt: skip
+    handles: list[Any] = [
+        Patch(fc=STATUS_COLORS[k], alpha=0.5, ec="0.45",
+              label=f"{STATUS_LABELS[k]}: {int(np.count_nonzero(status == k))} cell(s)")
+        for k in range(len(STATUS_LABELS))
+    ]  # fmt: skip
+    handles.append(
+        ax.scatter(
+            poses[sel, 0], poses[sel, 1], s=sizes[sel] + 90, facecolors="none",
+            edgecolors="tab:red", lw=1.4, zorder=4, label=f"GRR-selected ({int(sel.sum())})",
+        )
     )  # fmt: skip
-    ax.plot(truth[0], truth[1], marker="*", ms=16, color="k", ls="none", zorder=5, label="true")
     mean = w @ poses[:, :2]
-    ax.plot(mean[0], mean[1], marker="x", ms=10, color="tab:orange", ls="none", zorder=5,
-            label="weighted mean")  # fmt: skip
-    x0, x1, y0, y1 = part.bounds
+    (mline,) = ax.plot(mean[0], mean[1], marker="X", ms=13, mfc="tab:orange", mec="white",
+                       mew=1.5, ls="none", zorder=10, label="weighted mean")  # fmt: skip
+    handles.append(mline)
+    inside = x0 <= truth[0] <= x1 and y0 <= truth[1] <= y1
+    dist = float(np.hypot(*(truth[:2] - mean)))
+    if inside:
+        (tline,) = ax.plot(truth[0], truth[1], marker="*", ms=17, color="k", mec="white",
+                           ls="none", zorder=11, label="true pose")  # fmt: skip
+    else:  # an arrow from the weighted mean towards the truth, to the frame's edge
+        d = (truth[:2] - mean) / max(dist, 1e-300)
+        span = 0.42 * min(x1 - x0, y1 - y0)
+        tip = mean + d * span
+        ax.annotate(
+            "", xy=tuple(tip), xytext=tuple(mean), zorder=9,
+            arrowprops={"arrowstyle": "-|>", "color": "k", "lw": 1.4},
+        )  # fmt: skip
+        (tline,) = ax.plot([], [], marker=r"$\rightarrow$", ms=14, color="k", ls="none",
+                           label=f"towards the true pose ({dist:.3f} m from the mean)")  # fmt: skip
+    handles.append(tline)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal", adjustable="box")
-    fig.colorbar(sc, ax=ax, shrink=0.7, label="weight")
+    cax = ax.inset_axes((1.02, 0.0, 0.035, 1.0))  # axes coordinates: exactly the axes' height
+    fig.colorbar(sc, cax=cax, label="weight")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     step = int(np.asarray(record["frame_step"]))
     ax.set_title(
-        title or f"GRR, step {step}: KD cells (depth {depth}), selected particles", fontsize=10
+        title or f"GRR, step {step}: KD cells (depth {depth}) by the condition they fail",
+        fontsize=10,
     )
-    ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    return _save(fig, path)
+    below = offset_copy(ax.transAxes, fig, y=-30, units="points")  # under the x label
+    ax.legend(handles=handles, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, 0.0),
+              bbox_transform=below, ncol=2, frameon=False)  # fmt: skip
+    return fig
 
 
 def study_figures(
@@ -293,7 +377,9 @@ def study_figures(
             names.append(paired_figure(config, records, filt, out / f"paired_rms{sfx}.png"))
         if "grr" in config.resamplers and config.frame_run < config.runs:
             rec = records[(filt, "grr")][config.frame_run]
-            name = grr_frame_figure(rec, out / f"grr_frame{sfx}.png")
+            from grr_env.study.diagnostics import grouping_for
+
+            name = grr_frame_figure(rec, out / f"grr_frame{sfx}.png", grouping=grouping_for(config))
             if name:
                 names.append(name)
     return names
