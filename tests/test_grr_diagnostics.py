@@ -68,6 +68,9 @@ def test_spearman_known_answers_and_scipy() -> None:
     rng = np.random.default_rng(2)
     x, y = rng.normal(size=40), rng.integers(0, 5, 40).astype(float)  # with ties
     assert dg.spearman(x, y) == pytest.approx(stats.spearmanr(x, y).statistic, abs=1e-12)
+    np.testing.assert_array_equal(dg.average_ranks(y), stats.rankdata(y))
+    ties = np.array([3.0, 1.0, 3.0, 2.0])
+    np.testing.assert_array_equal(dg.average_ranks(ties), [3.5, 1, 3.5, 2])
 
 
 def test_weight_position_corr_heavier_nearer_is_minus_one() -> None:

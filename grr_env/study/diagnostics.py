@@ -41,7 +41,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import rankdata
 
 from filters.grr import GroupConditions, GrrResampler
 
@@ -96,6 +95,19 @@ def group_shares(conditions: GroupConditions) -> tuple[float, float, float]:
     )
 
 
+def average_ranks(a: FloatArray) -> FloatArray:
+    """Ranks ``1 .. N`` of a ``(N,)`` series, ties sharing their average rank (as
+    ``scipy.stats.rankdata``; numpy only, several times faster on small series)."""
+    n = a.shape[0]
+    order = np.argsort(a, kind="mergesort")
+    sa = a[order]
+    edges = np.flatnonzero(np.concatenate(([True], sa[1:] != sa[:-1], [True])))
+    ranks_sorted = np.repeat((edges[:-1] + edges[1:] + 1) / 2.0, np.diff(edges))
+    out = np.empty(n)
+    out[order] = ranks_sorted
+    return out
+
+
 def spearman(x: ArrayLike, y: ArrayLike) -> float:
     """Spearman rank correlation of two ``(N,)`` series (ties: average ranks); NaN when either
     is constant or ``N < 2``."""
@@ -105,8 +117,8 @@ def spearman(x: ArrayLike, y: ArrayLike) -> float:
         raise ValueError(f"x and y must be (N,) series of one length, got {a.shape}, {b.shape}")
     if a.size < 2:
         return float("nan")
-    ra = rankdata(a) - (a.size + 1) / 2.0
-    rb = rankdata(b) - (b.size + 1) / 2.0
+    ra = average_ranks(a) - (a.size + 1) / 2.0
+    rb = average_ranks(b) - (b.size + 1) / 2.0
     den = float(np.sqrt(np.dot(ra, ra) * np.dot(rb, rb)))
     return float(np.dot(ra, rb) / den) if den > 0 else float("nan")
 
