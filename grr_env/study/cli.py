@@ -112,6 +112,26 @@ def register(subparsers: Any) -> None:
         help="scale of the simulated observation noise std",
     )
     g.add_argument(
+        "--target-weight-cv",
+        type=positive_float,
+        default=None,
+        metavar="CV",
+        help="first search the noise scale whose RSR runs have this mean weight CV (the "
+        "paper: 0.284) and run the study there (grr_env.study.calibrate)",
+    )
+    g.add_argument(
+        "--calibrate-axis",
+        choices=("ratio", "sensor", "motion"),
+        default="ratio",
+        help="--target-weight-cv direction: ratio (motion x1/c, sensor xc), sensor or motion",
+    )
+    g.add_argument(
+        "--calibrate-runs",
+        type=positive_int,
+        default=4,
+        help="--target-weight-cv: RSR runs per evaluated scale",
+    )
+    g.add_argument(
         "--association",
         choices=("known", "ml"),
         default="known",
@@ -283,6 +303,18 @@ def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         n_boot=n_boot,
     )
     run_kw = {"workers": args.workers, "scheduler": args.scheduler, "progress": args.progress}
+    if args.target_weight_cv is not None:
+        from grr_env.study.calibrate import calibrate, calibrated_config
+
+        try:
+            cal = calibrate(
+                config, args.target_weight_cv, args.out, axis=args.calibrate_axis,
+                runs=max(2, args.calibrate_runs), **run_kw,
+            )  # fmt: skip
+        except (ValueError, TypeError) as exc:
+            parser.error(str(exc))
+        print(cal.describe(), file=sys.stdout)
+        config = calibrated_config(config, cal)
     if args.sweep:
         rows = run_sweep(config, args.out, analysis, **run_kw)
         print(f"sweep: {len(rows)} rows -> {os.path.join(args.out, 'sweep.md')}")
