@@ -97,6 +97,13 @@ def register(subparsers: Any) -> None:
         help="GRR evenness threshold (default: GRR's, the paper's 0.3)",
     )
     g.add_argument(
+        "--grr-base",
+        default=None,
+        metavar="NAME",
+        help="scheme drawing GRR's non-reserved slots: rsr (GRR's default, the paper's), "
+        "residual, systematic, stratified or multinomial",
+    )
+    g.add_argument(
         "--motion-noise",
         type=positive_float,
         default=1.0,
@@ -107,6 +114,26 @@ def register(subparsers: Any) -> None:
         type=positive_float,
         default=1.0,
         help="scale of the simulated observation noise std",
+    )
+    g.add_argument(
+        "--target-weight-cv",
+        type=positive_float,
+        default=None,
+        metavar="CV",
+        help="first search the noise scale whose RSR runs have this mean weight CV (the "
+        "paper: 0.284) and run the study there (grr_env.study.calibrate)",
+    )
+    g.add_argument(
+        "--calibrate-axis",
+        choices=("ratio", "sensor", "motion"),
+        default="ratio",
+        help="--target-weight-cv direction: ratio (motion x1/c, sensor xc), sensor or motion",
+    )
+    g.add_argument(
+        "--calibrate-runs",
+        type=positive_int,
+        default=4,
+        help="--target-weight-cv: RSR runs per evaluated scale",
     )
     g.add_argument(
         "--association",
@@ -216,8 +243,12 @@ def build_config(args: argparse.Namespace) -> Any:
         grr["group_fraction"] = args.group_fraction
     if args.evenness is not None:
         grr["evenness"] = args.evenness
+    if args.grr_base is not None and args.grr_base != "rsr":  # rsr: the default, same run keys
+        grr["base"] = args.grr_base
     if grr and "grr" not in args.resamplers:
-        raise ValueError("--group-fraction/--evenness are GRR parameters: add grr to --resamplers")
+        raise ValueError(
+            "--group-fraction/--evenness/--grr-base are GRR parameters: add grr to --resamplers"
+        )
     sim: dict[str, Any] = {}
     if args.clutter_rate is not None:
         if args.association != "ml":
@@ -286,6 +317,19 @@ def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         "progress": args.progress,
         "overwrite": args.overwrite,
     }
+    if args.target_weight_cv is not None:
+        from grr_env.study.calibrate import calibrate, calibrated_config
+
+        try:
+            cal = calibrate(
+                config, args.target_weight_cv, args.out, axis=args.calibrate_axis,
+                runs=max(2, args.calibrate_runs),
+                workers=args.workers, scheduler=args.scheduler, progress=args.progress,
+            )  # fmt: skip
+        except (ValueError, TypeError) as exc:
+            parser.error(str(exc))
+        print(cal.describe(), file=sys.stdout)
+        config = calibrated_config(config, cal)
     if args.sweep:
         rows = run_sweep(config, args.out, analysis, **run_kw)
         print(f"sweep: {len(rows)} rows -> {os.path.join(args.out, 'sweep.md')}")
