@@ -2,18 +2,25 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from filters.motion import unicycle_step, wrap_angle
-from grr_env import mrclam
 from grr_env.metrics import position_errors, run_rms
-from grr_env.mrclam import estimate_noise, interpolate_poses, load_mrclam, read_table
+from grr_env.replay import noise
+from grr_env.replay.log import interpolate_poses
+from grr_env.replay.mrclam import estimate_noise, load_mrclam
+from grr_env.replay.tables import read_table
 from grr_env.trace import Trace
 
-DATA_ROOT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mrclam"
+#: Where the MRCLAM data are: $GRR_SLAM_DATA, else ../shared/data/mrclam from the project root.
+DATA_ROOT = Path(
+    os.environ.get("GRR_SLAM_DATA")
+    or Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mrclam"
+)
 DATASET7 = DATA_ROOT / "MRCLAM_Dataset7"
 needs_dataset7 = pytest.mark.skipif(
     not (DATASET7 / "Robot1_Odometry.dat").is_file(),
@@ -201,7 +208,7 @@ def test_downsample_averages_controls_over_time(dataset: Path) -> None:
     assert tr.true_poses is not None
     np.testing.assert_allclose(tr.true_poses[:, 0], [0.0, 0.4, 0.6], atol=1e-9)
     # the control covariance follows the step length (white-noise equivalent)
-    np.testing.assert_allclose(tr.model["control_cov"], mrclam.control_cov_for_step(0.3))
+    np.testing.assert_allclose(tr.model["control_cov"], noise.default_model().control_cov(0.3))
 
 
 def test_time_window(dataset: Path) -> None:
@@ -244,10 +251,10 @@ def test_noise_model_in_trace(dataset: Path) -> None:
     params = tr.filter_params()
     assert params["motion"] == "unicycle"
     assert params["n_landmarks"] == 15
-    np.testing.assert_allclose(params["obs_cov"], mrclam.DEFAULT_OBS_COV)
+    np.testing.assert_allclose(params["obs_cov"], noise.DEFAULT_OBS_COV)
     np.testing.assert_allclose(
         params["control_cov"],
-        np.diag([mrclam.ODOMETRY_V_SIGMA**2, mrclam.ODOMETRY_OMEGA_SIGMA**2]) * 1.0 / 0.15,
+        np.diag([noise.ODOMETRY_V_SIGMA**2, noise.ODOMETRY_OMEGA_SIGMA**2]) * 1.0 / 0.15,
     )
     given = load_mrclam(dataset, control_cov=np.eye(2) * 0.01, obs_cov=np.diag([0.04, 0.001]))
     np.testing.assert_allclose(given.model["control_cov"], np.eye(2) * 0.01)
@@ -431,14 +438,14 @@ def test_dataset7_dead_reckoning_is_sane() -> None:
 def test_dataset7_noise_constants_are_robot1_estimates() -> None:
     est = estimate_noise(DATASET7, robot=1)
     for key, const in [
-        ("v_bias", mrclam.ODOMETRY_V_BIAS),
-        ("v_sigma", mrclam.ODOMETRY_V_SIGMA),
-        ("omega_bias", mrclam.ODOMETRY_OMEGA_BIAS),
-        ("omega_sigma", mrclam.ODOMETRY_OMEGA_SIGMA),
-        ("range_bias", mrclam.RANGE_BIAS),
-        ("range_sigma", mrclam.RANGE_SIGMA),
-        ("bearing_bias", mrclam.BEARING_BIAS),
-        ("bearing_sigma", mrclam.BEARING_SIGMA),
+        ("v_bias", noise.ODOMETRY_V_BIAS),
+        ("v_sigma", noise.ODOMETRY_V_SIGMA),
+        ("omega_bias", noise.ODOMETRY_OMEGA_BIAS),
+        ("omega_sigma", noise.ODOMETRY_OMEGA_SIGMA),
+        ("range_bias", noise.RANGE_BIAS),
+        ("range_sigma", noise.RANGE_SIGMA),
+        ("bearing_bias", noise.BEARING_BIAS),
+        ("bearing_sigma", noise.BEARING_SIGMA),
     ]:
         assert est[key] == pytest.approx(const, rel=5e-3, abs=5e-6), key
 

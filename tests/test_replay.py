@@ -19,7 +19,6 @@ import pytest
 
 import grr_env.cli
 from filters.motion import unicycle_step, wrap_angle
-from grr_env import mrclam
 from grr_env.metrics import run_rms
 from grr_env.replay import (
     DEAD_RECKONING,
@@ -27,20 +26,19 @@ from grr_env.replay import (
     dead_reckoning_record,
     final_pass,
     load_trace,
+    noise,
     parse_robots,
     replay_robot,
+    resolve_noise,
     trace_fingerprint,
 )
+from grr_env.replay.mrclam import estimate_noise
+from grr_env.replay.tum import read_tum
 from grr_env.study.aggregate import Analysis
 from grr_env.study.config import run_seeds
 from grr_env.study.runner import replay
 from grr_env.trace import Trace
-from grr_env.tum import read_tum
-from tests.test_mrclam import BARCODES, make_dataset
-
-DATASET7 = (
-    Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mrclam" / "MRCLAM_Dataset7"
-)
+from tests.test_mrclam import BARCODES, DATASET7, make_dataset
 
 LANDMARKS = np.array([[0.0, 0.0], [2.5, 0.5], [-2.5, -0.5], [0.5, 2.6], [-0.4, -2.6], [2.0, 2.0]])
 
@@ -72,8 +70,8 @@ def make_replay_dataset(root: Path, seed: int = 0) -> Path:
             if r > 4.0:
                 continue
             b = float(wrap_angle(np.arctan2(d[1], d[0]) - p[2]))
-            r += rng.normal(0.0, mrclam.RANGE_SIGMA)
-            b += rng.normal(0.0, mrclam.BEARING_SIGMA)
+            r += rng.normal(0.0, noise.RANGE_SIGMA)
+            b += rng.normal(0.0, noise.BEARING_SIGMA)
             meas.append((t, f"{t:.3f}\t{BARCODES[5 + j]}\t{r:.5f}\t{b:.5f}"))
     meas.append((t0 + 1.0, f"{t0 + 1.0:.3f}\t{BARCODES[1]}\t2.0\t0.1"))  # robot 2: dropped
     meas.append((t0 + 1.5, f"{t0 + 1.5:.3f}\t99\t2.0\t0.1"))  # unknown barcode: dropped
@@ -88,7 +86,7 @@ def _cli(args: list[str]) -> int:
     return grr_env.cli.main(args)
 
 
-BASE = ["--runs", "2", "--bootstrap", "200", "--particles", "20"]
+BASE = ["--runs", "2", "--bootstrap", "200", "--particles", "20", "--noise", "default"]
 
 
 @pytest.fixture(scope="module")
@@ -107,9 +105,14 @@ def replayed(synthetic: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _config(dataset: Path, **kw: object) -> ReplayConfig:
-    params: dict[str, object] = {"dataset": str(dataset), "runs": 2, "particles": 20}
+    params: dict[str, object] = {
+        "dataset": str(dataset),
+        "runs": 2,
+        "particles": 20,
+        "noise": "default",
+    }
     params.update(kw)
-    return ReplayConfig(**params)  # type: ignore[arg-type]
+    return resolve_noise(ReplayConfig(**params))  # type: ignore[arg-type]
 
 
 # --- the CLI on the synthetic dataset ------------------------------------------------------------
@@ -233,6 +236,7 @@ def test_several_robots_write_a_combined_table(synthetic: Path, tmp_path: Path) 
         (["--filter", "kalman"], "unknown filter 'kalman'; valid:"),
         (["--runs", "0"], "expected an integer >= 1"),
         (["--noise", "guess"], "invalid choice: 'guess'"),
+        (["--format", "csv"], "no odometry.csv"),
     ],
 )
 def test_bad_cli_input_exits_2_with_a_clear_message(
@@ -273,7 +277,7 @@ def test_configuration_hash_follows_the_data_not_the_path(synthetic: Path, tmp_p
     shutil.copytree(synthetic, moved)
     assert _config(moved).config_hash() == cfg.config_hash()  # content, not location
     assert _config(synthetic, downsample=2).config_hash() != cfg.config_hash()
-    assert _config(synthetic, noise="estimate").config_hash() != cfg.config_hash()
+    assert _config(synthetic, noise="vicon").config_hash() != cfg.config_hash()
     assert _config(synthetic, particles=21).config_hash() != cfg.config_hash()
     assert _config(synthetic, runs=5).config_hash() == cfg.config_hash()  # more runs: same store
     changed = tmp_path / "changed"
@@ -282,24 +286,24 @@ def test_configuration_hash_follows_the_data_not_the_path(synthetic: Path, tmp_p
     lines[-1] = lines[-1].rsplit("\t", 1)[0] + "\t0.01234"
     (changed / "Robot1_Measurement.dat").write_text("\n".join(lines) + "\n")
     assert _config(changed).config_hash() != cfg.config_hash()
-    with pytest.raises(ValueError, match="noise must be one of default, estimate"):
+    with pytest.raises(ValueError, match="noise must be one of self, vicon, default"):
         _config(synthetic, noise="loud")
     with pytest.raises(ValueError, match="robot must be one of 1-5"):
         _config(synthetic, robot=6)
 
 
 def test_estimated_noise_goes_into_the_trace(synthetic: Path) -> None:
-    tr = load_trace(_config(synthetic, noise="estimate"))
-    est = mrclam.estimate_noise(synthetic, robot=1)
+    tr = load_trace(_config(synthetic, noise="vicon"))
+    est = estimate_noise(synthetic, robot=1)
     np.testing.assert_allclose(
         tr.model["obs_cov"], np.diag([est["range_sigma"] ** 2, est["bearing_sigma"] ** 2])
     )
     np.testing.assert_allclose(
         tr.model["control_cov"], np.diag([est["v_psd"], est["omega_psd"]]) / np.median(tr.dt)
     )
-    assert "estimate_noise" in tr.model["noise_source"]
+    assert "Vicon fit" in tr.model["noise_source"] and tr.model["noise_oracle"]
     default = load_trace(_config(synthetic))
-    np.testing.assert_allclose(default.model["obs_cov"], mrclam.DEFAULT_OBS_COV)
+    np.testing.assert_allclose(default.model["obs_cov"], noise.DEFAULT_OBS_COV)
     assert trace_fingerprint(tr) != trace_fingerprint(default)
 
 
@@ -400,7 +404,7 @@ def test_dataset7_replay_far_below_dead_reckoning(tmp_path: Path) -> None:
     is below dead reckoning's. No frame run (``frame_run=3``: no extra pass for figures).
     (About 15 s on one core.)"""
     cfg = ReplayConfig(dataset=str(DATASET7), robot=1, downsample=10, runs=3, frame_run=3,
-                       resamplers=("rsr",))  # fmt: skip
+                       resamplers=("rsr",), noise="default")  # fmt: skip
     res = replay_robot(cfg, tmp_path, plots=False, analysis=Analysis(n_boot=200))
     dr = res.dr_values["rms_pose_error"]
     rms = res.per_run[("fastslam2", "rsr")]["rms_pose_error"]

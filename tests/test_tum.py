@@ -9,12 +9,9 @@ import pytest
 
 from filters.motion import unicycle_step, wrap_angle
 from grr_env.metrics import position_errors, run_rms
+from grr_env.replay.tum import read_tum, trace_timestamps, write_tum
 from grr_env.trace import Trace
-from grr_env.tum import read_tum, trace_timestamps, write_tum
-
-DATASET7 = (
-    Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mrclam" / "MRCLAM_Dataset7"
-)
+from tests.test_mrclam import DATASET7
 
 
 def _trajectory(seed: int, n: int = 200) -> tuple[np.ndarray, np.ndarray]:
@@ -132,7 +129,7 @@ def test_trace_timestamps() -> None:
 )
 def test_dataset7_dead_reckoning_export_agrees_with_evo(tmp_path: Path) -> None:
     pytest.importorskip("evo")
-    from grr_env.mrclam import load_mrclam
+    from grr_env.replay.mrclam import load_mrclam
 
     tr = load_mrclam(DATASET7, robot=2, t_end=300.0, downsample=5)
     assert tr.true_poses is not None
