@@ -411,3 +411,125 @@ def test_dataset7_replay_far_below_dead_reckoning(tmp_path: Path) -> None:
     assert 3.0 < dr < 6.0  # Dataset 7 robot 1: 4.09 m
     assert float(np.median(rms)) < 0.5 * dr, (rms, dr)
     assert np.all(rms < dr), (rms, dr)
+
+
+# --- impossible rows, divergence, where the data are (issue 10, row 8) ---------------------------
+
+
+def _edit_line(path: Path, lineno: int, text: str) -> None:
+    lines = path.read_text().splitlines()
+    lines[lineno - 1] = text
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _copy(synthetic: Path, tmp_path: Path) -> Path:
+    data = tmp_path / "MRCLAM_Dataset7"
+    shutil.copytree(synthetic, data)
+    return data
+
+
+def test_impossible_rows_are_rejected_with_file_and_line(
+    synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An absurd odometry row (1e300 m/s), a zero and a negative range, a range of 1e300 m and a
+    ground-truth x of 1e6 m are each rejected, counted and listed with file:line; the replay
+    still runs and stays as good as on the clean data (rows 5+ are data: 4 header lines)."""
+    data = _copy(synthetic, tmp_path)
+    odo = data / "Robot1_Odometry.dat"
+    t21 = odo.read_text().splitlines()[20].split("\t")[0]
+    _edit_line(odo, 21, f"{t21} \t 1e300 \t 0.000")
+    meas = data / "Robot1_Measurement.dat"
+    rows = meas.read_text().splitlines()
+    for lineno, rng in ((10, "0.0"), (11, "-1.5"), (12, "1e300")):
+        t, code, _, b = rows[lineno - 1].split("\t")
+        _edit_line(meas, lineno, f"{t}\t{code}\t{rng}\t{b}")
+    gt = data / "Robot1_Groundtruth.dat"
+    t, _, y, th = gt.read_text().splitlines()[99].split("\t")
+    _edit_line(gt, 100, f"{t}\t1e6\t{y}\t{th}")
+    out = tmp_path / "out"
+    code = _cli(["replay", "--dataset", str(data), "--out", str(out), "--no-plots", *BASE])
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "5 physically impossible rows rejected" in err and f"{odo}:21:" in err
+    md = (out / "summary.md").read_text()
+    for where in (f"{odo}:21:", f"{meas}:10:", f"{meas}:11:", f"{meas}:12:", f"{gt}:100:"):
+        assert where in md, where
+    assert "odometry_speed 1" in md and "sighting_range_not_positive 2" in md
+    assert "sighting_range_too_far 1" in md and "groundtruth_outside_arena 1" in md
+    tr = load_trace(_config(data))
+    clean = load_trace(_config(synthetic))
+    assert tr.meta["rejected_total"] == 5
+    assert (np.abs(tr.controls) < 10).all() and (tr.obs[:, 1] > 0).all()
+    assert tr.obs.shape[0] == clean.obs.shape[0] - 3
+    assert tr.true_poses is not None and np.abs(tr.true_poses[:, :2]).max() < 10
+
+
+def test_strict_limits_make_an_impossible_row_an_error(
+    synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = _copy(synthetic, tmp_path)
+    meas = data / "Robot1_Measurement.dat"
+    t, code, _, b = meas.read_text().splitlines()[9].split("\t")
+    _edit_line(meas, 10, f"{t}\t{code}\t-0.5\t{b}")
+    with pytest.raises(SystemExit) as exc:
+        _cli(["replay", "--dataset", str(data), "--out", str(tmp_path / "o"), "--strict", *BASE])
+    assert exc.value.code == 2
+    assert f"{meas}:10: range <= 0 m" in capsys.readouterr().err
+    # a tighter configurable limit rejects what the default accepts
+    odo = data / "Robot1_Odometry.dat"
+    t30 = odo.read_text().splitlines()[29].split("\t")[0]
+    _edit_line(odo, 30, f"{t30}\t5.0\t0.23")
+    _edit_line(meas, 10, f"{t}\t{code}\t0.5\t{b}")
+    assert load_trace(_config(data)).meta["rejected_total"] == 0
+    tr = load_trace(_config(data, max_speed=1.0))
+    assert tr.meta["rejected"]["odometry_speed"] == 1 and tr.meta["rejected_total"] == 1
+
+
+def test_a_diverged_run_is_an_outcome_not_a_number(
+    synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With the speed limit lifted, the 1e300 row makes every run diverge: flagged on stderr and
+    in summary.md/csv, no pose RMS shown for it, exit status 3."""
+    data = _copy(synthetic, tmp_path)
+    odo = data / "Robot1_Odometry.dat"
+    t21 = odo.read_text().splitlines()[20].split("\t")[0]
+    _edit_line(odo, 21, f"{t21} \t 1e300 \t 0.000")
+    out = tmp_path / "out"
+    code = _cli(["replay", "--dataset", str(data), "--out", str(out), "--no-plots",
+                 "--max-speed", "1e301", *BASE])  # fmt: skip
+    assert code == 3
+    captured = capsys.readouterr()
+    assert "fastslam2 + rsr DIVERGED in 2 of 2 runs" in captured.err
+    assert "rsr diverged" in captured.out
+    md = (out / "summary.md").read_text()
+    assert "DIVERGED: 2 of 2 runs of fastslam2 + rsr" in md
+    assert "| pose RMS [m] | – | – |" in md
+    assert "| diverged runs (count) | 2 of 2 | 2 of 2 |" in md
+    csv_rows = (out / "summary.csv").read_text().splitlines()
+    assert "diverged_runs,fastslam2,rsr,count,2" in "\n".join(csv_rows)
+
+
+def test_the_data_are_found_through_grr_slam_data_or_the_shared_folder(
+    synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from grr_env.replay.mrclam import data_root, find_dataset
+
+    shared = tmp_path / "shared" / "data" / "mrclam"
+    shared.mkdir(parents=True)
+    _copy(synthetic, shared)
+    work = tmp_path / "project"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.delenv("GRR_SLAM_DATA", raising=False)
+    assert data_root() == Path("../shared/data/mrclam")
+    assert (find_dataset() / "Robot1_Odometry.dat").is_file()
+    args = ["replay", "--out", str(tmp_path / "o1"), "--no-plots", "--t-end", "5", *BASE]
+    assert _cli(args) == 0
+    elsewhere = tmp_path / "elsewhere"
+    _copy(synthetic, elsewhere)
+    shutil.rmtree(shared)
+    monkeypatch.setenv("GRR_SLAM_DATA", str(elsewhere))
+    assert find_dataset() == elsewhere / "MRCLAM_Dataset7"
+    args = ["replay", "--out", str(tmp_path / "o2"), "--no-plots", "--t-end", "5", *BASE]
+    assert _cli(args) == 0
+    assert "MRCLAM_Dataset7" in (tmp_path / "o2" / "summary.md").read_text()

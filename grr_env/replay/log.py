@@ -9,7 +9,8 @@ traceable to its ``file:line``. Then, the same for every format:
    with a repeated time the last is kept (a zero-length interval) and the dropped rows counted.
    **Physical limits** (:class:`Limits`, configurable): odometry rows with ``|v|`` above
    ``max_speed`` or ``|omega|`` above ``max_turn_rate``, sightings with a range ``<= 0`` or above
-   ``max_range`` or a bearing outside ``[-pi, pi]``, ground-truth rows farther than
+   ``max_range`` or a bearing beyond ``±2 pi`` (others are wrapped to ``[-pi, pi)``),
+   ground-truth rows farther than
    ``arena_margin`` outside the landmarks' bounding box are *rejected* — dropped, counted per
    kind and listed with ``file:line`` (``meta["rejected"]``, ``meta["rejected_rows"]``); with
    ``Limits(strict=True)`` the first one is a ``ValueError`` instead. An odometry row rejected
@@ -212,8 +213,12 @@ def clean_log(log: Log, limits: Limits | None = None) -> Log:
                      "range <= 0 m")  # fmt: skip
     sig = rej.reject(sig, sig.rows[:, 2] > lim.max_range, "sighting_range_too_far",
                      f"range above the limit max_range = {lim.max_range:g} m")  # fmt: skip
-    sig = rej.reject(sig, np.abs(sig.rows[:, 3]) > np.pi, "sighting_bearing",
-                     "bearing outside [-pi, pi] rad")  # fmt: skip
+    sig = rej.reject(sig, np.abs(sig.rows[:, 3]) > 2 * np.pi, "sighting_bearing",
+                     "|bearing| above 2 pi rad")  # fmt: skip
+    if len(sig):
+        wrapped = sig.rows.copy()
+        wrapped[:, 3] = wrap_angle(wrapped[:, 3])
+        sig = replace(sig, rows=wrapped)
     gt_rep = 0
     if gt is not None:
         gt, gt_rep = _keep_last_of_repeated_times(gt)
