@@ -14,6 +14,7 @@ file                   required   columns
 ``groundtruth.csv``    no         ``t`` [s], ``x`` [m], ``y`` [m], ``theta`` [rad]: needed to
                                   score a replay (pose RMS, NEES)
 ``landmarks.csv``      no         ``id``, ``x`` [m], ``y`` [m]: true landmark positions
+                                  (``nan, nan``: a landmark whose position is unknown)
 ====================== ========== ==============================================================
 
 Rules: ``#`` starts a comment (a whole line or the rest of one); blank lines are skipped; a
@@ -62,8 +63,9 @@ MAX_ID: int = 100_000
 
 def _read(path: Path, name: str, allow_empty: bool = False) -> Table:
     cols = FILES[name]
+    nan_ok = (1, 2) if name == "landmarks.csv" else ()
     try:
-        rows, lines = read_table_lines(path, len(cols), ",", header=cols)
+        rows, lines = read_table_lines(path, len(cols), ",", header=cols, nan_ok=nan_ok)
     except ValueError as exc:
         if allow_empty and str(exc).endswith("no data rows"):
             return Table.of(path, np.zeros((0, len(cols))), np.zeros(0, dtype=np.intp), ",")
@@ -113,6 +115,10 @@ def read_csv_log(log_dir: str | Path) -> Log:
         n_landmarks = int(lids.max()) + 1
         landmarks = np.full((n_landmarks, 2), np.nan)
         landmarks[lids] = lm.rows[:, 1:3]
+        half = np.isnan(lm.rows[:, 1]) != np.isnan(lm.rows[:, 2])
+        if half.any():
+            row = int(np.flatnonzero(half)[0])
+            raise ValueError(f"{lm.where(row)}: x and y must both be numbers or both nan")
         known = np.isin(ids, lids)
         n_unknown = int(np.count_nonzero(~known))
         unknown_listed = [
@@ -163,7 +169,7 @@ def write_csv_log(log_dir: str | Path, data: Log | Trace) -> Path:
     if gt is not None:
         _write(root / "groundtruth.csv", FILES["groundtruth.csv"], gt)
     if landmarks is not None:
-        ok = np.flatnonzero(np.isfinite(landmarks[:, 0]))
-        rows = np.column_stack([ok.astype(np.float64), landmarks[ok]])
+        ids = np.arange(landmarks.shape[0], dtype=np.float64)
+        rows = np.column_stack([ids, landmarks])
         _write(root / "landmarks.csv", FILES["landmarks.csv"], rows, int_cols=(0,))
     return root

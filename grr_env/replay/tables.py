@@ -45,7 +45,9 @@ def data_lines(path: Path, delimiter: str | None = None) -> tuple[list[int], lis
     return numbers, fields
 
 
-def _check_fields(path: Path, lineno: int, parts: list[str], n_columns: int) -> list[float]:
+def _check_fields(
+    path: Path, lineno: int, parts: list[str], n_columns: int, nan_ok: tuple[int, ...] = ()
+) -> list[float]:
     if len(parts) != n_columns:
         raise ValueError(
             f"{path}:{lineno}: expected {n_columns} columns, found {len(parts)}: "
@@ -57,7 +59,7 @@ def _check_fields(path: Path, lineno: int, parts: list[str], n_columns: int) -> 
             value = float(token)
         except ValueError:
             raise ValueError(f"{path}:{lineno}: column {col} is not a number: {token!r}") from None
-        if not np.isfinite(value):
+        if not np.isfinite(value) and not (col - 1 in nan_ok and np.isnan(value)):
             raise ValueError(f"{path}:{lineno}: column {col} is not finite: {token!r}")
         out.append(value)
     return out
@@ -106,11 +108,16 @@ def read_table(path: str | Path, n_columns: int, delimiter: str | None = None) -
 
 
 def read_table_lines(
-    path: str | Path, n_columns: int, delimiter: str | None = None, header: tuple[str, ...] = ()
+    path: str | Path,
+    n_columns: int,
+    delimiter: str | None = None,
+    header: tuple[str, ...] = (),
+    nan_ok: tuple[int, ...] = (),
 ) -> tuple[FloatArray, IntArray]:
     """Like :func:`read_table`, scanning every line: returns the rows and their line numbers.
 
     ``header``: column names; a first data line equal to them (case-insensitive) is skipped.
+    ``nan_ok``: 0-based columns where ``nan`` is allowed (an unknown value).
     """
     p = Path(path)
     if not p.is_file():
@@ -120,7 +127,7 @@ def read_table_lines(
         numbers, fields = numbers[1:], fields[1:]
     if not fields:
         raise ValueError(f"{p}: no data rows")
-    rows = [_check_fields(p, n, f, n_columns) for n, f in zip(numbers, fields, strict=True)]
+    rows = [_check_fields(p, n, f, n_columns, nan_ok) for n, f in zip(numbers, fields, strict=True)]
     return np.asarray(rows, dtype=np.float64), np.asarray(numbers, dtype=np.intp)
 
 
