@@ -401,3 +401,35 @@ def calibrate_self(
     return NoiseModel.from_sigmas(
         sig, source="estimated from the log alone (log-evidence maximisation)", details=details
     )
+
+
+def range_noise_profile(log: Log, edges: FloatArray | None = None) -> dict[str, FloatArray]:
+    """Range and bearing residuals against ground truth, binned by true range (an oracle).
+
+    Returns ``edges (B + 1,)`` [m], per bin ``n``, robust ``range_sigma`` [m] and
+    ``bearing_sigma`` [rad] (1.4826 * MAD about the bin median) and ``range_bias`` [m].
+    """
+    if log.groundtruth is None or log.landmarks is None:
+        raise ValueError("the range profile needs ground truth of the robot and the landmarks")
+    e = np.arange(0.0, 10.5, 1.0) if edges is None else np.asarray(edges, dtype=np.float64)
+    gt = log.groundtruth.rows
+    sig = log.sightings.rows
+    ids = sig[:, 1].astype(np.intp)
+    ok = (sig[:, 0] >= gt[0, 0]) & (sig[:, 0] <= gt[-1, 0])
+    ok[ok] &= np.isfinite(log.landmarks[ids[ok], 0])
+    m, lm = sig[ok], log.landmarks[ids[ok]]
+    p = interpolate_poses(gt, m[:, 0])
+    rng = np.hypot(lm[:, 0] - p[:, 0], lm[:, 1] - p[:, 1])
+    brg = wrap_angle(np.arctan2(lm[:, 1] - p[:, 1], lm[:, 0] - p[:, 0]) - p[:, 2])
+    dr, db = m[:, 2] - rng, wrap_angle(m[:, 3] - brg)
+    b = np.digitize(rng, e) - 1
+    nb = e.shape[0] - 1
+    out = {k: np.full(nb, np.nan) for k in ("n", "range_sigma", "bearing_sigma", "range_bias")}
+    for i in range(nb):
+        sel = b == i
+        out["n"][i] = float(np.count_nonzero(sel))
+        if np.count_nonzero(sel) >= 20:
+            out["range_bias"][i], out["range_sigma"][i], _ = _robust(dr[sel])
+            out["bearing_sigma"][i] = _robust(db[sel])[1]
+    out["edges"] = e
+    return out
