@@ -19,7 +19,6 @@ import pytest
 
 import grr_env.cli
 from filters.motion import unicycle_step, wrap_angle
-from grr_env import mrclam
 from grr_env.metrics import run_rms
 from grr_env.replay import (
     DEAD_RECKONING,
@@ -27,20 +26,19 @@ from grr_env.replay import (
     dead_reckoning_record,
     final_pass,
     load_trace,
+    noise,
     parse_robots,
     replay_robot,
+    resolve_noise,
     trace_fingerprint,
 )
+from grr_env.replay.mrclam import estimate_noise
+from grr_env.replay.tum import read_tum
 from grr_env.study.aggregate import Analysis
 from grr_env.study.config import run_seeds
 from grr_env.study.runner import replay
 from grr_env.trace import Trace
-from grr_env.tum import read_tum
-from tests.test_mrclam import BARCODES, make_dataset
-
-DATASET7 = (
-    Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mrclam" / "MRCLAM_Dataset7"
-)
+from tests.test_mrclam import BARCODES, DATASET7, make_dataset
 
 LANDMARKS = np.array([[0.0, 0.0], [2.5, 0.5], [-2.5, -0.5], [0.5, 2.6], [-0.4, -2.6], [2.0, 2.0]])
 
@@ -72,8 +70,8 @@ def make_replay_dataset(root: Path, seed: int = 0) -> Path:
             if r > 4.0:
                 continue
             b = float(wrap_angle(np.arctan2(d[1], d[0]) - p[2]))
-            r += rng.normal(0.0, mrclam.RANGE_SIGMA)
-            b += rng.normal(0.0, mrclam.BEARING_SIGMA)
+            r += rng.normal(0.0, noise.RANGE_SIGMA)
+            b += rng.normal(0.0, noise.BEARING_SIGMA)
             meas.append((t, f"{t:.3f}\t{BARCODES[5 + j]}\t{r:.5f}\t{b:.5f}"))
     meas.append((t0 + 1.0, f"{t0 + 1.0:.3f}\t{BARCODES[1]}\t2.0\t0.1"))  # robot 2: dropped
     meas.append((t0 + 1.5, f"{t0 + 1.5:.3f}\t99\t2.0\t0.1"))  # unknown barcode: dropped
@@ -88,7 +86,7 @@ def _cli(args: list[str]) -> int:
     return grr_env.cli.main(args)
 
 
-BASE = ["--runs", "2", "--bootstrap", "200", "--particles", "20"]
+BASE = ["--runs", "2", "--bootstrap", "200", "--particles", "20", "--noise", "default"]
 
 
 @pytest.fixture(scope="module")
@@ -107,9 +105,14 @@ def replayed(synthetic: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _config(dataset: Path, **kw: object) -> ReplayConfig:
-    params: dict[str, object] = {"dataset": str(dataset), "runs": 2, "particles": 20}
+    params: dict[str, object] = {
+        "dataset": str(dataset),
+        "runs": 2,
+        "particles": 20,
+        "noise": "default",
+    }
     params.update(kw)
-    return ReplayConfig(**params)  # type: ignore[arg-type]
+    return resolve_noise(ReplayConfig(**params))  # type: ignore[arg-type]
 
 
 # --- the CLI on the synthetic dataset ------------------------------------------------------------
@@ -233,6 +236,7 @@ def test_several_robots_write_a_combined_table(synthetic: Path, tmp_path: Path) 
         (["--filter", "kalman"], "unknown filter 'kalman'; valid:"),
         (["--runs", "0"], "expected an integer >= 1"),
         (["--noise", "guess"], "invalid choice: 'guess'"),
+        (["--format", "csv"], "no odometry.csv"),
     ],
 )
 def test_bad_cli_input_exits_2_with_a_clear_message(
@@ -273,7 +277,7 @@ def test_configuration_hash_follows_the_data_not_the_path(synthetic: Path, tmp_p
     shutil.copytree(synthetic, moved)
     assert _config(moved).config_hash() == cfg.config_hash()  # content, not location
     assert _config(synthetic, downsample=2).config_hash() != cfg.config_hash()
-    assert _config(synthetic, noise="estimate").config_hash() != cfg.config_hash()
+    assert _config(synthetic, noise="vicon").config_hash() != cfg.config_hash()
     assert _config(synthetic, particles=21).config_hash() != cfg.config_hash()
     assert _config(synthetic, runs=5).config_hash() == cfg.config_hash()  # more runs: same store
     changed = tmp_path / "changed"
@@ -282,24 +286,24 @@ def test_configuration_hash_follows_the_data_not_the_path(synthetic: Path, tmp_p
     lines[-1] = lines[-1].rsplit("\t", 1)[0] + "\t0.01234"
     (changed / "Robot1_Measurement.dat").write_text("\n".join(lines) + "\n")
     assert _config(changed).config_hash() != cfg.config_hash()
-    with pytest.raises(ValueError, match="noise must be one of default, estimate"):
+    with pytest.raises(ValueError, match="noise must be one of self, vicon, default"):
         _config(synthetic, noise="loud")
     with pytest.raises(ValueError, match="robot must be one of 1-5"):
         _config(synthetic, robot=6)
 
 
 def test_estimated_noise_goes_into_the_trace(synthetic: Path) -> None:
-    tr = load_trace(_config(synthetic, noise="estimate"))
-    est = mrclam.estimate_noise(synthetic, robot=1)
+    tr = load_trace(_config(synthetic, noise="vicon"))
+    est = estimate_noise(synthetic, robot=1)
     np.testing.assert_allclose(
         tr.model["obs_cov"], np.diag([est["range_sigma"] ** 2, est["bearing_sigma"] ** 2])
     )
     np.testing.assert_allclose(
         tr.model["control_cov"], np.diag([est["v_psd"], est["omega_psd"]]) / np.median(tr.dt)
     )
-    assert "estimate_noise" in tr.model["noise_source"]
+    assert "Vicon fit" in tr.model["noise_source"] and tr.model["noise_oracle"]
     default = load_trace(_config(synthetic))
-    np.testing.assert_allclose(default.model["obs_cov"], mrclam.DEFAULT_OBS_COV)
+    np.testing.assert_allclose(default.model["obs_cov"], noise.DEFAULT_OBS_COV)
     assert trace_fingerprint(tr) != trace_fingerprint(default)
 
 
@@ -400,10 +404,132 @@ def test_dataset7_replay_far_below_dead_reckoning(tmp_path: Path) -> None:
     is below dead reckoning's. No frame run (``frame_run=3``: no extra pass for figures).
     (About 15 s on one core.)"""
     cfg = ReplayConfig(dataset=str(DATASET7), robot=1, downsample=10, runs=3, frame_run=3,
-                       resamplers=("rsr",))  # fmt: skip
+                       resamplers=("rsr",), noise="default")  # fmt: skip
     res = replay_robot(cfg, tmp_path, plots=False, analysis=Analysis(n_boot=200))
     dr = res.dr_values["rms_pose_error"]
     rms = res.per_run[("fastslam2", "rsr")]["rms_pose_error"]
     assert 3.0 < dr < 6.0  # Dataset 7 robot 1: 4.09 m
     assert float(np.median(rms)) < 0.5 * dr, (rms, dr)
     assert np.all(rms < dr), (rms, dr)
+
+
+# --- impossible rows, divergence, where the data are (issue 10, row 8) ---------------------------
+
+
+def _edit_line(path: Path, lineno: int, text: str) -> None:
+    lines = path.read_text().splitlines()
+    lines[lineno - 1] = text
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _copy(synthetic: Path, tmp_path: Path) -> Path:
+    data = tmp_path / "MRCLAM_Dataset7"
+    shutil.copytree(synthetic, data)
+    return data
+
+
+def test_impossible_rows_are_rejected_with_file_and_line(
+    synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An absurd odometry row (1e300 m/s), a zero and a negative range, a range of 1e300 m and a
+    ground-truth x of 1e6 m are each rejected, counted and listed with file:line; the replay
+    still runs and stays as good as on the clean data (rows 5+ are data: 4 header lines)."""
+    data = _copy(synthetic, tmp_path)
+    odo = data / "Robot1_Odometry.dat"
+    t21 = odo.read_text().splitlines()[20].split("\t")[0]
+    _edit_line(odo, 21, f"{t21} \t 1e300 \t 0.000")
+    meas = data / "Robot1_Measurement.dat"
+    rows = meas.read_text().splitlines()
+    for lineno, rng in ((10, "0.0"), (11, "-1.5"), (12, "1e300")):
+        t, code, _, b = rows[lineno - 1].split("\t")
+        _edit_line(meas, lineno, f"{t}\t{code}\t{rng}\t{b}")
+    gt = data / "Robot1_Groundtruth.dat"
+    t, _, y, th = gt.read_text().splitlines()[99].split("\t")
+    _edit_line(gt, 100, f"{t}\t1e6\t{y}\t{th}")
+    out = tmp_path / "out"
+    code = _cli(["replay", "--dataset", str(data), "--out", str(out), "--no-plots", *BASE])
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "5 physically impossible rows rejected" in err and f"{odo}:21:" in err
+    md = (out / "summary.md").read_text()
+    for where in (f"{odo}:21:", f"{meas}:10:", f"{meas}:11:", f"{meas}:12:", f"{gt}:100:"):
+        assert where in md, where
+    assert "odometry_speed 1" in md and "sighting_range_not_positive 2" in md
+    assert "sighting_range_too_far 1" in md and "groundtruth_outside_arena 1" in md
+    tr = load_trace(_config(data))
+    clean = load_trace(_config(synthetic))
+    assert tr.meta["rejected_total"] == 5
+    assert (np.abs(tr.controls) < 10).all() and (tr.obs[:, 1] > 0).all()
+    assert tr.obs.shape[0] == clean.obs.shape[0] - 3
+    assert tr.true_poses is not None and np.abs(tr.true_poses[:, :2]).max() < 10
+
+
+def test_strict_limits_make_an_impossible_row_an_error(
+    synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = _copy(synthetic, tmp_path)
+    meas = data / "Robot1_Measurement.dat"
+    t, code, _, b = meas.read_text().splitlines()[9].split("\t")
+    _edit_line(meas, 10, f"{t}\t{code}\t-0.5\t{b}")
+    with pytest.raises(SystemExit) as exc:
+        _cli(["replay", "--dataset", str(data), "--out", str(tmp_path / "o"), "--strict", *BASE])
+    assert exc.value.code == 2
+    assert f"{meas}:10: range <= 0 m" in capsys.readouterr().err
+    # a tighter configurable limit rejects what the default accepts
+    odo = data / "Robot1_Odometry.dat"
+    t30 = odo.read_text().splitlines()[29].split("\t")[0]
+    _edit_line(odo, 30, f"{t30}\t5.0\t0.23")
+    _edit_line(meas, 10, f"{t}\t{code}\t0.5\t{b}")
+    assert load_trace(_config(data)).meta["rejected_total"] == 0
+    tr = load_trace(_config(data, max_speed=1.0))
+    assert tr.meta["rejected"]["odometry_speed"] == 1 and tr.meta["rejected_total"] == 1
+
+
+def test_a_diverged_run_is_an_outcome_not_a_number(
+    synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With the speed limit lifted, the 1e300 row makes every run diverge: flagged on stderr and
+    in summary.md/csv, no pose RMS shown for it, exit status 3."""
+    data = _copy(synthetic, tmp_path)
+    odo = data / "Robot1_Odometry.dat"
+    t21 = odo.read_text().splitlines()[20].split("\t")[0]
+    _edit_line(odo, 21, f"{t21} \t 1e300 \t 0.000")
+    out = tmp_path / "out"
+    code = _cli(["replay", "--dataset", str(data), "--out", str(out), "--no-plots",
+                 "--max-speed", "1e301", *BASE])  # fmt: skip
+    assert code == 3
+    captured = capsys.readouterr()
+    assert "fastslam2 + rsr DIVERGED in 2 of 2 runs" in captured.err
+    assert "rsr diverged" in captured.out
+    md = (out / "summary.md").read_text()
+    assert "DIVERGED: 2 of 2 runs of fastslam2 + rsr" in md
+    assert "| pose RMS [m] | – | – |" in md
+    assert "| diverged runs (count) | 2 of 2 | 2 of 2 |" in md
+    csv_rows = (out / "summary.csv").read_text().splitlines()
+    assert "diverged_runs,fastslam2,rsr,count,2" in "\n".join(csv_rows)
+
+
+def test_the_data_are_found_through_grr_slam_data_or_the_shared_folder(
+    synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from grr_env.replay.mrclam import data_root, find_dataset
+
+    shared = tmp_path / "shared" / "data" / "mrclam"
+    shared.mkdir(parents=True)
+    _copy(synthetic, shared)
+    work = tmp_path / "project"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.delenv("GRR_SLAM_DATA", raising=False)
+    assert data_root() == Path("../shared/data/mrclam")
+    assert (find_dataset() / "Robot1_Odometry.dat").is_file()
+    args = ["replay", "--out", str(tmp_path / "o1"), "--no-plots", "--t-end", "5", *BASE]
+    assert _cli(args) == 0
+    elsewhere = tmp_path / "elsewhere"
+    _copy(synthetic, elsewhere)
+    shutil.rmtree(shared)
+    monkeypatch.setenv("GRR_SLAM_DATA", str(elsewhere))
+    assert find_dataset() == elsewhere / "MRCLAM_Dataset7"
+    args = ["replay", "--out", str(tmp_path / "o2"), "--no-plots", "--t-end", "5", *BASE]
+    assert _cli(args) == 0
+    assert "MRCLAM_Dataset7" in (tmp_path / "o2" / "summary.md").read_text()
