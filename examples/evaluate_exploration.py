@@ -234,8 +234,9 @@ def main() -> None:
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.md").write_text(text)
-    (args.out / "results.json").write_text(
-        json.dumps({"summary": summary, "runs": done}, indent=1, default=str) + "\n"
+    runs = {k: {kk: vv for kk, vv in v.items() if kk != "pose_errors"} for k, v in done.items()}
+    (args.out / "results.json").write_text(  # without the per-step errors (megabytes)
+        json.dumps({"summary": summary, "runs": runs}, indent=1, default=str) + "\n"
     )
     print(f"wrote {args.out / 'results.md'} and {args.out / 'results.json'}")
 
