@@ -236,3 +236,98 @@ def _sample_line(a: FloatArray, b: FloatArray, spacing: float) -> FloatArray:
     n = max(1, int(np.ceil(length / spacing)))
     s = np.linspace(0.0, 1.0, n + 1)[1:]
     return np.asarray(a + s[:, None] * (b - a), dtype=np.float64)
+
+
+# ---------------------------------------------------------------------- batched over envs
+@numba.njit(cache=True, nogil=True)
+def min_wall_distance_batch(
+    points: FloatArray, walls: FloatArray, n_walls: NDArray[np.int64], which: BoolArray
+) -> FloatArray:
+    """``(K,)`` distance [m] of ``points[k] (2,)`` to the nearest of the first ``n_walls[k]``
+    walls of ``walls (K, W, 4)`` for every ``which[k]`` (``inf`` elsewhere or without walls).
+
+    The compiled form of :func:`min_wall_distance` for many envs (the same arithmetic, so the
+    same result bit for bit).
+    """
+    out = np.full(points.shape[0], np.inf)
+    for k in range(points.shape[0]):
+        if not which[k]:
+            continue
+        px, py = points[k, 0], points[k, 1]
+        best = np.inf
+        for w in range(n_walls[k]):
+            ax, ay = walls[k, w, 0], walls[k, w, 1]
+            abx, aby = walls[k, w, 2] - ax, walls[k, w, 3] - ay
+            apx, apy = px - ax, py - ay
+            ab2 = abx**2 + aby**2
+            t = (apx * abx + apy * aby) / (ab2 if ab2 > 0 else 1.0)
+            t = min(max(t, 0.0), 1.0)
+            cx, cy = ax + t * abx, ay + t * aby
+            d = np.sqrt((px - cx) ** 2 + (py - cy) ** 2)
+            if d < best:
+                best = d
+        out[k] = best
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _meets(
+    ax0: float, ay0: float, ax1: float, ay1: float, bx0: float, by0: float, bx1: float,
+    by1: float,
+) -> bool:
+    """Closed intersection of segment a and segment b (:func:`segments_intersect`'s tests)."""
+    rx, ry = ax1 - ax0, ay1 - ay0
+    qx, qy = bx1 - bx0, by1 - by0
+    o1 = rx * (by0 - ay0) - ry * (bx0 - ax0)
+    o2 = rx * (by1 - ay0) - ry * (bx1 - ax0)
+    o3 = qx * (ay0 - by0) - qy * (ax0 - bx0)
+    o4 = qx * (ay1 - by0) - qy * (ax1 - bx0)
+    if o1 * o2 > 0 or o3 * o4 > 0:
+        return False
+    if max(min(ax0, ax1), min(bx0, bx1)) > min(max(ax0, ax1), max(bx0, bx1)):
+        return False
+    return not max(min(ay0, ay1), min(by0, by1)) > min(max(ay0, ay1), max(by0, by1))
+
+
+@numba.njit(cache=True, nogil=True)
+def path_crosses_walls_batch(
+    p_from: FloatArray, p_to: FloatArray, walls: FloatArray, n_walls: NDArray[np.int64],
+    which: BoolArray,
+) -> BoolArray:
+    """``(K,)`` whether the motion ``p_from[k] -> p_to[k]`` meets one of env ``k``'s walls, for
+    every ``which[k]`` (False elsewhere); :func:`path_crosses_walls` for many envs."""
+    out = np.zeros(p_from.shape[0], dtype=np.bool_)
+    for k in range(p_from.shape[0]):
+        if not which[k]:
+            continue
+        for w in range(n_walls[k]):
+            if _meets(
+                p_from[k, 0], p_from[k, 1], p_to[k, 0], p_to[k, 1], walls[k, w, 0],
+                walls[k, w, 1], walls[k, w, 2], walls[k, w, 3],
+            ):
+                out[k] = True
+                break
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def occlude_batch(
+    origins: FloatArray, targets: FloatArray, mask: BoolArray, walls: FloatArray,
+    n_walls: NDArray[np.int64],
+) -> None:
+    """Clear ``mask[k, j]`` where the ray ``origins[k] (2,) -> targets[k, j] (2,)`` meets one of
+    env ``k``'s first ``n_walls[k]`` walls ``walls (K, W, 4)``; in place. :func:`rays_blocked`
+    for many envs (only rays still in ``mask`` are tested)."""
+    for k in range(origins.shape[0]):
+        ox, oy = origins[k, 0], origins[k, 1]
+        for j in range(targets.shape[1]):
+            if not mask[k, j]:
+                continue
+            tx, ty = targets[k, j, 0], targets[k, j, 1]
+            for w in range(n_walls[k]):
+                if _meets(
+                    ox, oy, tx, ty, walls[k, w, 0], walls[k, w, 1], walls[k, w, 2],
+                    walls[k, w, 3],
+                ):
+                    mask[k, j] = False
+                    break

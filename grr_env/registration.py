@@ -5,8 +5,9 @@ after ``import grr_env`` and ``gym.make("grr_env:GRRSlam-v0")`` works without it
 imports the module named before the colon). Registering is idempotent: importing twice, or in a
 sub-process of a vector env, never re-registers or warns.
 
-The entry point is a string (``"grr_env.env:GRRSlamEnv"``), so registering imports neither the
-filters nor the simulator; they load on the first ``gym.make``.
+The entry points are strings (``"grr_env.env:GRRSlamEnv"``, and the native vector env
+``"grr_env.vector_env:GRRSlamVectorEnv"`` for :func:`gymnasium.make_vec`), so registering
+imports neither the filters nor the simulator; they load on the first ``gym.make``.
 """
 
 from __future__ import annotations
@@ -17,6 +18,9 @@ import gymnasium
 ENV_ID: str = "GRRSlam-v0"
 #: Where :func:`gymnasium.make` finds the class.
 ENTRY_POINT: str = "grr_env.env:GRRSlamEnv"
+#: Where :func:`gymnasium.make_vec` finds the native vector env
+#: (``vectorization_mode="vector_entry_point"``, the default once one is registered).
+VECTOR_ENTRY_POINT: str = "grr_env.vector_env:GRRSlamVectorEnv"
 
 
 def register_envs() -> None:
@@ -31,6 +35,7 @@ def register_envs() -> None:
     gymnasium.register(
         id=ENV_ID,
         entry_point=ENTRY_POINT,
+        vector_entry_point=VECTOR_ENTRY_POINT,
         nondeterministic=False,
         order_enforce=True,
         disable_env_checker=False,

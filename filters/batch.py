@@ -1,0 +1,379 @@
+"""K FastSLAM filters of one configuration stepped together: state arrays with an env axis.
+
+:class:`FilterBatch` holds ``K`` independent particle sets (``K`` filters × ``N`` particles) in
+stacked arrays — poses ``(K, N, 3)``, landmark means ``(K, N, F, 2)`` and covariances
+``(K, N, F, 2, 2)``, log-weights ``(K, N)``, seen flags ``(K, F)`` — and steps all of them in
+one call with the observations of every env padded to ``(K, M, 3)`` plus counts ``(K,)``.
+
+One implementation: the compiled per-env work is the single filter's own kernels
+(:func:`filters.kernels.fs2_proposal`, :func:`~filters.kernels.fs2_sample`,
+:func:`~filters.kernels.fuse`, :func:`~filters.kernels.nonfinite_particles`,
+:func:`~filters.kernels.normalise_log_weights`, :func:`~filters.kernels.belief_moments`) called
+inside a compiled loop over envs, and the FastSLAM 1.0 motion step is the same numpy expression
+over the env axis, so every env's result equals the :class:`~filters.fastslam.FastSLAMBase`
+filter's bit for bit given the same inputs and seed.
+
+Randomness: env ``k`` has its own ``numpy.random.Generator`` (seeded like the single filter,
+``numpy.random.default_rng(seed)``) and its own resampler object; per step each env draws, in the
+single filter's order, its pose noise (``(N, 2)`` FastSLAM 1.0, ``(N, 3)`` FastSLAM 2.0) and
+then the resampler's draws. Those draws (and the resampler, a per-env object) run in a Python
+loop over envs; all arithmetic is batched.
+
+Scope: known data association, observation ids distinct within one env's scan (what the
+simulated sensor reports), FastSLAM 1.0 and 2.0 with any registered resampler.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from filters import kernels
+from filters.belief import GrrSelection
+from filters.fastslam import FastSLAM1, FastSLAM2, FastSLAMBase, FilterDivergedError
+from filters.motion import step as motion_step
+from filters.resampling import Resampler
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+
+#: Filter kinds of the batch kernels.
+FS1 = 1
+FS2 = 2
+
+
+@_jit
+def _propose_and_fuse(
+    kind: int, active: BoolArray, poses: FloatArray, u: FloatArray, dt: float, wb: float,
+    model: int, q: FloatArray, floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
+    obs: FloatArray, counts: IntArray, seen: BoolArray, r: FloatArray, eps: FloatArray,
+    logw: FloatArray, n_bad: IntArray,
+) -> None:
+    """Pose sampling (FastSLAM 2.0 proposal; FastSLAM 1.0 poses are already moved), weighting
+    and map update of every active env, in place (the single filter's ``step`` before
+    normalisation). ``n_bad[k]``: particles dropped as non-finite (``N``: diverged)."""
+    n_env = poses.shape[0]
+    n = poses.shape[1]
+    for k in range(n_env):
+        if not active[k]:
+            continue
+        m = counts[k]
+        ids = np.empty(m, dtype=np.intp)
+        z = np.empty((m, 2))
+        known = np.empty(m, dtype=np.bool_)
+        n_known = 0
+        for o in range(m):
+            lid = np.intp(obs[k, o, 0])
+            ids[o] = lid
+            z[o, 0] = obs[k, o, 1]
+            z[o, 1] = obs[k, o, 2]
+            known[o] = seen[k, lid]
+            if known[o]:
+                n_known += 1
+        lw = logw[k]
+        if kind == FS2:
+            kid = np.empty(n_known, dtype=np.intp)
+            kz = np.empty((n_known, 2))
+            j = 0
+            for o in range(m):
+                if known[o]:
+                    kid[j] = ids[o]
+                    kz[j, 0] = z[o, 0]
+                    kz[j, 1] = z[o, 1]
+                    j += 1
+            x_pred, pv0, xv, pv = kernels.fs2_proposal(
+                poses[k], u[k], dt, wb, model, q, floor, lm_mean[k], lm_cov[k], kid, kz, r
+            )
+            xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pv, eps[k], n_known > 0)
+            poses[k] = xs
+        else:
+            corr = np.zeros(n)
+        for p in range(n):
+            lw[p] += corr[p]
+        if m > 0:
+            loglik = kernels.fuse(poses[k], lm_mean[k], lm_cov[k], ids, z, known, r)
+            for p in range(n):
+                lw[p] += loglik[p]
+            for o in range(m):
+                seen[k, ids[o]] = True
+        bad = kernels.nonfinite_particles(poses[k], lm_mean[k], lm_cov[k], ids, lw)
+        nb = 0
+        good = -1
+        for p in range(n):
+            if bad[p]:
+                nb += 1
+            elif good < 0:
+                good = p
+        n_bad[k] = nb
+        if nb == 0 or nb == n:
+            continue
+        # the single filter's _drop_nonfinite: zero weight, a healthy particle's state
+        for p in range(n):
+            if bad[p]:
+                lw[p] = -np.inf
+                poses[k, p] = poses[k, good]
+                lm_mean[k, p] = lm_mean[k, good]
+                lm_cov[k, p] = lm_cov[k, good]
+
+
+@_jit
+def _normalise(
+    active: BoolArray, logw: FloatArray, w: FloatArray, ok: BoolArray, ess: FloatArray,
+    log_evidence: FloatArray,
+) -> None:
+    """:func:`filters.kernels.normalise_log_weights` of every active env, in place."""
+    for k in range(logw.shape[0]):
+        if not active[k]:
+            continue
+        lw, wk, okk, le, e = kernels.normalise_log_weights(logw[k])
+        logw[k] = lw
+        w[k] = wk
+        ok[k] = okk
+        ess[k] = e
+        log_evidence[k] = le
+
+
+@_jit
+def _gather(
+    resampled: BoolArray, idx: IntArray, poses: FloatArray, lm_mean: FloatArray,
+    lm_cov: FloatArray, logw: FloatArray, uniform_logw: float, scratch_m: FloatArray,
+    scratch_c: FloatArray,
+) -> None:
+    """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform."""
+    n = poses.shape[1]
+    p3 = np.empty((n, 3))
+    for k in range(poses.shape[0]):
+        if not resampled[k]:
+            continue
+        for p in range(n):
+            s = idx[k, p]
+            p3[p] = poses[k, s]
+            scratch_m[p] = lm_mean[k, s]
+            scratch_c[p] = lm_cov[k, s]
+        poses[k] = p3
+        lm_mean[k] = scratch_m
+        lm_cov[k] = scratch_c
+        for p in range(n):
+            logw[k, p] = uniform_logw
+
+
+@_jit
+def belief_moments_batch(
+    active: BoolArray, w: FloatArray, poses: FloatArray, lm_mean: FloatArray,
+    lm_cov: FloatArray, seen: BoolArray, pose_mean: FloatArray, pose_cov: FloatArray,
+    mu: FloatArray, cov: FloatArray,
+) -> None:
+    """:func:`filters.kernels.belief_moments` of every active env into ``pose_mean (K, 3)``,
+    ``pose_cov (K, 3, 3)``, ``mu (K, F, 2)`` and ``cov (K, F, 2, 2)``."""
+    for k in range(poses.shape[0]):
+        if not active[k]:
+            continue
+        pm, pc, m, c = kernels.belief_moments(w[k], poses[k], lm_mean[k], lm_cov[k], seen[k])
+        pose_mean[k] = pm
+        pose_cov[k] = pc
+        mu[k] = m
+        cov[k] = c
+
+
+def _distinct(idx: IntArray, n: int) -> IntArray:
+    """``(K,)`` distinct values per row of ``idx (K, N)`` (values in ``0 .. n-1``)."""
+    k = idx.shape[0]
+    marks = np.zeros((k, n), dtype=bool)
+    marks[np.arange(k)[:, None], idx] = True
+    out: IntArray = marks.sum(axis=1).astype(np.intp)
+    return out
+
+
+class FilterBatch:
+    """``K`` FastSLAM filters (one filter class, resampler and parameter set) with stacked state.
+
+    Built from a template filter (the parameters are read from it; its state is not used).
+    Env ``k`` is (re)started by :meth:`reset_env` with its own seed and initial pose, exactly as
+    ``template`` rebuilt with that seed and ``reset(pose)``; :meth:`step` advances every env in
+    ``active`` with its control and observations.
+
+    Args:
+        template: a :class:`~filters.fastslam.FastSLAM1` or :class:`~filters.fastslam.FastSLAM2`
+            instance (known data association).
+        n_envs: ``K`` (> 0).
+        make_resampler: builds the resampler object of one env (called at every
+            :meth:`reset_env`, so per-env resampler state never leaks across episodes).
+
+    Attributes (read-only views for callers; arrays ``(K, ...)``): ``poses``, ``lm_mean``,
+    ``lm_cov``, ``logw``, ``seen``, ``ess``, ``weights_reset``, ``resampled``, ``ancestors``,
+    ``pre_w``, ``pre_poses``, ``grr`` (list of :class:`~filters.belief.GrrSelection` or None),
+    ``steps``; the belief moments after :meth:`moments`: ``pose_mean``, ``pose_cov``, ``mu``,
+    ``cov``, ``weights``.
+    """
+
+    def __init__(self, template: FastSLAMBase, n_envs: int, make_resampler: Any) -> None:
+        if type(template) not in (FastSLAM1, FastSLAM2):
+            raise ValueError(
+                f"FilterBatch: only fastslam1/fastslam2 with known association are batched, "
+                f"got {type(template).__name__}"
+            )
+        if n_envs < 1:
+            raise ValueError(f"n_envs: expected an int >= 1, got {n_envs!r}")
+        self.kind = FS2 if isinstance(template, FastSLAM2) else FS1
+        self.n_envs = k = int(n_envs)
+        self.n_particles = n = template.n_particles
+        self.n_landmarks = f = template.n_landmarks
+        self.motion = template.motion
+        self._model_code = template._model_code
+        self.wheelbase = template.wheelbase
+        self.control_cov = template.control_cov
+        self.obs_cov = template.obs_cov
+        self._floor_cov = template._floor_cov
+        self._chol_q = template._chol_q
+        self.resample_threshold = template.resample_threshold
+        self._make_resampler = make_resampler
+        self.rngs: list[np.random.Generator] = [np.random.default_rng(0) for _ in range(k)]
+        self.resamplers: list[Resampler] = [make_resampler() for _ in range(k)]
+        self.poses = np.zeros((k, n, 3))
+        self.lm_mean = np.zeros((k, n, f, 2))
+        self.lm_cov = np.zeros((k, n, f, 2, 2))
+        self.logw = np.full((k, n), -np.log(n))
+        self.seen = np.zeros((k, f), dtype=bool)
+        self.ess = np.full(k, float(n))
+        self.weights_reset = np.zeros(k, dtype=bool)
+        self.resampled = np.zeros(k, dtype=bool)
+        self.ancestors = np.tile(np.arange(n, dtype=np.intp), (k, 1))
+        self.distinct = np.full(k, n, dtype=np.intp)
+        self.pre_w = np.full((k, n), 1.0 / n)
+        self.pre_poses = np.zeros((k, n, 3))
+        self.log_evidence = np.zeros(k)
+        self.n_bad = np.zeros(k, dtype=np.intp)
+        self.grr: list[GrrSelection | None] = [None] * k
+        self.steps = np.zeros(k, dtype=np.int64)
+        self.weights = np.full((k, n), 1.0 / n)
+        self.pose_mean = np.zeros((k, 3))
+        self.pose_cov = np.zeros((k, 3, 3))
+        self.mu = np.full((k, f, 2), np.nan)
+        self.cov = np.full((k, f, 2, 2), np.nan)
+        self._scratch_m = np.empty((n, f, 2))
+        self._scratch_c = np.empty((n, f, 2, 2))
+        self._eps = np.zeros((k, n, 3 if self.kind == FS2 else 2))
+        self._uniform_logw = float(-np.log(n))
+
+    def reset_env(self, k: int, seed: int, pose: FloatArray) -> None:
+        """Restart env ``k``: a fresh generator ``default_rng(seed)`` and resampler, every
+        particle at ``pose (3,)``, an empty map (the single filter's construction + reset)."""
+        n = self.n_particles
+        self.rngs[k] = np.random.default_rng(seed)
+        self.resamplers[k] = self._make_resampler()
+        self.poses[k] = pose
+        self.lm_mean[k] = 0.0
+        self.lm_cov[k] = 0.0
+        self.seen[k] = False
+        self.logw[k] = -np.log(n)
+        self.ess[k] = float(n)
+        self.weights_reset[k] = False
+        self.resampled[k] = False
+        self.ancestors[k] = np.arange(n)
+        self.distinct[k] = n
+        self.pre_w[k] = 1.0 / n
+        self.pre_poses[k] = self.poses[k]
+        self.grr[k] = None
+        self.steps[k] = 0
+
+    def step(
+        self, active: BoolArray, controls: FloatArray, obs: FloatArray, counts: IntArray,
+        dt: float,
+    ) -> None:
+        """Advance every env with ``active[k]`` by ``controls[k] (2,)`` over ``dt`` [s] and fuse
+        its ``counts[k]`` observation rows ``obs[k, :counts[k]]`` ``(id, range [m], bearing
+        [rad])`` (distinct, valid ids; the caller's sensor guarantees it).
+
+        Raises:
+            FilterDivergedError: every particle of some env became non-finite.
+        """
+        n = self.n_particles
+        act = np.flatnonzero(active)
+        eps = self._eps
+        d = eps.shape[2]
+        rngs = self.rngs
+        for k in act:
+            eps[k] = rngs[k].standard_normal((n, d))
+        if self.kind == FS1:
+            noisy = controls[act][:, None, :] + eps[act] @ self._chol_q.T
+            self.poses[act] = motion_step(
+                self.motion, self.poses[act], noisy, dt, self.wheelbase
+            )
+        _propose_and_fuse(
+            self.kind, active, self.poses, controls, dt, self.wheelbase, self._model_code,
+            self.control_cov, self._floor_cov, self.lm_mean, self.lm_cov, obs, counts,
+            self.seen, self.obs_cov, eps, self.logw, self.n_bad,
+        )
+        if np.any(self.n_bad[act] == n):
+            bad_env = int(act[np.flatnonzero(self.n_bad[act] == n)[0]])
+            raise FilterDivergedError(
+                f"env {bad_env}, step {int(self.steps[bad_env]) + 1}: every particle's state "
+                "became non-finite (check controls, dt and noise covariances)"
+            )
+        ok = np.ones(self.n_envs, dtype=bool)
+        _normalise(active, self.logw, self.pre_w, ok, self.ess, self.log_evidence)
+        self.weights_reset[act] = ~ok[act]
+        self.steps[act] += 1
+        self.pre_poses[act] = self.poses[act]
+        self._resample(act)
+
+    def _resample(self, act: IntArray) -> None:
+        n = self.n_particles
+        thr = self.resample_threshold
+        due = np.zeros(self.n_envs, dtype=bool)
+        due[act] = True if thr is None else self.ess[act] < thr * n
+        self.resampled[act] = due[act]
+        ident = np.arange(n, dtype=np.intp)
+        for k in act:
+            self.grr[k] = None
+            if not due[k]:
+                self.ancestors[k] = ident
+                continue
+            rs = self.resamplers[k]
+            resample = getattr(rs, "resample_unchecked", rs.resample)
+            result = resample(self.pre_w[k], self.rngs[k], self.poses[k])
+            idx = np.asarray(result.indices, dtype=np.intp)
+            if idx.shape != (n,) or (n and (idx.min() < 0 or idx.max() >= n)):
+                raise ValueError(
+                    f"resampler {rs.name!r} returned invalid indices "
+                    f"(shape {idx.shape}, expected ({n},) in [0, {n}))"
+                )
+            self.grr[k] = result.grr
+            self.ancestors[k] = idx
+        _gather(
+            due, self.ancestors, self.poses, self.lm_mean, self.lm_cov, self.logw,
+            self._uniform_logw, self._scratch_m, self._scratch_c,
+        )
+        self.distinct[act] = _distinct(self.ancestors[act], n)
+
+    def moments(self, active: BoolArray) -> None:
+        """The belief moments of every active env (``weights``, ``pose_mean``, ``pose_cov``,
+        ``mu``, ``cov``; :meth:`filters.fastslam.FastSLAMBase.belief`'s arithmetic)."""
+        act = np.flatnonzero(active)
+        self.weights[act] = np.exp(self.logw[act])
+        belief_moments_batch(
+            active, self.weights, self.poses, self.lm_mean, self.lm_cov, self.seen,
+            self.pose_mean, self.pose_cov, self.mu, self.cov,
+        )
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the stacked state arrays."""
+        return int(
+            sum(
+                a.nbytes
+                for a in (
+                    self.poses, self.lm_mean, self.lm_cov, self.logw, self.pre_w,
+                    self.pre_poses, self.ancestors, self.mu, self.cov, self.weights,
+                    self._scratch_m, self._scratch_c, self._eps,
+                )
+            )
+        )
+
+
+__all__ = ["FS1", "FS2", "FilterBatch", "belief_moments_batch"]

@@ -1,0 +1,780 @@
+"""``GRRSlamVectorEnv``: ``K`` GRRSlam worlds stepped together (Gymnasium's native vector env).
+
+``gym.make_vec("GRRSlam-v0", num_envs=K, vectorization_mode="vector_entry_point", **kwargs)``
+(the same keyword arguments as ``gym.make``) returns it. Sub-env ``k`` behaves exactly like
+``gym.make("GRRSlam-v0", **kwargs)`` reset with ``seed + k`` and given the same actions: the
+same observations, rewards, flags and info values (tested over whole episodes).
+
+How the batch is laid out (``K`` envs, ``N`` particles, ``F`` landmark slots, ``W`` walls):
+
+* world: landmarks ``(K, F, 2)`` (NaN padding) and walls ``(K, W, 4)`` with counts ``(K,)``
+  (random worlds have different wall and landmark counts per sub-env);
+* true robot: pose ``(K, 3)``, steering angle, step count and the wall-distance bound ``(K,)``;
+* filter: :class:`filters.batch.FilterBatch` (``(K, N, ...)`` particle sets);
+* observations of one step: padded ``(K, F, 3)`` rows ``(id, range, bearing)`` + counts ``(K,)``.
+
+One step is a fixed number of numpy expressions over the env axis plus compiled kernels
+(collision and occlusion: :mod:`grr_env.geometry`'s ``*_batch`` kernels; the filter: the single
+filter's kernels in a compiled loop over envs; the observation: the single env's compiled
+observation builder in a compiled loop). The only Python loops over envs are the random draws
+(each sub-env has its own ``numpy.random.Generator``, drawn in the single env's order: control
+noise, then detection and observation noise; the filter's pose noise and resampler draws from
+the filter's generator) and the per-env resampler call.
+
+Randomness, per sub-env exactly as :class:`grr_env.env.GRRSlamEnv`: at reset one integer from
+``np_random`` seeds the filter's generator, then (``world="random"``) the world is drawn, then
+each step draws the world noise.
+
+Autoreset (Gymnasium 1.x, ``metadata["autoreset_mode"]``): ``NEXT_STEP`` (default) — the step
+after a sub-env terminated or truncated resets it (its ``np_random`` continues, as a single
+env's ``reset()`` without a seed) and returns the reset observation with reward 0 and both
+flags False; ``SAME_STEP`` — it is reset in the step that ended it, the final observation and
+info in ``info["final_obs"]`` / ``info["final_info"]``; ``DISABLED`` — never (use
+``reset(options={"reset_mask": mask})``).
+
+``info`` is a dict of ``(K, ...)`` arrays with the single env's keys and a boolean ``_key`` mask
+each (``reward_terms`` a dict of arrays with its own masks), as Gymnasium's vector envs merge
+sub-env infos. ``render()`` returns one frame per sub-env (``render_mode="rgb_array"``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Final
+
+import gymnasium as gym
+import numba
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import ArrayLike, NDArray
+
+from filters.batch import FilterBatch
+from filters.belief import Belief
+from filters.motion import step as motion_step
+from filters.motion import wrap_angle
+from filters.resampling import get_resampler
+from grr_env.env import (
+    RESET_OPTIONS,
+    REWARD_TERMS,
+    GRRSlamEnv,
+    _fill_observation,
+    _logdet2,
+    _Path,
+)
+from grr_env.geometry import (
+    min_wall_distance,
+    min_wall_distance_batch,
+    occlude_batch,
+    path_crosses_walls_batch,
+)
+from grr_env.simulate import SimStep
+from grr_env.world import World, random_world
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+ObsDict = dict[str, NDArray[np.float32]]
+
+#: ``options`` accepted by :meth:`GRRSlamVectorEnv.reset` (besides the single env's).
+VECTOR_RESET_OPTIONS: Final[tuple[str, ...]] = ("reset_mask",)
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_observations(
+    buf: FloatArray, starts: NDArray[np.int64], mean: FloatArray, cov: FloatArray,
+    lm_means: FloatArray, lm_covs: FloatArray, seen: BoolArray, ess_frac: FloatArray,
+    lo: FloatArray, hi: FloatArray,
+) -> None:
+    """The single env's observation builder for every env: ``buf (K, size)``."""
+    for k in range(buf.shape[0]):
+        _fill_observation(
+            buf[k], starts, mean[k], cov[k], lm_means[k], lm_covs[k], seen[k], ess_frac[k],
+            lo, hi,
+        )
+
+
+def _as_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
+    try:
+        return mode if isinstance(mode, AutoresetMode) else AutoresetMode(mode)
+    except ValueError:
+        valid = ", ".join(m.value for m in AutoresetMode)
+        raise ValueError(f"autoreset_mode: unknown mode {mode!r}; valid: {valid}") from None
+
+
+class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[Any]]):
+    """``num_envs`` copies of :class:`grr_env.env.GRRSlamEnv` stepped in one batched call.
+
+    Args:
+        num_envs: ``K`` (>= 1).
+        filter, resampler, n_particles, world, route, render_mode, config: as
+            :class:`~grr_env.env.GRRSlamEnv` (the same validation and defaults). Supported:
+            ``fastslam1``/``fastslam2`` with known data association (sensor ``report_ids``,
+            no clutter); other combinations raise ``ValueError`` (use
+            ``vectorization_mode="sync"`` for them).
+        max_episode_steps: like ``gym.make(..., max_episode_steps=T)`` (a ``TimeLimit``):
+            truncate after ``T`` steps too.
+        autoreset_mode: ``"NextStep"`` (default), ``"SameStep"`` or ``"Disabled"`` (or the
+            :class:`gymnasium.vector.AutoresetMode`).
+
+    Spaces: ``single_observation_space``/``single_action_space`` are the single env's;
+    ``observation_space`` is a Dict of ``(K, ...)`` float32 Boxes, ``action_space`` a
+    ``(K, 2)`` Box. Rewards are ``(K,)`` float64, flags ``(K,)`` bool.
+    """
+
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": ["rgb_array"],
+        "render_fps": 10,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        filter: str = "fastslam2",
+        resampler: str = "grr",
+        n_particles: int = 50,
+        world: str | World = "paper",
+        route: str = "lap",
+        render_mode: str | None = None,
+        config: dict[str, Any] | None = None,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs: expected an int >= 1, got {num_envs!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode: unknown mode {render_mode!r}; valid: None, "
+                f"{', '.join(self.metadata['render_modes'])}"
+            )
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, int | np.integer)
+            or max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"max_episode_steps: expected None or an int >= 1, got {max_episode_steps!r}"
+            )
+        mode = _as_autoreset_mode(autoreset_mode)
+        # the single env validates everything and is the source of spaces, layout and limits
+        proto = GRRSlamEnv(filter, resampler, n_particles, world, route, None, config)
+        self._proto = proto
+        sim = proto.sim_config
+        if not sim.report_ids or sim.clutter_rate > 0:
+            raise ValueError(
+                "GRRSlamVectorEnv: only sensors that report landmark ids (sim report_ids=True, "
+                "clutter_rate=0) are batched; use vectorization_mode='sync'"
+            )
+        self.num_envs = k = int(num_envs)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": proto.metadata["render_fps"],
+                         "autoreset_mode": mode}
+        self.autoreset_mode = mode
+        self.config = proto.config
+        self.sim_config = sim
+        self.filter_name = filter
+        self.resampler_name = resampler
+        self.n_particles = int(n_particles)
+        self.route = route
+        self.n_landmarks = f = proto.n_landmarks
+        self.max_steps = proto.max_steps
+        self.max_episode_steps = max_episode_steps
+        self.single_observation_space = proto.observation_space
+        self.single_action_space = proto.action_space
+        self.observation_space = batch_space(self.single_observation_space, k)
+        self.action_space = batch_space(self.single_action_space, k)
+
+        rparams = dict(self.config["filter_params"].get("resampler_params") or {})
+        self._fb = FilterBatch(
+            proto.filter, k, lambda: get_resampler(resampler, **rparams)
+        )
+
+        # world arrays
+        self._random_world = proto._random_world
+        self.worlds: list[World] = [proto.world] * k
+        self._drives = [proto.drive_spec()] * k
+        self._lm = np.full((k, f, 2), np.nan)
+        self._n_walls = np.zeros(k, dtype=np.int64)
+        self._walls = np.zeros((k, max(1, proto.world.walls.shape[0]), 4))
+        for j in range(k):
+            self._set_world(j, proto.world)
+
+        # true robot
+        self._pose = np.zeros((k, 3))
+        self._steer = np.zeros(k)
+        self._t = np.zeros(k, dtype=np.int64)
+        self._wall_dist = np.zeros(k)
+        self._noise_std = np.sqrt(np.diag(sim.control_cov))
+        self._command = np.zeros((k, 2))
+        self._applied = np.zeros((k, 2))
+        self._collided = np.zeros(k, dtype=bool)
+        self._obs_rows = np.zeros((k, f, 3))
+        self._counts = np.zeros(k, dtype=np.int64)
+
+        # reward state
+        self._weights = proto._weights
+        self._eps2 = proto._eps2
+        self._prev_seen = np.zeros((k, f), dtype=bool)
+        self._prev_h_lm = np.zeros((k, f))
+        self._prev_h_pose = np.zeros(k)
+        self._terms = {t: np.zeros(k) for t in REWARD_TERMS}
+
+        # observation layout (the single env's)
+        self._obs_buf = np.zeros((k, proto._obs_size))
+        self._slices = proto._slices
+
+        self._np_randoms: list[np.random.Generator | None] = [None] * k
+        self._np_random_seeds: list[int | None] = [None] * k
+        self._started = False
+        self._done = np.zeros(k, dtype=bool)
+        self._paths: tuple[list[_Path], list[_Path]] | None = None
+        if render_mode is not None:
+            self._paths = (
+                [_Path(self.max_steps + 1) for _ in range(k)],
+                [_Path(self.max_steps + 1) for _ in range(k)],
+            )
+        self._views: list[GRRSlamEnv | None] = [None] * k
+        self._last_obs_rows: list[FloatArray] = [np.zeros((0, 3))] * k
+
+    # ------------------------------------------------------------------ helpers
+    def _set_world(self, j: int, world: World) -> None:
+        self.worlds[j] = world
+        n_lm = world.n_landmarks
+        self._lm[j] = np.nan
+        self._lm[j, :n_lm] = world.landmarks
+        w = world.walls.shape[0]
+        if w > self._walls.shape[1]:
+            grown = np.zeros((self.num_envs, w, 4))
+            grown[:, : self._walls.shape[1]] = self._walls
+            self._walls = grown
+        self._walls[j, :w] = world.walls
+        self._n_walls[j] = w
+
+    @property
+    def np_randoms(self) -> list[np.random.Generator]:
+        """Each sub-env's ``np_random`` (created unseeded on first use, like a single env's)."""
+        for j in range(self.num_envs):
+            if self._np_randoms[j] is None:
+                self._np_randoms[j], self._np_random_seeds[j] = seeding.np_random(None)
+        return [g for g in self._np_randoms if g is not None]
+
+    @property
+    def filter_batch(self) -> FilterBatch:
+        """The batched filter (state arrays ``(K, N, ...)``)."""
+        return self._fb
+
+    def drive_spec(self, k: int = 0) -> Any:
+        """Sub-env ``k``'s :class:`grr_env.env.DriveSpec` (random worlds: of its current world)."""
+        return self._drives[k]
+
+    @property
+    def true_poses(self) -> FloatArray:
+        """``(K, 3)`` true poses now (a copy; ground truth for analysis, not for agents)."""
+        return self._pose.copy()
+
+    def belief(self, k: int) -> Belief:
+        """Sub-env ``k``'s :class:`filters.belief.Belief` after the last reset/step."""
+        fb = self._fb
+        return Belief(
+            step=int(fb.steps[k]),
+            pose_mean=fb.pose_mean[k].copy(),
+            pose_cov=fb.pose_cov[k].copy(),
+            landmark_means=fb.mu[k].copy(),
+            landmark_covs=fb.cov[k].copy(),
+            seen=fb.seen[k].copy(),
+            weights=fb.weights[k].copy(),
+            log_weights=fb.logw[k].copy(),
+            particle_poses=fb.poses[k].copy(),
+            ess=float(fb.ess[k]),
+            resampled=bool(fb.resampled[k]),
+            ancestors=fb.ancestors[k].copy(),
+            distinct=int(fb.distinct[k]),
+            pre_resample_weights=fb.pre_w[k].copy(),
+            pre_resample_poses=fb.pre_poses[k].copy(),
+            grr=fb.grr[k],
+            weights_reset=bool(fb.weights_reset[k]),
+            diagnostics={
+                "nonfinite_particles": float(fb.n_bad[k]),
+                "observations": float(self._counts[k]),
+                "log_evidence": float(fb.log_evidence[k]),
+            },
+        )
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the batch's state arrays (filter, world, robot, observation)."""
+        own = sum(
+            a.nbytes
+            for a in (self._lm, self._walls, self._obs_rows, self._obs_buf, self._prev_h_lm,
+                      self._prev_seen)
+        )
+        return int(own + self._fb.memory_bytes())
+
+    # ------------------------------------------------------------------ reset
+    def _reset_env(self, j: int, start_opt: FloatArray | None) -> None:
+        """The single env's ``reset`` body for sub-env ``j`` (its ``np_random`` already set)."""
+        rng = self._np_randoms[j]
+        assert rng is not None
+        filter_seed = int(rng.integers(0, 2**63 - 1))
+        if self._random_world:
+            w = random_world(rng, **self.config["random_world"])
+            self._set_world(j, w)
+            proto = self._proto
+            proto.world = w
+            self._drives[j] = proto._make_drive_spec()
+            self._views[j] = None
+        world = self.worlds[j]
+        start = world.start_pose(self.route) if start_opt is None else start_opt
+        start = start.copy()
+        start[2] = float(wrap_angle(start[2]))
+        pose = start.copy()
+        pose[2] = float(wrap_angle(pose[2]))  # RobotSim wraps again
+        self._pose[j] = pose
+        self._steer[j] = 0.0
+        self._t[j] = 0
+        self._wall_dist[j] = float(min_wall_distance(pose[:2], world.walls)[0])
+        self._fb.reset_env(j, filter_seed, start)
+        self._command[j] = 0.0
+        self._applied[j] = 0.0
+        self._collided[j] = False
+        self._counts[j] = 0
+        self._last_obs_rows[j] = np.zeros((0, 3))
+        if self._paths is not None:
+            for p in self._paths:
+                p[j].clear()
+            self._paths[0][j].append(start[:2])
+
+    def _after_reset(self, mask: BoolArray) -> None:
+        """Belief moments and reward state of the freshly reset sub-envs."""
+        fb = self._fb
+        fb.moments(mask)
+        h_lm, h_pose = self._logdets()
+        self._prev_seen[mask] = fb.seen[mask]
+        self._prev_h_lm[mask] = h_lm[mask]
+        self._prev_h_pose[mask] = h_pose[mask]
+        for t in REWARD_TERMS:
+            self._terms[t][mask] = 0.0
+        if self._paths is not None:
+            for j in np.flatnonzero(mask):
+                self._paths[1][j].append(fb.pose_mean[j, :2])
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Reset sub-envs; ``seed=s`` seeds sub-env ``k`` with ``s + k`` (a list: one seed
+        each). ``options``: ``start_pose`` (``(3,)`` for all or ``(K, 3)``) and
+        ``reset_mask`` (``(K,)`` bool: reset only those; the others keep their state)."""
+        k = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * k
+        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            seeds = [int(seed) + j for j in range(k)]
+        elif isinstance(seed, list | tuple):
+            seeds = list(seed)
+            if len(seeds) != k:
+                raise ValueError(f"seed: expected an int or {k} seeds, got {len(seeds)}")
+        else:
+            raise ValueError(f"seed: expected None, an int or a list of {k}, got {seed!r}")
+        mask = np.ones(k, dtype=bool)
+        starts: FloatArray | None = None
+        if options:
+            valid = (*RESET_OPTIONS, *VECTOR_RESET_OPTIONS)
+            unknown = sorted(set(options) - set(valid))
+            if unknown:
+                raise ValueError(
+                    f"reset options: unknown key(s) {', '.join(map(repr, unknown))}; "
+                    f"valid: {', '.join(valid)}"
+                )
+            if options.get("reset_mask") is not None:
+                m = np.asarray(options["reset_mask"])
+                if m.shape != (k,) or m.dtype != np.bool_:
+                    raise ValueError(f"reset options['reset_mask']: expected ({k},) bool")
+                mask = m.copy()
+            if options.get("start_pose") is not None:
+                s = np.asarray(options["start_pose"], dtype=np.float64)
+                if s.shape == (3,):
+                    s = np.tile(s, (k, 1))
+                if s.shape != (k, 3) or not np.isfinite(s).all():
+                    raise ValueError(
+                        f"reset options['start_pose']: expected (3,) or ({k}, 3) finite "
+                        f"numbers, got {options['start_pose']!r}"
+                    )
+                starts = s
+        if not self._started and not mask.all():
+            raise RuntimeError("the first reset must reset every sub-env (no reset_mask)")
+        for j in np.flatnonzero(mask):
+            if seeds[j] is not None:
+                self._np_randoms[j], self._np_random_seeds[j] = seeding.np_random(seeds[j])
+            elif self._np_randoms[j] is None:
+                self._np_randoms[j], self._np_random_seeds[j] = seeding.np_random(None)
+            self._reset_env(int(j), None if starts is None else starts[j])
+        self._after_reset(mask)
+        self._started = True
+        self._done[mask] = False
+        obs = self._observe()
+        info = self._info(reset=mask)
+        return obs, info
+
+    # ------------------------------------------------------------------ step
+    def step(
+        self, actions: ArrayLike
+    ) -> tuple[dict[str, Any], NDArray[Any], NDArray[Any], NDArray[Any], dict[str, Any]]:
+        """Step every sub-env with ``actions (K, 2)`` (clipped to the box; NaN raises)."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        k = self.num_envs
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (k, 2):
+            raise ValueError(f"actions: expected shape ({k}, 2), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("actions: expected finite numbers (NaN or inf found)")
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.NEXT_STEP:
+            to_reset = self._done.copy()
+        else:
+            if mode == AutoresetMode.DISABLED and self._done.any():
+                raise RuntimeError(
+                    f"sub-env(s) {np.flatnonzero(self._done).tolist()} ended: reset them "
+                    "(reset(options={'reset_mask': ...})) before stepping (autoreset disabled)"
+                )
+            to_reset = np.zeros(k, dtype=bool)
+        active = ~to_reset
+        self._simulate(a, active)
+        self._fb.step(active, self._applied_noisy, self._obs_rows, self._counts,
+                      self.sim_config.dt)
+        self._fb.moments(active)
+        for j in np.flatnonzero(to_reset):
+            self._reset_env(int(j), None)
+        if to_reset.any():
+            self._after_reset(to_reset)
+        reward = self._rewards(active)
+        terminated = self._collided & active
+        truncated = active & ~terminated & (self._t >= self.max_steps)
+        if self.max_episode_steps is not None:
+            truncated |= active & (self._t >= self.max_episode_steps)
+        obs = self._observe()
+        info = self._info(reset=to_reset)
+        done = terminated | truncated
+        self._done = done
+        if mode == AutoresetMode.SAME_STEP and done.any():
+            final_obs = np.full(k, None, dtype=object)
+            final_info = np.full(k, None, dtype=object)
+            for j in np.flatnonzero(done):
+                final_obs[j] = {key: v[j].copy() for key, v in obs.items()}
+                final_info[j] = _unbatch_info(info, int(j))
+            obs, reset_info = self.reset(options={"reset_mask": done})
+            info = _merge_reset_info(info, reset_info, done)
+            info["final_obs"] = final_obs
+            info["_final_obs"] = done.copy()
+            info["final_info"] = final_info
+            info["_final_info"] = done.copy()
+        return obs, reward, terminated, truncated, info
+
+    def _simulate(self, a: FloatArray, active: BoolArray) -> None:
+        """The true robot (RobotSim.step) and the sensor (sensor.observe) of every active env."""
+        c = self.sim_config
+        k = self.num_envs
+        drive = self._drives[0]
+        command = drive.action_to_command(a)
+        self._command[active] = command[active]
+        # clip to the vehicle limits (RobotSim.clip)
+        v = np.minimum(np.maximum(command[:, 0], -c.max_speed), c.max_speed)
+        if c.motion == "bicycle":
+            g = np.minimum(np.maximum(command[:, 1], -c.max_steer), c.max_steer)
+            dg = c.max_steer_rate * c.dt
+            g = np.minimum(np.maximum(g, self._steer - dg), self._steer + dg)
+        else:
+            g = np.minimum(np.maximum(command[:, 1], -c.max_turn_rate), c.max_turn_rate)
+        applied = np.stack([v, g], axis=1)
+        old = self._pose
+        new = motion_step(c.motion, old, applied, c.dt, c.wheelbase)
+        # collision: the single sim's lower-bound shortcut, exact tests where it may fail
+        ds = np.hypot(new[:, 0] - old[:, 0], new[:, 1] - old[:, 1])
+        bound = self._wall_dist - ds
+        has_walls = self._n_walls > 0
+        check = active & has_walls & (bound < c.robot_radius)
+        collided = np.zeros(k, dtype=bool)
+        if check.any():
+            d_new = min_wall_distance_batch(new[:, :2], self._walls, self._n_walls, check)
+            collided = check & (d_new < c.robot_radius)
+            cross = check & ~collided & (ds >= self._wall_dist)
+            if cross.any():
+                collided |= path_crosses_walls_batch(
+                    old[:, :2], new[:, :2], self._walls, self._n_walls, cross
+                )
+            bound = np.where(check, d_new, bound)
+        upd = active & has_walls
+        self._wall_dist[upd] = bound[upd]
+        self._collided = collided
+        self._pose[active] = new[active]
+        if c.motion == "bicycle":
+            self._steer[active] = applied[active, 1]
+        self._applied[active] = applied[active]
+        self._t[active] += 1
+        observing = active & (self._t % c.observe_every == 0)
+        # sensor: true range/bearing of every landmark slot, visibility, occlusion
+        counts = np.zeros(k, dtype=np.int64)
+        rows_k = np.zeros(0, dtype=np.intp)
+        rows_l = np.zeros(0, dtype=np.intp)
+        r_sel = b_sel = np.zeros(0)
+        if observing.any():
+            p = self._pose
+            dx = self._lm[:, :, 0] - p[:, 0:1]
+            dy = self._lm[:, :, 1] - p[:, 1:2]
+            r_all = np.hypot(dx, dy)
+            b_all = wrap_angle(np.arctan2(dy, dx) - p[:, 2:3])
+            mask = (r_all <= c.max_range) & (r_all >= c.min_range)
+            if c.fov < 2 * np.pi:
+                mask &= np.abs(b_all) <= 0.5 * c.fov
+            mask &= observing[:, None]
+            occlude_batch(p[:, :2].copy(), self._lm, mask, self._walls, self._n_walls)
+            counts = mask.sum(axis=1)
+            rows_k, rows_l = np.nonzero(mask)
+            r_sel = r_all[rows_k, rows_l]
+            b_sel = b_all[rows_k, rows_l]
+        # random draws, per sub-env in the single env's order
+        rngs = self._np_randoms
+        noisy = applied.copy()
+        sensor_noise = c.sensor_noise
+        p_detect = float(c.p_detect)
+        e_ctrl = np.zeros((k, 2))
+        off = np.zeros(k + 1, dtype=np.intp)
+        np.cumsum(counts, out=off[1:])
+        keep = np.ones(rows_k.shape[0], dtype=bool) if p_detect < 1.0 else None
+        e_obs = np.zeros((rows_k.shape[0], 2))
+        combined = c.control_noise and sensor_noise and keep is None
+        for j in np.flatnonzero(active):
+            rng = rngs[j]
+            assert rng is not None
+            nj = int(counts[j])
+            obs_draw = sensor_noise and bool(observing[j])
+            if combined and obs_draw and nj:
+                e = rng.standard_normal(2 + 2 * nj)
+                e_ctrl[j] = e[:2]
+                e_obs[off[j] : off[j + 1]] = e[2:].reshape(nj, 2)
+                continue
+            if c.control_noise:
+                e_ctrl[j] = rng.standard_normal(2)
+            if obs_draw and nj:
+                if keep is not None:
+                    kj = rng.random(nj) < p_detect
+                    keep[off[j] : off[j + 1]] = kj
+                    nk = int(np.count_nonzero(kj))
+                    if nk:
+                        sub = e_obs[off[j] : off[j + 1]]
+                        sub[kj] = rng.standard_normal((nk, 2))
+                else:
+                    e_obs[off[j] : off[j + 1]] = rng.standard_normal((nj, 2))
+        if c.control_noise:
+            noisy = applied + self._noise_std * e_ctrl
+        self._applied_noisy = noisy
+        if keep is not None and rows_k.shape[0]:
+            rows_k, rows_l = rows_k[keep], rows_l[keep]
+            r_sel, b_sel, e_obs = r_sel[keep], b_sel[keep], e_obs[keep]
+            counts = np.bincount(rows_k, minlength=k).astype(np.int64)
+            off[1:] = np.cumsum(counts)
+        if sensor_noise and rows_k.shape[0]:
+            r_sel = r_sel + c.sigma_r * e_obs[:, 0]
+            b_sel = wrap_angle(b_sel + c.sigma_b * e_obs[:, 1])
+        self._counts[active] = counts[active]
+        if rows_k.shape[0]:
+            pos = np.arange(rows_k.shape[0]) - off[rows_k]
+            rows = self._obs_rows
+            rows[rows_k, pos, 0] = rows_l
+            rows[rows_k, pos, 1] = r_sel
+            rows[rows_k, pos, 2] = b_sel
+        if self._paths is not None or self.render_mode is not None:
+            for j in np.flatnonzero(active):
+                self._last_obs_rows[j] = self._obs_rows[j, : counts[j]].copy()
+                if self._paths is not None:
+                    self._paths[0][j].append(self._pose[j, :2])
+
+    # ------------------------------------------------------------------ reward, obs, info
+    def _logdets(self) -> tuple[FloatArray, FloatArray]:
+        """``(H_lm (K, F), H_pose (K,))`` of the current beliefs (0 for unseen landmarks)."""
+        fb = self._fb
+        P = fb.cov
+        with np.errstate(invalid="ignore"):
+            h = _logdet2(P[..., 0, 0], 0.5 * (P[..., 0, 1] + P[..., 1, 0]), P[..., 1, 1],
+                         self._eps2)
+        h_lm = np.where(fb.seen, h, 0.0)
+        Q = fb.pose_cov
+        h_pose = _logdet2(Q[:, 0, 0], 0.5 * (Q[:, 0, 1] + Q[:, 1, 0]), Q[:, 1, 1], self._eps2)
+        return h_lm, h_pose
+
+    def _rewards(self, active: BoolArray) -> FloatArray:
+        fb = self._fb
+        seen = fb.seen
+        old = self._prev_seen
+        h_lm, h_pose = self._logdets()
+        tp = self._pose
+        err = np.hypot(fb.pose_mean[:, 0] - tp[:, 0], fb.pose_mean[:, 1] - tp[:, 1])
+        terms = self._terms
+        terms["discovery"] = np.count_nonzero(seen & ~old, axis=1).astype(np.float64)
+        terms["map_information"] = np.where(old, self._prev_h_lm - h_lm, 0.0).sum(axis=1)
+        terms["pose_information"] = self._prev_h_pose - h_pose
+        terms["accuracy"] = (
+            np.exp(-err / float(self.config["accuracy_scale"]))
+            * np.abs(self._applied[:, 0])
+            / self.sim_config.max_speed
+        )
+        terms["collision"] = self._collided.astype(np.float64)
+        terms["step"] = np.ones(self.num_envs)
+        reward = np.zeros(self.num_envs)
+        for t in REWARD_TERMS:
+            terms[t][~active] = 0.0
+            reward = reward + self._weights[t] * terms[t]
+        self._prev_seen = seen.copy()
+        self._prev_h_lm = h_lm
+        self._prev_h_pose = h_pose
+        if self._paths is not None:
+            for j in np.flatnonzero(active):
+                self._paths[1][j].append(fb.pose_mean[j, :2])
+        return reward
+
+    def _observe(self) -> ObsDict:
+        fb = self._fb
+        proto = self._proto
+        _fill_observations(
+            self._obs_buf, proto._obs_starts, fb.pose_mean, fb.pose_cov, fb.mu, fb.cov,
+            fb.seen, fb.ess / self.n_particles, proto._flat_lo, proto._flat_hi,
+        )
+        out = self._obs_buf.astype(np.float32)
+        return {key: out[:, s] for key, s in self._slices.items()}
+
+    def _info(self, reset: BoolArray) -> dict[str, Any]:
+        fb = self._fb
+        k = self.num_envs
+        n = self.n_particles
+        tp = self._pose.copy()
+        pm = fb.pose_mean
+        # map error: RMS over mapped landmarks with known truth (metrics.feature_rms)
+        d2 = (fb.mu[..., 0] - self._lm[..., 0]) ** 2 + (fb.mu[..., 1] - self._lm[..., 1]) ** 2
+        ok = fb.seen & np.isfinite(d2)
+        n_ok = ok.sum(axis=1)
+        d = np.sqrt(np.where(ok, d2, 0.0))
+        map_error = np.where(
+            n_ok > 0, np.sqrt((d**2).sum(axis=1) / np.maximum(n_ok, 1)), 0.0
+        )
+        # EEP (metrics.eep): sum_n w_n d_n N_n over the resampler's view
+        dn = np.hypot(fb.pre_poses[..., 0] - tp[:, 0:1], fb.pre_poses[..., 1] - tp[:, 1:2])
+        flat = (fb.ancestors + (np.arange(k) * n)[:, None]).ravel()
+        copies = np.bincount(flat, minlength=k * n).reshape(k, n)
+        eep = (fb.pre_w * dn * copies).sum(axis=1)
+        grr_sel = np.array([0 if g is None else g.n_selected for g in fb.grr], dtype=np.int64)
+        command = self._command.copy()
+        command[reset] = 0.0
+        n_obs = np.where(reset, 0, self._counts)
+        info: dict[str, Any] = {
+            "true_pose": tp,
+            "pose_error": np.hypot(pm[:, 0] - tp[:, 0], pm[:, 1] - tp[:, 1]),
+            "heading_error": np.abs(wrap_angle(pm[:, 2] - tp[:, 2])),
+            "map_error": map_error,
+            "n_seen": np.count_nonzero(fb.seen, axis=1).astype(np.int64),
+            "n_observed": n_obs.astype(np.int64),
+            "ess": fb.ess.copy(),
+            "distinct": fb.distinct.astype(np.int64),
+            "resampled": fb.resampled.copy(),
+            "grr_selected": grr_sel,
+            "eep": eep,
+            "weights_reset": fb.weights_reset.copy(),
+            "collided": self._collided & ~reset,
+            "command": command,
+            "step": self._t.copy(),
+        }
+        terms: dict[str, Any] = {t: self._terms[t].copy() for t in REWARD_TERMS}
+        for t in REWARD_TERMS:
+            terms["_" + t] = np.ones(k, dtype=bool)
+        info["reward_terms"] = terms
+        for key in list(info):
+            info["_" + key] = np.ones(k, dtype=bool)
+        return info
+
+    # ------------------------------------------------------------------ rendering
+    def _view(self, j: int) -> GRRSlamEnv:
+        """A single env that renders sub-env ``j`` (its scene built from the batch state)."""
+        view = self._views[j]
+        if view is None:
+            proto = self._proto
+            view = GRRSlamEnv.__new__(GRRSlamEnv)
+            view.__dict__.update(proto.__dict__)
+            view.render_mode = "rgb_array"
+            view.world = self.worlds[j]
+            view._true_landmarks = self._lm[j]
+            view._renderer = None
+            view._window = None
+            self._views[j] = view
+        return view
+
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        """``rgb_array``: a tuple of ``K`` frames ``(H, W, 3)`` uint8 (sub-env order)."""
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                'Set render_mode="rgb_array" when making the vector env.'
+            )
+            return None
+        if not self._started:
+            raise RuntimeError("call reset() before render()")
+        assert self._paths is not None
+        frames = []
+        for j in range(self.num_envs):
+            view = self._view(j)
+            view._belief = self.belief(j)
+            view._true_pose = self._pose[j].copy()
+            view._t = int(self._t[j])
+            view._true_path = self._paths[0][j]
+            view._est_path = self._paths[1][j]
+            if self._t[j] == 0:
+                view._last = None
+            else:
+                view._last = SimStep(
+                    true_pose=self._pose[j].copy(),
+                    noisy_control=self._applied[j].copy(),
+                    observations=self._last_obs_rows[j],
+                    collided=bool(self._collided[j]),
+                    applied_control=self._applied[j].copy(),
+                )
+            frame = view.render()
+            assert frame is not None
+            frames.append(frame)
+        return tuple(frames)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release (no windows, no sub-processes)."""
+        self._views = [None] * self.num_envs
+
+
+def _unbatch_info(info: dict[str, Any], j: int) -> dict[str, Any]:
+    """Sub-env ``j``'s info as the single env reports it (scalars and arrays)."""
+    out: dict[str, Any] = {}
+    for key, v in info.items():
+        if key.startswith("_"):
+            continue
+        if isinstance(v, dict):
+            out[key] = {t: float(a[j]) for t, a in v.items() if not t.startswith("_")}
+        elif isinstance(v, np.ndarray) and v.ndim > 1:
+            out[key] = v[j].copy()
+        else:
+            out[key] = v[j].item()
+    return out
+
+
+def _merge_reset_info(
+    info: dict[str, Any], reset_info: dict[str, Any], mask: BoolArray
+) -> dict[str, Any]:
+    """``info`` with the reset sub-envs' entries replaced by ``reset_info``'s."""
+    out: dict[str, Any] = {}
+    for key, v in info.items():
+        r = reset_info[key]
+        if key.startswith("_"):
+            out[key] = v.copy()
+        elif isinstance(v, dict):
+            out[key] = _merge_reset_info(v, r, mask)
+        else:
+            a = v.copy()
+            a[mask] = r[mask]
+            out[key] = a
+    return out
+
+
+__all__ = ["VECTOR_RESET_OPTIONS", "GRRSlamVectorEnv"]
