@@ -145,21 +145,32 @@ def _gather(
     lm_cov: FloatArray, logw: FloatArray, uniform_logw: float, scratch_m: FloatArray,
     scratch_c: FloatArray,
 ) -> None:
-    """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform."""
+    """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform.
+
+    ``lm_mean (K, N, 2F)`` and ``lm_cov (K, N, 4F)`` are flat views of the landmark arrays;
+    ``scratch_m (N, 2F)``, ``scratch_c (N, 4F)`` are work buffers."""
     n = poses.shape[1]
     p3 = np.empty((n, 3))
+    dm = lm_mean.shape[2]
+    dc = lm_cov.shape[2]
     for k in range(poses.shape[0]):
         if not resampled[k]:
             continue
         for p in range(n):
             s = idx[k, p]
-            p3[p] = poses[k, s]
-            scratch_m[p] = lm_mean[k, s]
-            scratch_c[p] = lm_cov[k, s]
-        poses[k] = p3
-        lm_mean[k] = scratch_m
-        lm_cov[k] = scratch_c
+            for i in range(3):
+                p3[p, i] = poses[k, s, i]
+            for i in range(dm):
+                scratch_m[p, i] = lm_mean[k, s, i]
+            for i in range(dc):
+                scratch_c[p, i] = lm_cov[k, s, i]
         for p in range(n):
+            for i in range(3):
+                poses[k, p, i] = p3[p, i]
+            for i in range(dm):
+                lm_mean[k, p, i] = scratch_m[p, i]
+            for i in range(dc):
+                lm_cov[k, p, i] = scratch_c[p, i]
             logw[k, p] = uniform_logw
 
 
@@ -256,8 +267,8 @@ class FilterBatch:
         self.pose_cov = np.zeros((k, 3, 3))
         self.mu = np.full((k, f, 2), np.nan)
         self.cov = np.full((k, f, 2, 2), np.nan)
-        self._scratch_m = np.empty((n, f, 2))
-        self._scratch_c = np.empty((n, f, 2, 2))
+        self._scratch_m = np.empty((n, 2 * f))
+        self._scratch_c = np.empty((n, 4 * f))
         self._eps = np.zeros((k, n, 3 if self.kind == FS2 else 2))
         self._uniform_logw = float(-np.log(n))
 
@@ -346,9 +357,11 @@ class FilterBatch:
                 )
             self.grr[k] = result.grr
             self.ancestors[k] = idx
+        k, n, f = self.n_envs, self.n_particles, self.n_landmarks
         _gather(
-            due, self.ancestors, self.poses, self.lm_mean, self.lm_cov, self.logw,
-            self._uniform_logw, self._scratch_m, self._scratch_c,
+            due, self.ancestors, self.poses, self.lm_mean.reshape(k, n, 2 * f),
+            self.lm_cov.reshape(k, n, 4 * f), self.logw, self._uniform_logw,
+            self._scratch_m, self._scratch_c,
         )
         self.distinct[act] = _distinct(self.ancestors[act], n)
 

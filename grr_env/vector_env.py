@@ -454,7 +454,7 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         obs = self._observe()
         info = self._info(reset=to_reset)
         done = terminated | truncated
-        self._done = done
+        self._done = done.copy()
         if mode == AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(k, None, dtype=object)
             final_info = np.full(k, None, dtype=object)

@@ -1,0 +1,194 @@
+"""Throughput of the native vector env ``GRRSlamVectorEnv`` against one ``GRRSlamEnv`` (one thread).
+
+    .venv/bin/python benchmarks/bench_vector_env.py                 # K = 1, 8, 32, 128
+    .venv/bin/python benchmarks/bench_vector_env.py --quick         # fewer rounds
+    .venv/bin/python benchmarks/bench_vector_env.py --ppo           # + PPO timesteps/s
+
+Scenario: the paper world, FastSLAM 2.0 (or ``--filter``) with GRR (or ``--resampler``), 50
+particles; the actions are the truth-driven waypoint autopilot's over the first ``--steps`` steps
+of the lap, recorded once and replayed (every sub-env gets the same action; seeds differ), so the
+policy's cost is not timed. Sub-envs that end are autoreset (next-step mode).
+
+Timing: ``rounds`` rounds; in each, the single env and every ``K`` are timed over the same
+action block (interleaved, so load changes on a shared machine hit all cases alike). Printed per
+case: the median and the interquartile range of the aggregate rate [env-steps/s] over rounds,
+and the median ratio to the single env's rate *in the same round*. Goal (issue 12): >= 20,000
+env-steps/s at K = 32, >= 10x the single env, 128 envs within 2 GB.
+
+Memory per env: the batch's state arrays (``GRRSlamVectorEnv.memory_bytes() / K``) and the
+process's resident-set growth when a K = 128 vector env is built, reset and stepped, / 128.
+
+``--ppo``: stable-baselines3 PPO (``MultiInputPolicy``, default hyper-parameters but
+``n_steps=256``, one torch thread) trained for ``--ppo-steps`` timesteps on the native vector
+env (SB3 adapter, ``agents.native_vec``) and on today's ``SubprocVecEnv`` with the same number of
+envs; printed: timesteps/s of ``model.learn`` (the first 1,024 timesteps, which include numba
+and torch warm-up, are not timed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+from typing import Any
+
+import numpy as np
+
+from grr_env.env import GRRSlamEnv
+from grr_env.vector_env import GRRSlamVectorEnv
+
+
+def record_actions(steps: int, seed: int) -> np.ndarray:
+    """The truth-driven autopilot's actions over ``steps`` steps of the paper lap."""
+    from agents.policies import WaypointAutopilot
+
+    env = GRRSlamEnv(resampler="rsr")
+    pilot = WaypointAutopilot.from_env(env, pose_source="truth")
+    obs, _ = env.reset(seed=seed)
+    out = []
+    for _ in range(steps):
+        a, _ = pilot.predict(obs)
+        out.append(a)
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            break
+    return np.asarray(out, dtype=np.float32)
+
+
+def time_single(env: GRRSlamEnv, actions: np.ndarray) -> float:
+    """Seconds for ``len(actions)`` steps of one env (reset on episode end, not timed apart)."""
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return time.perf_counter() - t0
+
+
+def time_vector(venv: GRRSlamVectorEnv, actions: np.ndarray) -> float:
+    """Seconds for ``len(actions)`` batched steps of ``venv`` (every sub-env the same action)."""
+    k = venv.num_envs
+    batch = np.repeat(actions[:, None, :], k, axis=1)
+    t0 = time.perf_counter()
+    for a in batch:
+        venv.step(a)
+    return time.perf_counter() - t0
+
+
+def rss_mb() -> float:
+    """Peak resident set size of this process [MB] (Linux: ru_maxrss is in kB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def bench_steps(args: argparse.Namespace) -> None:
+    kw: dict[str, Any] = {"filter": args.filter, "resampler": args.resampler,
+                          "n_particles": args.n_particles}
+    actions = record_actions(args.warmup + args.steps, seed=0)
+    warm, block = actions[: args.warmup], actions[args.warmup :]
+    single = GRRSlamEnv(**kw)
+    single.reset(seed=0)
+    time_single(single, warm)
+    ks = [int(x) for x in args.k.split(",")]
+    venvs = {}
+    for k in ks:
+        v = GRRSlamVectorEnv(num_envs=k, **kw)
+        v.reset(seed=0)
+        time_vector(v, warm)
+        venvs[k] = v
+    rates: dict[str, list[float]] = {"single": []}
+    ratios: dict[int, list[float]] = {k: [] for k in ks}
+    for k in ks:
+        rates[f"K={k}"] = []
+    for _ in range(args.rounds):
+        s = len(block) / time_single(single, block)
+        rates["single"].append(s)
+        for k in ks:
+            r = k * len(block) / time_vector(venvs[k], block)
+            rates[f"K={k}"].append(r)
+            ratios[k].append(r / s)
+    print(f"{args.filter} + {args.resampler}, N = {args.n_particles}, paper world, "
+          f"{len(block)} steps x {args.rounds} rounds (one thread)")
+    print(f"  {'case':<8s} {'env-steps/s median':>19s} {'IQR':>20s} {'x single (median)':>18s}"
+          f" {'state MB/env':>13s}")
+    for name, rs in rates.items():
+        a = np.asarray(rs)
+        q1, q3 = np.percentile(a, [25, 75])
+        if name == "single":
+            extra = f"{'1.0':>18s} {'':>13s}"
+        else:
+            k = int(name[2:])
+            mem = venvs[k].memory_bytes() / k / 2**20
+            extra = f"{np.median(ratios[k]):18.1f} {mem:13.2f}"
+        print(f"  {name:<8s} {np.median(a):19,.0f} {f'[{q1:,.0f}, {q3:,.0f}]':>20s} {extra}")
+
+
+def bench_memory(args: argparse.Namespace) -> None:
+    kw: dict[str, Any] = {"filter": args.filter, "resampler": args.resampler,
+                          "n_particles": args.n_particles}
+    before = rss_mb()
+    v = GRRSlamVectorEnv(num_envs=128, **kw)
+    v.reset(seed=0)
+    a = np.zeros((128, 2), dtype=np.float32)
+    for _ in range(50):
+        v.step(a)
+    after = rss_mb()
+    print(f"  K = 128: peak RSS growth {after - before:.1f} MB "
+          f"({(after - before) / 128:.2f} MB/env), process peak RSS {after:.0f} MB; "
+          f"state arrays {v.memory_bytes() / 2**20:.1f} MB")
+
+
+def bench_ppo(args: argparse.Namespace) -> None:
+    import torch
+    from agents.native_vec import NativeVecEnv
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    torch.set_num_threads(1)
+    kw: dict[str, Any] = {"filter": args.filter, "resampler": args.resampler,
+                          "n_particles": args.n_particles}
+    n = args.ppo_envs
+    cases = {
+        "native": lambda: NativeVecEnv(GRRSlamVectorEnv(num_envs=n, **kw), seed=0),
+        "subproc": lambda: make_vec_env(
+            GRRSlamEnv, n_envs=n, seed=0, env_kwargs=kw, vec_env_cls=SubprocVecEnv
+        ),
+    }
+    print(f"PPO (MultiInputPolicy, n_steps=256, {n} envs, one torch thread), "
+          f"{args.ppo_steps} timesteps after a 1,024-step warm-up")
+    for name, make in cases.items():
+        venv = make()
+        model = PPO("MultiInputPolicy", venv, n_steps=256, batch_size=256, seed=0, verbose=0,
+                    device="cpu")
+        model.learn(1024)
+        t0 = time.perf_counter()
+        model.learn(args.ppo_steps, reset_num_timesteps=False)
+        dt = time.perf_counter() - t0
+        print(f"  {name:<8s} {args.ppo_steps / dt:8,.0f} timesteps/s  ({dt:.1f} s)")
+        venv.close()
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--filter", default="fastslam2")
+    p.add_argument("--resampler", default="grr")
+    p.add_argument("--n-particles", type=int, default=50)
+    p.add_argument("--k", default="1,8,32,128", help="comma-separated K values")
+    p.add_argument("--steps", type=int, default=200, help="steps per timed block")
+    p.add_argument("--warmup", type=int, default=50)
+    p.add_argument("--rounds", type=int, default=7)
+    p.add_argument("--quick", action="store_true", help="3 rounds of 100 steps")
+    p.add_argument("--ppo", action="store_true", help="also time PPO training")
+    p.add_argument("--ppo-envs", type=int, default=8)
+    p.add_argument("--ppo-steps", type=int, default=4096)
+    args = p.parse_args()
+    if args.quick:
+        args.rounds, args.steps = 3, 100
+    bench_memory(args)
+    bench_steps(args)
+    if args.ppo:
+        bench_ppo(args)
+
+
+if __name__ == "__main__":
+    main()

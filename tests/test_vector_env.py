@@ -1,0 +1,209 @@
+"""The native vector env equals K single envs (observations, rewards, flags, info, frames)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import filters
+import grr_env  # noqa: F401  (registers GRRSlam-v0)
+from grr_env.vector_env import GRRSlamVectorEnv
+
+TOL = 1e-6
+INFO_SCALARS = (
+    "pose_error", "heading_error", "map_error", "n_seen", "n_observed", "ess", "distinct",
+    "resampled", "grr_selected", "eep", "weights_reset", "collided", "step",
+)
+
+
+def _actions(rng: np.random.Generator, k: int) -> np.ndarray:
+    """Forward at 60-100% speed with random steering: collisions and truncations both occur."""
+    a = rng.uniform(-1.0, 1.0, (k, 2)).astype(np.float32)
+    a[:, 0] = rng.uniform(0.2, 1.0, k)
+    return a
+
+
+def _compare_info(single: dict[str, Any], batch: dict[str, Any], k: int, where: str) -> None:
+    for key in INFO_SCALARS:
+        assert batch["_" + key][k], f"{where}: mask _{key}"
+        assert abs(float(single[key]) - float(batch[key][k])) <= TOL, (
+            f"{where}: info[{key!r}] {single[key]} != {batch[key][k]}"
+        )
+    for key in ("true_pose", "command"):
+        np.testing.assert_allclose(batch[key][k], single[key], atol=TOL, err_msg=where)
+    for term, v in single["reward_terms"].items():
+        assert abs(v - batch["reward_terms"][term][k]) <= TOL, f"{where}: term {term}"
+
+
+def run_lockstep(n_envs: int, steps: int, seed: int, **kw: Any) -> dict[str, int]:
+    """Step a vector env and ``n_envs`` single envs with the same actions; assert equality.
+
+    Returns counts of terminations, truncations and autoresets seen (so callers can check
+    the episodes really ended)."""
+    venv = gym.make_vec(
+        "GRRSlam-v0", num_envs=n_envs, vectorization_mode="vector_entry_point", **kw
+    )
+    assert isinstance(venv.unwrapped, GRRSlamVectorEnv)
+    singles = [gym.make("GRRSlam-v0", **kw) for _ in range(n_envs)]
+    obs, info = venv.reset(seed=seed)
+    for k, env in enumerate(singles):
+        o, i = env.reset(seed=seed + k)
+        for key in o:
+            np.testing.assert_allclose(obs[key][k], o[key], atol=TOL, err_msg=f"reset {key}")
+        _compare_info(i, info, k, "reset")
+    rng = np.random.default_rng(seed)
+    done = [False] * n_envs
+    counts = {"terminated": 0, "truncated": 0, "autoreset": 0}
+    for t in range(steps):
+        a = _actions(rng, n_envs)
+        obs, rew, term, trunc, info = venv.step(a)
+        for k, env in enumerate(singles):
+            where = f"step {t}, env {k}"
+            if done[k]:
+                o, i = env.reset()
+                r, te, tr = 0.0, False, False
+                counts["autoreset"] += 1
+            else:
+                o, r, te, tr, i = env.step(a[k])
+            done[k] = te or tr
+            counts["terminated"] += int(te)
+            counts["truncated"] += int(tr)
+            for key in o:
+                np.testing.assert_allclose(obs[key][k], o[key], atol=TOL, err_msg=where + key)
+            assert abs(float(r) - float(rew[k])) <= TOL, where
+            assert (bool(term[k]), bool(trunc[k])) == (te, tr), where
+            _compare_info(i, info, k, where)
+    venv.close()
+    return counts
+
+
+@pytest.mark.parametrize("filter_name", ["fastslam1", "fastslam2"])
+@pytest.mark.parametrize("resampler", filters.available_resamplers())
+def test_equals_single_envs_paper_world(filter_name: str, resampler: str) -> None:
+    counts = run_lockstep(
+        3, 70, seed=11, filter=filter_name, resampler=resampler, n_particles=8,
+        config={"max_steps": 30},
+    )
+    assert counts["autoreset"] >= 3 and counts["terminated"] + counts["truncated"] >= 3
+
+
+@pytest.mark.parametrize("filter_name", ["fastslam1", "fastslam2"])
+def test_equals_single_envs_random_worlds(filter_name: str) -> None:
+    counts = run_lockstep(
+        3, 60, seed=5, filter=filter_name, resampler="grr", n_particles=8, world="random",
+        config={"max_steps": 25},
+    )
+    assert counts["autoreset"] >= 3
+
+
+def test_equals_single_envs_threshold_and_detection() -> None:
+    """Resampling by ESS threshold (some steps do not resample) and p_detect < 1 (extra
+    uniform draws in the world stream) keep the streams aligned."""
+    run_lockstep(
+        2, 50, seed=2, filter="fastslam2", resampler="systematic", n_particles=8,
+        config={"max_steps": 30, "filter_params": {"resample_threshold": 0.5},
+                "sim": {"p_detect": 0.7}},
+    )
+
+
+def test_seed_list_and_unseeded_continuation() -> None:
+    v = GRRSlamVectorEnv(num_envs=2, n_particles=4, config={"max_steps": 5})
+    o1, _ = v.reset(seed=[7, 3])
+    single = gym.make("GRRSlam-v0", n_particles=4, config={"max_steps": 5})
+    o2, _ = single.reset(seed=3)
+    np.testing.assert_array_equal(o1["pose"][1], o2["pose"])
+    with pytest.raises(ValueError, match="seed"):
+        v.reset(seed=[1, 2, 3])
+
+
+def test_same_step_autoreset_reports_final_obs() -> None:
+    kw: dict[str, Any] = {"n_particles": 6, "config": {"max_steps": 4}}
+    v = GRRSlamVectorEnv(num_envs=2, autoreset_mode="SameStep", **kw)
+    assert v.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    single = gym.make("GRRSlam-v0", **kw)
+    v.reset(seed=0)
+    single.reset(seed=0)
+    a = np.zeros((2, 2), dtype=np.float32)
+    for _ in range(3):
+        v.step(a)
+        single.step(a[0])
+    obs, _, _, trunc, info = v.step(a)
+    o_final, _, _, s_trunc, _ = single.step(a[0])
+    assert trunc.all() and s_trunc
+    assert info["_final_obs"].all()
+    np.testing.assert_allclose(info["final_obs"][0]["landmarks"], o_final["landmarks"], atol=TOL)
+    assert info["final_info"][0]["step"] == 4
+    o_reset, _ = single.reset()
+    np.testing.assert_allclose(obs["pose"][0], o_reset["pose"], atol=TOL)
+    assert info["step"][0] == 0
+
+
+def test_disabled_autoreset_needs_reset_mask() -> None:
+    v = GRRSlamVectorEnv(num_envs=2, n_particles=4, autoreset_mode="Disabled",
+                         config={"max_steps": 2})
+    v.reset(seed=0)
+    a = np.zeros((2, 2), dtype=np.float32)
+    v.step(a)
+    _, _, _, trunc, _ = v.step(a)
+    assert trunc.all()
+    with pytest.raises(RuntimeError, match="reset"):
+        v.step(a)
+    _, info = v.reset(options={"reset_mask": np.array([True, False])})
+    assert info["step"].tolist() == [0, 2]
+    with pytest.raises(RuntimeError, match="reset"):
+        v.step(a)
+
+
+def test_bad_input_raises() -> None:
+    v = GRRSlamVectorEnv(num_envs=2, n_particles=4)
+    with pytest.raises(RuntimeError, match="reset"):
+        v.step(np.zeros((2, 2)))
+    v.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        v.step(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        v.step(np.array([[0.0, np.nan], [0.0, 0.0]]))
+    with pytest.raises(ValueError, match="reset options"):
+        v.reset(options={"bogus": 1})
+    with pytest.raises(ValueError, match="report_ids"):
+        GRRSlamVectorEnv(num_envs=2, config={"sim": {"report_ids": False}})
+    with pytest.raises(ValueError, match="num_envs"):
+        GRRSlamVectorEnv(num_envs=0)
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        GRRSlamVectorEnv(num_envs=1, autoreset_mode="sometimes")
+
+
+def test_render_frames_equal_single_env_frames() -> None:
+    kw: dict[str, Any] = {"n_particles": 6, "render_mode": "rgb_array",
+                          "config": {"render_height": 120}}
+    v = gym.make_vec("GRRSlam-v0", num_envs=2, vectorization_mode="vector_entry_point", **kw)
+    singles = [gym.make("GRRSlam-v0", **kw) for _ in range(2)]
+    v.reset(seed=4)
+    for k, e in enumerate(singles):
+        e.reset(seed=4 + k)
+    a = np.array([[0.5, 0.2], [0.3, -0.4]], dtype=np.float32)
+    for _ in range(5):
+        v.step(a)
+        for k, e in enumerate(singles):
+            e.step(a[k])
+    frames = v.render()
+    assert frames is not None and len(frames) == 2
+    for k, e in enumerate(singles):
+        np.testing.assert_array_equal(frames[k], e.render())
+
+
+def test_spaces_and_info_masks() -> None:
+    v = GRRSlamVectorEnv(num_envs=3, n_particles=4)
+    single = gym.make("GRRSlam-v0", n_particles=4)
+    assert v.single_observation_space == single.observation_space
+    one = single.observation_space["landmarks"].shape
+    assert v.observation_space["landmarks"].shape == (3, *one)
+    obs, info = v.reset(seed=1)
+    assert v.observation_space.contains(obs)
+    _, rew, term, trunc, info = v.step(np.zeros((3, 2), dtype=np.float32))
+    assert rew.shape == term.shape == trunc.shape == (3,)
+    assert info["_pose_error"].all() and info["reward_terms"]["_discovery"].all()
