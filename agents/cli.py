@@ -115,9 +115,10 @@ def register_train(subparsers: Any) -> None:
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument(
         "--vec-env",
-        choices=("auto", "subproc", "dummy"),
+        choices=("auto", "subproc", "dummy", "native"),
         default="auto",
-        help="auto: SubprocVecEnv when --n-envs > 1, else DummyVecEnv",
+        help="auto: SubprocVecEnv when --n-envs > 1, else DummyVecEnv; native: one batched "
+        "GRRSlamVectorEnv in this process (also --vec native)",
     )
     p.add_argument(
         "--start-method",

@@ -87,7 +87,7 @@ MODEL_FILE: str = "model.zip"
 CONFIG_FILE: str = "config.json"
 
 #: ``vec_env`` choices.
-VEC_ENVS: tuple[str, ...] = ("auto", "subproc", "dummy")
+VEC_ENVS: tuple[str, ...] = ("auto", "subproc", "dummy", "native")
 
 #: Keyword arguments of ``gym.make("GRRSlam-v0", ...)`` a config may set.
 ENV_KWARGS: tuple[str, ...] = ("filter", "resampler", "n_particles", "world", "route", "config")
@@ -163,7 +163,8 @@ class TrainConfig:
             the belief (``0``: the env's observation only).
         algo_kwargs: algorithm keyword arguments over :data:`DEFAULT_ALGO_KWARGS`.
         net_arch: hidden layer sizes of the policy and value networks.
-        vec_env: ``"subproc"``, ``"dummy"`` or ``"auto"`` (sub-processes when ``n_envs > 1``).
+        vec_env: ``"subproc"``, ``"dummy"`` or ``"auto"`` (sub-processes when ``n_envs > 1``),
+            or ``"native"`` (one batched ``GRRSlamVectorEnv``, :mod:`agents.native_vec`).
         start_method: multiprocessing start method of ``SubprocVecEnv`` (``None``: SB3's
             default, ``forkserver`` where available); ``"fork"`` is refused.
         checkpoint_every: save a checkpoint every this many timesteps (``None``: never).
@@ -325,6 +326,15 @@ def make_env(
     the module docstring); env ``k`` is seeded with ``seed + k`` at its first reset."""
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env: unknown {vec_env!r}; valid: {', '.join(VEC_ENVS)}")
+    if vec_env == "native":
+        from agents.native_vec import make_native_vec_env
+
+        kw = dict(env_kwargs or {})
+        if isinstance(kw.get("world"), Path):
+            kw["world"] = str(kw["world"])
+        return make_native_vec_env(
+            n_envs, seed=seed, info_keywords=MONITOR_KEYS, wall_rays=wall_rays, **kw
+        )
     use_subproc = vec_env == "subproc" or (vec_env == "auto" and n_envs > 1)
     if use_subproc:
         _preload_forkserver(start_method)

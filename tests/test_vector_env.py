@@ -207,3 +207,37 @@ def test_spaces_and_info_masks() -> None:
     _, rew, term, trunc, info = v.step(np.zeros((3, 2), dtype=np.float32))
     assert rew.shape == term.shape == trunc.shape == (3,)
     assert info["_pose_error"].all() and info["reward_terms"]["_discovery"].all()
+
+
+def test_sb3_adapter_matches_single_envs_with_same_step_reset() -> None:
+    pytest.importorskip("stable_baselines3")
+    from agents.native_vec import make_native_vec_env
+    from agents.observations import WallRanges
+
+    kw: dict[str, Any] = {"n_particles": 6, "config": {"max_steps": 5}, "world": "random"}
+    venv = make_native_vec_env(
+        2, seed=9, info_keywords=("n_seen", "map_error"), wall_rays=6, **kw
+    )
+    singles = [WallRanges(gym.make("GRRSlam-v0", **kw), n_rays=6) for _ in range(2)]
+    obs = venv.reset()
+    single_obs = [e.reset(seed=9 + k)[0] for k, e in enumerate(singles)]
+    a = np.array([[0.2, 0.1], [0.4, -0.3]], dtype=np.float32)
+    episodes = 0
+    for _ in range(12):
+        for k in range(2):
+            for key in ("landmarks", "wall_ranges"):
+                np.testing.assert_allclose(obs[key][k], single_obs[k][key], atol=TOL)
+        obs, rew, dones, infos = venv.step(a)
+        for k, e in enumerate(singles):
+            o, r, te, tr, i = e.step(a[k])
+            assert abs(float(r) - float(rew[k])) <= 1e-5 and bool(dones[k]) == (te or tr)
+            if te or tr:
+                episodes += 1
+                term_obs = infos[k]["terminal_observation"]
+                for key in ("pose", "wall_ranges"):
+                    np.testing.assert_allclose(term_obs[key], o[key], atol=TOL)
+                assert infos[k]["TimeLimit.truncated"] == (tr and not te)
+                assert infos[k]["n_seen"] == i["n_seen"] and "episode" in infos[k]
+                o, _ = e.reset()
+            single_obs[k] = o
+    assert episodes >= 4
