@@ -53,11 +53,17 @@ def _propose_and_fuse(
     kind: int, active: BoolArray, poses: FloatArray, u: FloatArray, dt: float, wb: float,
     model: int, q: FloatArray, floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
     obs: FloatArray, counts: IntArray, seen: BoolArray, r: FloatArray, eps: FloatArray,
-    logw: FloatArray, n_bad: IntArray,
+    logw: FloatArray, n_bad: IntArray, carry: bool, pv: FloatArray, pending: BoolArray,
 ) -> None:
     """Pose sampling (FastSLAM 2.0 proposal; FastSLAM 1.0 poses are already moved), weighting
     and map update of every active env, in place (the single filter's ``step`` before
-    normalisation). ``n_bad[k]``: particles dropped as non-finite (``N``: diverged)."""
+    normalisation). ``n_bad[k]``: particles dropped as non-finite (``N``: diverged).
+
+    FastSLAM 2.0 with ``carry`` (``proposal="interval"``): ``pv (K, N, 3, 3)`` are the carried
+    prior covariances and ``pending[k]`` whether env ``k`` carries one (the poses are then the
+    predicted means); a step without an observation of a mapped landmark carries the prior
+    (:func:`filters.kernels.fs2_carry`), and one with observations samples once from ``eps[k]``
+    (drawn by the caller iff the env has observations or ``carry`` is off)."""
     n_env = poses.shape[0]
     n = poses.shape[1]
     for k in range(n_env):
@@ -77,25 +83,44 @@ def _propose_and_fuse(
             if known[o]:
                 n_known += 1
         lw = logw[k]
+        corr = np.zeros(n)
         if kind == FS2:
-            kid = np.empty(n_known, dtype=np.intp)
-            kz = np.empty((n_known, 2))
-            j = 0
-            for o in range(m):
-                if known[o]:
-                    kid[j] = ids[o]
-                    kz[j, 0] = z[o, 0]
-                    kz[j, 1] = z[o, 1]
-                    j += 1
-            x_pred, pv0, xv, pv = kernels.fs2_proposal(
-                poses[k], u[k], dt, wb, model, q, floor, lm_mean[k], lm_cov[k], kid, kz, r
-            )
-            xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pv, eps[k], n_known > 0)
-            poses[k] = xs
-        else:
-            corr = np.zeros(n)
+            if carry and n_known == 0:
+                kernels.fs2_carry(poses[k], pv[k], u[k], dt, wb, model, q, floor)
+                pending[k] = True
+            else:
+                kid = np.empty(n_known, dtype=np.intp)
+                kz = np.empty((n_known, 2))
+                j = 0
+                for o in range(m):
+                    if known[o]:
+                        kid[j] = ids[o]
+                        kz[j, 0] = z[o, 0]
+                        kz[j, 1] = z[o, 1]
+                        j += 1
+                if pending[k]:
+                    x_pred, pv0, xv, pvp = kernels.fs2_carry_proposal(
+                        poses[k], pv[k], u[k], dt, wb, model, q, floor, lm_mean[k],
+                        lm_cov[k], kid, kz, r,
+                    )
+                else:
+                    x_pred, pv0, xv, pvp = kernels.fs2_proposal(
+                        poses[k], u[k], dt, wb, model, q, floor, lm_mean[k], lm_cov[k], kid,
+                        kz, r,
+                    )
+                xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pvp, eps[k], n_known > 0)
+                poses[k] = xs
+                if pending[k]:
+                    pv[k] = 0.0
+                    pending[k] = False
         for p in range(n):
             lw[p] += corr[p]
+        if kind == FS2 and m > 0 and pending[k]:
+            # only new landmarks while a prior is carried: sample from the carried prior
+            xs, _ = kernels.fs2_sample(poses[k], pv[k], poses[k], pv[k], eps[k], False)
+            poses[k] = xs
+            pv[k] = 0.0
+            pending[k] = False
         if m > 0:
             loglik = kernels.fuse(poses[k], lm_mean[k], lm_cov[k], ids, z, known, r)
             for p in range(n):
@@ -120,6 +145,8 @@ def _propose_and_fuse(
                 poses[k, p] = poses[k, good]
                 lm_mean[k, p] = lm_mean[k, good]
                 lm_cov[k, p] = lm_cov[k, good]
+                if kind == FS2:
+                    pv[k, p] = pv[k, good]
 
 
 @_jit
@@ -143,14 +170,16 @@ def _normalise(
 def _gather(
     resampled: BoolArray, idx: IntArray, poses: FloatArray, lm_mean: FloatArray,
     lm_cov: FloatArray, logw: FloatArray, uniform_logw: float, scratch_m: FloatArray,
-    scratch_c: FloatArray,
+    scratch_c: FloatArray, pv: FloatArray,
 ) -> None:
-    """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform.
+    """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform
+    (``pv (K, N, 9)``: the carried prior covariances, gathered too).
 
     ``lm_mean (K, N, 2F)`` and ``lm_cov (K, N, 4F)`` are flat views of the landmark arrays;
     ``scratch_m (N, 2F)``, ``scratch_c (N, 4F)`` are work buffers."""
     n = poses.shape[1]
     p3 = np.empty((n, 3))
+    p9 = np.empty((n, 9))
     dm = lm_mean.shape[2]
     dc = lm_cov.shape[2]
     for k in range(poses.shape[0]):
@@ -160,6 +189,8 @@ def _gather(
             s = idx[k, p]
             for i in range(3):
                 p3[p, i] = poses[k, s, i]
+            for i in range(9):
+                p9[p, i] = pv[k, s, i]
             for i in range(dm):
                 scratch_m[p, i] = lm_mean[k, s, i]
             for i in range(dc):
@@ -167,6 +198,8 @@ def _gather(
         for p in range(n):
             for i in range(3):
                 poses[k, p, i] = p3[p, i]
+            for i in range(9):
+                pv[k, p, i] = p9[p, i]
             for i in range(dm):
                 lm_mean[k, p, i] = scratch_m[p, i]
             for i in range(dc):
@@ -232,6 +265,7 @@ class FilterBatch:
         if n_envs < 1:
             raise ValueError(f"n_envs: expected an int >= 1, got {n_envs!r}")
         self.kind = FS2 if isinstance(template, FastSLAM2) else FS1
+        self.carry = bool(getattr(template, "_carry", False))
         self.n_envs = k = int(n_envs)
         self.n_particles = n = template.n_particles
         self.n_landmarks = f = template.n_landmarks
@@ -251,6 +285,8 @@ class FilterBatch:
         self.lm_cov = np.zeros((k, n, f, 2, 2))
         self.logw = np.full((k, n), -np.log(n))
         self.seen = np.zeros((k, f), dtype=bool)
+        self.pv = np.zeros((k, n, 3, 3))
+        self.pending = np.zeros(k, dtype=bool)
         self.ess = np.full(k, float(n))
         self.weights_reset = np.zeros(k, dtype=bool)
         self.resampled = np.zeros(k, dtype=bool)
@@ -282,6 +318,8 @@ class FilterBatch:
         self.lm_mean[k] = 0.0
         self.lm_cov[k] = 0.0
         self.seen[k] = False
+        self.pv[k] = 0.0
+        self.pending[k] = False
         self.logw[k] = -np.log(n)
         self.ess[k] = float(n)
         self.weights_reset[k] = False
@@ -309,7 +347,8 @@ class FilterBatch:
         eps = self._eps
         d = eps.shape[2]
         rngs = self.rngs
-        for k in act:
+        draw = act if not self.carry else act[counts[act] > 0]
+        for k in draw:
             eps[k] = rngs[k].standard_normal((n, d))
         if self.kind == FS1:
             noisy = controls[act][:, None, :] + eps[act] @ self._chol_q.T
@@ -319,7 +358,8 @@ class FilterBatch:
         _propose_and_fuse(
             self.kind, active, self.poses, controls, dt, self.wheelbase, self._model_code,
             self.control_cov, self._floor_cov, self.lm_mean, self.lm_cov, obs, counts,
-            self.seen, self.obs_cov, eps, self.logw, self.n_bad,
+            self.seen, self.obs_cov, eps, self.logw, self.n_bad, self.carry, self.pv,
+            self.pending,
         )
         if np.any(self.n_bad[act] == n):
             bad_env = int(act[np.flatnonzero(self.n_bad[act] == n)[0]])
@@ -361,7 +401,7 @@ class FilterBatch:
         _gather(
             due, self.ancestors, self.poses, self.lm_mean.reshape(k, n, 2 * f),
             self.lm_cov.reshape(k, n, 4 * f), self.logw, self._uniform_logw,
-            self._scratch_m, self._scratch_c,
+            self._scratch_m, self._scratch_c, self.pv.reshape(k, n, 9),
         )
         self.distinct[act] = _distinct(self.ancestors[act], n)
 
@@ -374,6 +414,13 @@ class FilterBatch:
             active, self.weights, self.poses, self.lm_mean, self.lm_cov, self.seen,
             self.pose_mean, self.pose_cov, self.mu, self.cov,
         )
+        carried = np.flatnonzero(active & self.pending)
+        if carried.size:
+            # FastSLAM2.belief: the mixture covariance adds sum_n w_n Pv_n
+            for k in carried:
+                self.pose_cov[k] = self.pose_cov[k] + np.einsum(
+                    "n,nij->ij", self.weights[k], self.pv[k]
+                )
 
     def memory_bytes(self) -> int:
         """Bytes held by the stacked state arrays."""
@@ -381,7 +428,7 @@ class FilterBatch:
             sum(
                 a.nbytes
                 for a in (
-                    self.poses, self.lm_mean, self.lm_cov, self.logw, self.pre_w,
+                    self.poses, self.lm_mean, self.lm_cov, self.pv, self.logw, self.pre_w,
                     self.pre_poses, self.ancestors, self.mu, self.cov, self.weights,
                     self._scratch_m, self._scratch_c, self._eps,
                 )

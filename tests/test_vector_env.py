@@ -110,6 +110,17 @@ def test_equals_single_envs_threshold_and_detection() -> None:
     )
 
 
+@pytest.mark.parametrize("proposal", ["interval", "per_step"])
+def test_equals_single_envs_sparse_observations(proposal: str) -> None:
+    """Observations every 3rd step: FastSLAM 2.0 carries the motion prior between them
+    (``proposal="interval"``) or samples every step."""
+    run_lockstep(
+        3, 50, seed=8, filter="fastslam2", resampler="grr", n_particles=8,
+        config={"max_steps": 30, "sim": {"observe_every": 3},
+                "filter_params": {"proposal": proposal}},
+    )
+
+
 def test_seed_list_and_unseeded_continuation() -> None:
     v = GRRSlamVectorEnv(num_envs=2, n_particles=4, config={"max_steps": 5})
     o1, _ = v.reset(seed=[7, 3])
