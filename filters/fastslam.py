@@ -111,11 +111,10 @@ from typing import Any, Self, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from filters import kernels
+from filters import batch_kernels, kernels
 from filters.belief import Belief, GrrSelection
 from filters.landmarks import symmetrize
 from filters.motion import MOTION_MODELS, wrap_angle
-from filters.motion import step as motion_step
 from filters.registry import register_filter
 from filters.resampling import Resampler, get_resampler
 from filters.validation import (
@@ -129,6 +128,10 @@ from filters.validation import (
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+
+_NO_IDS = np.zeros(0, dtype=np.intp)
+_NO_Z = np.zeros((0, 2))
+_ONE_ACTIVE = np.ones(1, dtype=np.bool_)
 
 #: FastSLAM 2.0 proposals (:class:`FastSLAM2` ``proposal=``); the first is the default.
 PROPOSALS: tuple[str, ...] = ("interval", "per_step")
@@ -158,19 +161,6 @@ def _cholesky(cov: FloatArray) -> FloatArray:
         scale = np.trace(cov, axis1=-2, axis2=-1)[..., None, None]
         eye = np.eye(cov.shape[-1])
         return np.linalg.cholesky(symmetrize(cov) + 1e-12 * scale * eye + 1e-300 * eye)
-
-
-def _occurrence_rounds(ids: IntArray) -> list[NDArray[np.intp]]:
-    """Split observation rows into rounds in which every landmark id occurs at most once."""
-    if ids.size == np.unique(ids).size:
-        return [np.arange(ids.size, dtype=np.intp)]
-    order = np.argsort(ids, kind="stable")
-    sorted_ids = ids[order]
-    first = np.r_[True, sorted_ids[1:] != sorted_ids[:-1]]
-    group_start = np.maximum.accumulate(np.where(first, np.arange(ids.size), 0))
-    rank = np.empty(ids.size, dtype=np.intp)
-    rank[order] = np.arange(ids.size) - group_start
-    return [np.flatnonzero(rank == r) for r in range(int(rank.max()) + 1)]
 
 
 class FastSLAMBase:
@@ -203,6 +193,8 @@ class FastSLAMBase:
     """
 
     name = "fastslam"
+    #: :mod:`filters.batch_kernels` kind of the compiled step (set by the subclasses).
+    _kernel_kind = 0
     #: Subclasses that implement ``association != "known"`` themselves set this.
     _handles_association = False
 
@@ -349,21 +341,40 @@ class FastSLAMBase:
             raise RuntimeError("call reset(initial_pose) before step()")
         u = check_control(control)
         dt = check_dt(dt)
-        obs = check_observations(observations, self.n_landmarks)
-        ids = obs[:, 0].astype(np.intp)
-        z = obs[:, 1:3]
-        known_before = self._seen[ids]
-
-        logw = self._logw.copy()
-        logw += self._sample_poses(u, dt, ids[known_before], z[known_before])
-        for rows in _occurrence_rounds(ids):
-            logw += self._fuse(ids[rows], z[rows])
-
-        nonfinite = kernels.nonfinite_particles(
-            self._poses, self._lm_mean, self._lm_cov, ids, logw
+        obs = np.ascontiguousarray(check_observations(observations, self.n_landmarks))
+        m = obs.shape[0]
+        n = self.n_particles
+        kind = self._kernel_kind
+        carry = bool(getattr(self, "_carry", False))
+        # The compiled step is batch_kernels.propose_and_fuse over K = 1 filter (views of this
+        # filter's arrays): the same implementation the batched vector env runs over K envs.
+        if kind == batch_kernels.FS1:
+            self._sample_poses(u, dt, _NO_IDS, _NO_Z)
+            eps = np.zeros((n, 2))
+        elif batch_kernels.draws_pose_noise(kind, carry, m):
+            eps = self.rng.standard_normal((n, 3))
+        else:
+            eps = np.zeros((n, 3))
+        pv = getattr(self, "_pv", None)
+        if pv is None:
+            pv = np.zeros((n, 3, 3))
+        pending = np.array([bool(getattr(self, "_pending", False))])
+        logw = self._logw.copy()[None]
+        n_bad = np.zeros(1, dtype=np.intp)
+        batch_kernels.propose_and_fuse(
+            kind, _ONE_ACTIVE, self._poses[None], u[None], dt, self.wheelbase,
+            self._model_code, self.control_cov, self._floor_cov, self._lm_mean[None],
+            self._lm_cov[None], obs[None], np.array([m], dtype=np.intp), self._seen[None],
+            self.obs_cov, eps[None], logw, n_bad, carry, pv[None], pending,
         )
-        n_bad = self._drop_nonfinite(nonfinite, logw)
-        self._finish_step(logw, n_bad, obs.shape[0])
+        if hasattr(self, "_pending"):
+            self._pending = bool(pending[0])
+        if n_bad[0] == n:
+            raise FilterDivergedError(
+                f"step {self._step + 1}: every particle's state became non-finite "
+                "(check controls, dt and noise covariances)"
+            )
+        self._finish_step(logw[0], int(n_bad[0]), m)
 
     def _drop_nonfinite(
         self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]
@@ -408,18 +419,6 @@ class FastSLAMBase:
     ) -> FloatArray:
         """Draw new poses in place; return the proposal's log-weight correction ``(N,)``."""
         raise NotImplementedError
-
-    def _fuse(self, ids: IntArray, z: FloatArray) -> FloatArray:
-        """Weight and map update for observations with distinct ids; returns ``(N,)`` log-lik."""
-        if ids.size == 0:
-            return np.zeros(self.n_particles)
-        known = self._seen[ids]
-        loglik: FloatArray = kernels.fuse(
-            self._poses, self._lm_mean, self._lm_cov, ids, np.ascontiguousarray(z), known,
-            self.obs_cov,
-        )
-        self._seen[ids] = True
-        return loglik
 
     def _resample(self, w: FloatArray) -> None:
         n = self.n_particles
@@ -484,12 +483,15 @@ class FastSLAM1(FastSLAMBase):
     """FastSLAM 1.0: poses sampled from the motion model; weight = observation likelihood."""
 
     name = "fastslam1"
+    _kernel_kind = batch_kernels.FS1
 
     def _sample_poses(
         self, u: FloatArray, dt: float, ids: IntArray, z: FloatArray
     ) -> FloatArray:
-        noisy = u + self.rng.standard_normal((self.n_particles, 2)) @ self._chol_q.T
-        self._poses = motion_step(self.motion, self._poses, noisy, dt, self.wheelbase)
+        eps = self.rng.standard_normal((self.n_particles, 2))
+        self._poses = batch_kernels.fs1_move(
+            self._poses, u, eps, self._chol_q, self.motion, dt, self.wheelbase
+        )
         return np.zeros(self.n_particles)
 
 
@@ -508,6 +510,7 @@ class FastSLAM2(FastSLAMBase):
     """
 
     name = "fastslam2"
+    _kernel_kind = batch_kernels.FS2
     #: Proposals this class implements; the first is the default.
     proposals: tuple[str, ...] = PROPOSALS
 
@@ -558,40 +561,6 @@ class FastSLAM2(FastSLAMBase):
             self._floor_cov, self._lm_mean, self._lm_cov, ids, zc, self.obs_cov,
         )
         return out
-
-    def _sample_poses(
-        self, u: FloatArray, dt: float, ids: IntArray, z: FloatArray
-    ) -> FloatArray:
-        if self._carry and ids.size == 0:
-            # No mapped landmark observed: carry the prior (sampled in _fuse if a new landmark
-            # is mapped this step, else at the next observation of a mapped landmark).
-            kernels.fs2_carry(
-                self._poses, self._pv, u, dt, self.wheelbase, self._model_code,
-                self.control_cov, self._floor_cov,
-            )
-            self._pending = True
-            return np.zeros(self.n_particles)
-        x_pred, pv0, xv, pv = self._proposal(u, dt, ids, z)
-        eps = self.rng.standard_normal((self.n_particles, 3))
-        xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pv, eps, ids.size > 0)
-        self._poses = xs
-        if self._pending:
-            self._pv.fill(0.0)
-            self._pending = False
-        out: FloatArray = corr
-        return out
-
-    def _fuse(self, ids: IntArray, z: FloatArray) -> FloatArray:
-        if ids.size and self._pending:
-            # Only new landmarks observed while a prior is carried: sample the pose from the
-            # accumulated prior (no observation refines it; prior / proposal = 1), then map.
-            eps = self.rng.standard_normal((self.n_particles, 3))
-            self._poses, _ = kernels.fs2_sample(
-                self._poses, self._pv, self._poses, self._pv, eps, False
-            )
-            self._pv.fill(0.0)
-            self._pending = False
-        return super()._fuse(ids, z)
 
     def _drop_nonfinite(
         self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]

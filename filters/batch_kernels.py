@@ -1,0 +1,271 @@
+"""Compiled FastSLAM step over K filters at once (arrays with a leading env axis).
+
+The known-association FastSLAM 1.0/2.0 step has one implementation: :func:`propose_and_fuse`
+(pose sampling, weighting, map update, dropping non-finite particles) and :func:`normalise`
+over ``K`` particle sets, each env's work done by the per-filter kernels of
+:mod:`filters.kernels`. :meth:`filters.fastslam.FastSLAMBase.step` calls them with ``K = 1``
+(views of its own arrays) and :class:`filters.batch.FilterBatch` with ``K`` envs, so a batched
+env's results equal the single filter's bit for bit.
+
+Shapes: poses ``(K, N, 3)``, landmark means ``(K, N, F, 2)``, covariances ``(K, N, F, 2, 2)``,
+log-weights ``(K, N)``, seen ``(K, F)``, FastSLAM 2.0 carried covariances ``(K, N, 3, 3)``,
+``active (K,)`` the envs to step. Randomness never enters a kernel: the caller draws ``eps``
+from each env's generator (see :func:`draws_pose_noise`).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from filters import kernels
+from filters.motion import step as motion_step
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+
+#: Filter kinds of the kernels.
+FS1 = 1
+FS2 = 2
+
+
+def draws_pose_noise(kind: int, carry: bool, n_obs: int) -> bool:
+    """Whether a step with ``n_obs`` observation rows draws pose noise from the filter's
+    generator (before the resampler's draws): FastSLAM 1.0 always (``(N, 2)``), FastSLAM 2.0
+    (``(N, 3)``) unless it carries its prior (``proposal="interval"``) through a step without
+    observations."""
+    return kind == FS1 or not carry or n_obs > 0
+
+
+def fs1_move(
+    poses: FloatArray, u: FloatArray, eps: FloatArray, chol_q: FloatArray, motion: str,
+    dt: float, wheelbase: float,
+) -> FloatArray:
+    """FastSLAM 1.0's proposal: every particle moves by its own noisy control
+    ``u + chol_q eps`` (``poses (..., N, 3)``, ``u (..., 1, 2)`` or ``(2,)``, ``eps (..., N,
+    2)`` standard normals); returns the new poses."""
+    noisy = u + eps @ chol_q.T
+    out: FloatArray = motion_step(motion, poses, noisy, dt, wheelbase)
+    return out
+
+
+@_jit
+def propose_and_fuse(
+    kind: int, active: BoolArray, poses: FloatArray, u: FloatArray, dt: float, wb: float,
+    model: int, q: FloatArray, floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
+    obs: FloatArray, counts: IntArray, seen: BoolArray, r: FloatArray, eps: FloatArray,
+    logw: FloatArray, n_bad: IntArray, carry: bool, pv: FloatArray, pending: BoolArray,
+) -> None:
+    """Pose sampling (FastSLAM 2.0 proposal; FastSLAM 1.0 poses are already moved), weighting
+    and map update of every active env, in place: the known-association FastSLAM step before
+    normalisation (:meth:`filters.fastslam.FastSLAMBase.step` calls it with ``K = 1``).
+    ``obs (K, M, 3)`` rows ``(id, range, bearing)``, ``counts (K,)`` rows used per env;
+    ``logw (K, N)`` gains the proposal correction and the log-likelihoods.
+    ``n_bad[k]``: particles found non-finite, given zero weight and a healthy particle's state
+    (``N``: every particle, the env diverged and is left as is).
+
+    FastSLAM 2.0 with ``carry`` (``proposal="interval"``): ``pv (K, N, 3, 3)`` are the carried
+    prior covariances and ``pending[k]`` whether env ``k`` carries one (the poses are then the
+    predicted means); a step without an observation of a mapped landmark carries the prior
+    (:func:`filters.kernels.fs2_carry`), and one with observations samples once from ``eps[k]``
+    (drawn by the caller iff the env has observations or ``carry`` is off)."""
+    n_env = poses.shape[0]
+    n = poses.shape[1]
+    for k in range(n_env):
+        if not active[k]:
+            continue
+        m = counts[k]
+        ids = np.empty(m, dtype=np.intp)
+        z = np.empty((m, 2))
+        known = np.empty(m, dtype=np.bool_)
+        n_known = 0
+        for o in range(m):
+            lid = np.intp(obs[k, o, 0])
+            ids[o] = lid
+            z[o, 0] = obs[k, o, 1]
+            z[o, 1] = obs[k, o, 2]
+            known[o] = seen[k, lid]
+            if known[o]:
+                n_known += 1
+        lw = logw[k]
+        corr = np.zeros(n)
+        if kind == FS2:
+            if carry and n_known == 0:
+                kernels.fs2_carry(poses[k], pv[k], u[k], dt, wb, model, q, floor)
+                pending[k] = True
+            else:
+                kid = np.empty(n_known, dtype=np.intp)
+                kz = np.empty((n_known, 2))
+                j = 0
+                for o in range(m):
+                    if known[o]:
+                        kid[j] = ids[o]
+                        kz[j, 0] = z[o, 0]
+                        kz[j, 1] = z[o, 1]
+                        j += 1
+                if pending[k]:
+                    x_pred, pv0, xv, pvp = kernels.fs2_carry_proposal(
+                        poses[k], pv[k], u[k], dt, wb, model, q, floor, lm_mean[k],
+                        lm_cov[k], kid, kz, r,
+                    )
+                else:
+                    x_pred, pv0, xv, pvp = kernels.fs2_proposal(
+                        poses[k], u[k], dt, wb, model, q, floor, lm_mean[k], lm_cov[k], kid,
+                        kz, r,
+                    )
+                xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pvp, eps[k], n_known > 0)
+                poses[k] = xs
+                if pending[k]:
+                    pv[k] = 0.0
+                    pending[k] = False
+        for p in range(n):
+            lw[p] += corr[p]
+        if kind == FS2 and m > 0 and pending[k]:
+            # only new landmarks while a prior is carried: sample from the carried prior
+            xs, _ = kernels.fs2_sample(poses[k], pv[k], poses[k], pv[k], eps[k], False)
+            poses[k] = xs
+            pv[k] = 0.0
+            pending[k] = False
+        # map update in rounds in which every id occurs once (a landmark observed twice
+        # updates the estimate its first sighting produced), rows in order within a round
+        rank = np.zeros(m, dtype=np.intp)
+        n_rounds = 1 if m > 0 else 0
+        for o in range(m):
+            for prev in range(o):
+                if ids[prev] == ids[o]:
+                    rank[o] += 1
+            if rank[o] + 1 > n_rounds:
+                n_rounds = rank[o] + 1
+        for rnd in range(n_rounds):
+            mr = 0
+            for o in range(m):
+                if rank[o] == rnd:
+                    mr += 1
+            rid = np.empty(mr, dtype=np.intp)
+            rz = np.empty((mr, 2))
+            rknown = np.empty(mr, dtype=np.bool_)
+            j = 0
+            for o in range(m):
+                if rank[o] == rnd:
+                    rid[j] = ids[o]
+                    rz[j, 0] = z[o, 0]
+                    rz[j, 1] = z[o, 1]
+                    rknown[j] = seen[k, ids[o]]
+                    j += 1
+            loglik = kernels.fuse(poses[k], lm_mean[k], lm_cov[k], rid, rz, rknown, r)
+            for p in range(n):
+                lw[p] += loglik[p]
+            for o in range(mr):
+                seen[k, rid[o]] = True
+        bad = kernels.nonfinite_particles(poses[k], lm_mean[k], lm_cov[k], ids, lw)
+        nb = 0
+        good = -1
+        for p in range(n):
+            if bad[p]:
+                nb += 1
+            elif good < 0:
+                good = p
+        n_bad[k] = nb
+        if nb == 0 or nb == n:
+            continue
+        # the single filter's _drop_nonfinite: zero weight, a healthy particle's state
+        for p in range(n):
+            if bad[p]:
+                lw[p] = -np.inf
+                poses[k, p] = poses[k, good]
+                lm_mean[k, p] = lm_mean[k, good]
+                lm_cov[k, p] = lm_cov[k, good]
+                if kind == FS2:
+                    pv[k, p] = pv[k, good]
+
+
+@_jit
+def normalise(
+    active: BoolArray, logw: FloatArray, w: FloatArray, ok: BoolArray, ess: FloatArray,
+    log_evidence: FloatArray,
+) -> None:
+    """:func:`filters.kernels.normalise_log_weights` of every active env, in place."""
+    for k in range(logw.shape[0]):
+        if not active[k]:
+            continue
+        lw, wk, okk, le, e = kernels.normalise_log_weights(logw[k])
+        logw[k] = lw
+        w[k] = wk
+        ok[k] = okk
+        ess[k] = e
+        log_evidence[k] = le
+
+
+@_jit
+def gather(
+    resampled: BoolArray, idx: IntArray, poses: FloatArray, lm_mean: FloatArray,
+    lm_cov: FloatArray, logw: FloatArray, uniform_logw: float, scratch_m: FloatArray,
+    scratch_c: FloatArray, pv: FloatArray,
+) -> None:
+    """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform
+    (``pv (K, N, 9)``: the carried prior covariances, gathered too).
+
+    ``lm_mean (K, N, 2F)`` and ``lm_cov (K, N, 4F)`` are flat views of the landmark arrays;
+    ``scratch_m (N, 2F)``, ``scratch_c (N, 4F)`` are work buffers."""
+    n = poses.shape[1]
+    p3 = np.empty((n, 3))
+    p9 = np.empty((n, 9))
+    dm = lm_mean.shape[2]
+    dc = lm_cov.shape[2]
+    for k in range(poses.shape[0]):
+        if not resampled[k]:
+            continue
+        for p in range(n):
+            s = idx[k, p]
+            for i in range(3):
+                p3[p, i] = poses[k, s, i]
+            for i in range(9):
+                p9[p, i] = pv[k, s, i]
+            for i in range(dm):
+                scratch_m[p, i] = lm_mean[k, s, i]
+            for i in range(dc):
+                scratch_c[p, i] = lm_cov[k, s, i]
+        for p in range(n):
+            for i in range(3):
+                poses[k, p, i] = p3[p, i]
+            for i in range(9):
+                pv[k, p, i] = p9[p, i]
+            for i in range(dm):
+                lm_mean[k, p, i] = scratch_m[p, i]
+            for i in range(dc):
+                lm_cov[k, p, i] = scratch_c[p, i]
+            logw[k, p] = uniform_logw
+
+
+@_jit
+def belief_moments_batch(
+    active: BoolArray, w: FloatArray, poses: FloatArray, lm_mean: FloatArray,
+    lm_cov: FloatArray, seen: BoolArray, pose_mean: FloatArray, pose_cov: FloatArray,
+    mu: FloatArray, cov: FloatArray,
+) -> None:
+    """:func:`filters.kernels.belief_moments` of every active env into ``pose_mean (K, 3)``,
+    ``pose_cov (K, 3, 3)``, ``mu (K, F, 2)`` and ``cov (K, F, 2, 2)``."""
+    for k in range(poses.shape[0]):
+        if not active[k]:
+            continue
+        pm, pc, m, c = kernels.belief_moments(w[k], poses[k], lm_mean[k], lm_cov[k], seen[k])
+        pose_mean[k] = pm
+        pose_cov[k] = pc
+        mu[k] = m
+        cov[k] = c
+
+
+__all__ = [
+    "FS1",
+    "FS2",
+    "belief_moments_batch",
+    "draws_pose_noise",
+    "fs1_move",
+    "gather",
+    "normalise",
+    "propose_and_fuse",
+]
