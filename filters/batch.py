@@ -103,6 +103,10 @@ class FilterBatch:
         self._make_resampler = make_resampler
         self.rngs: list[np.random.Generator] = [np.random.default_rng(0) for _ in range(k)]
         self.resamplers: list[Resampler] = [make_resampler() for _ in range(k)]
+        self._resample_fns: list[Any] = [
+            getattr(rs, "resample_unchecked", rs.resample) for rs in self.resamplers
+        ]
+        self._ident = np.arange(n, dtype=np.intp)
         self.poses = np.zeros((k, n, 3))
         self.lm_mean = np.zeros((k, n, f, 2))
         self.lm_cov = np.zeros((k, n, f, 2, 2))
@@ -130,13 +134,19 @@ class FilterBatch:
         self._scratch_c = np.empty((n, 4 * f))
         self._eps = np.zeros((k, n, 3 if self.kind == FS2 else 2))
         self._uniform_logw = float(-np.log(n))
+        #: envs per chunk of :meth:`step` (default all: smaller chunks, to keep a chunk's
+        #: particle sets in cache, measured slower at K = 32, N = 50, F = 50)
+        self.chunk = k
 
     def reset_env(self, k: int, seed: int, pose: FloatArray) -> None:
         """Restart env ``k``: a fresh generator ``default_rng(seed)`` and resampler, every
         particle at ``pose (3,)``, an empty map (the single filter's construction + reset)."""
         n = self.n_particles
         self.rngs[k] = np.random.default_rng(seed)
-        self.resamplers[k] = self._make_resampler()
+        rs = self._make_resampler()
+        self.resamplers[k] = rs
+        # built-in schemes skip re-validating what the filter guarantees (as the single filter)
+        self._resample_fns[k] = getattr(rs, "resample_unchecked", rs.resample)
         self.poses[k] = pose
         self.lm_mean[k] = 0.0
         self.lm_cov[k] = 0.0
@@ -156,11 +166,16 @@ class FilterBatch:
 
     def step(
         self, active: BoolArray, controls: FloatArray, obs: FloatArray, counts: IntArray,
-        dt: float,
+        dt: float, moments: bool = True,
     ) -> None:
         """Advance every env with ``active[k]`` by ``controls[k] (2,)`` over ``dt`` [s] and fuse
         its ``counts[k]`` observation rows ``obs[k, :counts[k]]`` ``(id, range [m], bearing
-        [rad])`` (distinct, valid ids; the caller's sensor guarantees it).
+        [rad])`` (valid ids; the caller's sensor guarantees it); with ``moments`` also compute
+        the stepped envs' belief moments (:meth:`moments`).
+
+        The envs are processed in chunks of :attr:`chunk` (pose sampling, weighting, map
+        update, resampling, moments), so one chunk's particle sets stay in cache through
+        the whole step.
 
         Raises:
             FilterDivergedError: every particle of some env became non-finite.
@@ -178,55 +193,65 @@ class FilterBatch:
                 self.poses[act], controls[act][:, None, :], eps[act], self._chol_q,
                 self.motion, dt, self.wheelbase,
             )
-        propose_and_fuse(
-            self.kind, active, self.poses, controls, dt, self.wheelbase, self._model_code,
-            self.control_cov, self._floor_cov, self.lm_mean, self.lm_cov, obs, counts,
-            self.seen, self.obs_cov, eps, self.logw, self.n_bad, self.carry, self.pv,
-            self.pending,
-        )
-        if np.any(self.n_bad[act] == n):
-            bad_env = int(act[np.flatnonzero(self.n_bad[act] == n)[0]])
-            raise FilterDivergedError(
-                f"env {bad_env}, step {int(self.steps[bad_env]) + 1}: every particle's state "
-                "became non-finite (check controls, dt and noise covariances)"
+        for start in range(0, act.size, self.chunk):
+            part = act[start : start + self.chunk]
+            mask = np.zeros(self.n_envs, dtype=bool)
+            mask[part] = True
+            propose_and_fuse(
+                self.kind, mask, self.poses, controls, dt, self.wheelbase, self._model_code,
+                self.control_cov, self._floor_cov, self.lm_mean, self.lm_cov, obs, counts,
+                self.seen, self.obs_cov, eps, self.logw, self.n_bad, self.carry, self.pv,
+                self.pending,
             )
-        ok = np.ones(self.n_envs, dtype=bool)
-        normalise(active, self.logw, self.pre_w, ok, self.ess, self.log_evidence)
-        self.weights_reset[act] = ~ok[act]
-        self.steps[act] += 1
-        self.pre_poses[act] = self.poses[act]
-        self._resample(act)
+            if np.any(self.n_bad[part] == n):
+                bad_env = int(part[np.flatnonzero(self.n_bad[part] == n)[0]])
+                raise FilterDivergedError(
+                    f"env {bad_env}, step {int(self.steps[bad_env]) + 1}: every particle's "
+                    "state became non-finite (check controls, dt and noise covariances)"
+                )
+            ok = np.ones(self.n_envs, dtype=bool)
+            normalise(mask, self.logw, self.pre_w, ok, self.ess, self.log_evidence)
+            self.weights_reset[part] = ~ok[part]
+            self.steps[part] += 1
+            self.pre_poses[part] = self.poses[part]
+            self._resample(part, mask)
+            if moments:
+                self.moments(mask)
 
-    def _resample(self, act: IntArray) -> None:
+    def _resample(self, act: IntArray, mask: BoolArray) -> None:
         n = self.n_particles
         thr = self.resample_threshold
         due = np.zeros(self.n_envs, dtype=bool)
         due[act] = True if thr is None else self.ess[act] < thr * n
         self.resampled[act] = due[act]
-        ident = np.arange(n, dtype=np.intp)
         for k in act:
             self.grr[k] = None
             if not due[k]:
-                self.ancestors[k] = ident
+                self.ancestors[k] = self._ident
                 continue
-            rs = self.resamplers[k]
-            resample = getattr(rs, "resample_unchecked", rs.resample)
-            result = resample(self.pre_w[k], self.rngs[k], self.poses[k])
+            result = self._resample_fns[k](self.pre_w[k], self.rngs[k], self.poses[k])
             idx = np.asarray(result.indices, dtype=np.intp)
-            if idx.shape != (n,) or (n and (idx.min() < 0 or idx.max() >= n)):
+            if idx.shape != (n,):
                 raise ValueError(
-                    f"resampler {rs.name!r} returned invalid indices "
+                    f"resampler {self.resamplers[k].name!r} returned invalid indices "
                     f"(shape {idx.shape}, expected ({n},) in [0, {n}))"
                 )
             self.grr[k] = result.grr
             self.ancestors[k] = idx
-        k, n, f = self.n_envs, self.n_particles, self.n_landmarks
+        anc = self.ancestors[act]
+        if anc.size and (anc.min() < 0 or anc.max() >= n):
+            bad = int(act[np.flatnonzero((anc < 0).any(axis=1) | (anc >= n).any(axis=1))[0]])
+            raise ValueError(
+                f"resampler {self.resamplers[bad].name!r} returned invalid indices "
+                f"(expected values in [0, {n}))"
+            )
+        k, f = self.n_envs, self.n_landmarks
         gather(
             due, self.ancestors, self.poses, self.lm_mean.reshape(k, n, 2 * f),
             self.lm_cov.reshape(k, n, 4 * f), self.logw, self._uniform_logw,
             self._scratch_m, self._scratch_c, self.pv.reshape(k, n, 9),
         )
-        self.distinct[act] = _distinct(self.ancestors[act], n)
+        self.distinct[act] = _distinct(anc, n)
 
     def moments(self, active: BoolArray) -> None:
         """The belief moments of every active env (``weights``, ``pose_mean``, ``pose_cov``,

@@ -441,7 +441,6 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         self._simulate(a, active)
         self._fb.step(active, self._applied_noisy, self._obs_rows, self._counts,
                       self.sim_config.dt)
-        self._fb.moments(active)
         for j in np.flatnonzero(to_reset):
             self._reset_env(int(j), None)
         if to_reset.any():
