@@ -41,8 +41,15 @@ from filters.batch_kernels import (
     propose_and_fuse,
 )
 from filters.belief import GrrSelection
-from filters.fastslam import FastSLAM1, FastSLAM2, FastSLAMBase, FilterDivergedError
+from filters.fastslam import (
+    FastSLAM1,
+    FastSLAM2,
+    FastSLAMBase,
+    FilterDivergedError,
+    mark_far_poses,
+)
 from filters.resampling import Resampler
+from filters.validation import MAX_COORDINATE
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -188,11 +195,13 @@ class FilterBatch:
         for k in act:
             if draws_pose_noise(self.kind, self.carry, int(counts[k])):
                 eps[k] = rngs[k].standard_normal((n, d))
-        if self.kind == FS1:
-            self.poses[act] = fs1_move(
-                self.poses[act], controls[act][:, None, :], eps[act], self._chol_q,
-                self.motion, dt, self.wheelbase,
-            )
+        if self.kind == FS1 and act.size:
+            with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected below
+                moved = fs1_move(
+                    self.poses[act], controls[act][:, None, :], eps[act], self._chol_q,
+                    self.motion, dt, self.wheelbase,
+                )
+            self.poses[act] = mark_far_poses(moved.reshape(-1, 3)).reshape(moved.shape)
         for start in range(0, act.size, self.chunk):
             part = act[start : start + self.chunk]
             mask = np.zeros(self.n_envs, dtype=bool)
@@ -207,7 +216,8 @@ class FilterBatch:
                 bad_env = int(part[np.flatnonzero(self.n_bad[part] == n)[0]])
                 raise FilterDivergedError(
                     f"env {bad_env}, step {int(self.steps[bad_env]) + 1}: every particle's "
-                    "state became non-finite (check controls, dt and noise covariances)"
+                    f"state became non-finite or left |x|, |y| <= {MAX_COORDINATE:g} m (check "
+                    "controls, dt and noise covariances)"
                 )
             ok = np.ones(self.n_envs, dtype=bool)
             normalise(mask, self.logw, self.pre_w, ok, self.ess, self.log_evidence)
@@ -262,6 +272,19 @@ class FilterBatch:
             active, self.weights, self.poses, self.lm_mean, self.lm_cov, self.seen,
             self.pose_mean, self.pose_cov, self.mu, self.cov,
         )
+        for k in act:
+            seen = self.seen[k]
+            if not (
+                np.isfinite(self.pose_cov[k]).all()
+                and np.isfinite(self.pose_mean[k]).all()
+                and np.isfinite(self.mu[k][seen]).all()
+                and np.isfinite(self.cov[k][seen]).all()
+            ):
+                # FastSLAMBase._checked_moments
+                raise FilterDivergedError(
+                    f"env {k}, step {int(self.steps[k])}: the belief's moments overflowed "
+                    "(particles or landmarks spread beyond float64's range)"
+                )
         carried = np.flatnonzero(active & self.pending)
         if carried.size:
             # FastSLAM2.belief: the mixture covariance adds sum_n w_n Pv_n

@@ -190,7 +190,7 @@ def test_bad_input_raises() -> None:
 
 def test_render_frames_equal_single_env_frames() -> None:
     kw: dict[str, Any] = {"n_particles": 6, "render_mode": "rgb_array",
-                          "config": {"render_height": 120}}
+                          "config": {"render_height": 240}}
     v = gym.make_vec("GRRSlam-v0", num_envs=2, vectorization_mode="vector_entry_point", **kw)
     singles = [gym.make("GRRSlam-v0", **kw) for _ in range(2)]
     v.reset(seed=4)
