@@ -61,6 +61,7 @@ from grr_env.env import (
     _fill_observation,
     _logdet2,
     _Path,
+    check_start_pose,
 )
 from grr_env.geometry import (
     min_wall_distance,
@@ -323,7 +324,11 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
             self._drives[j] = proto._make_drive_spec()
             self._views[j] = None
         world = self.worlds[j]
-        start = world.start_pose(self.route) if start_opt is None else start_opt
+        if start_opt is None:
+            start = world.start_pose(self.route)
+        else:
+            check_start_pose(world, start_opt, self.sim_config.robot_radius)
+            start = start_opt
         start = start.copy()
         start[2] = float(wrap_angle(start[2]))
         pose = start.copy()

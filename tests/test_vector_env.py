@@ -252,3 +252,14 @@ def test_sb3_adapter_matches_single_envs_with_same_step_reset() -> None:
                 o, _ = e.reset()
             single_obs[k] = o
     assert episodes >= 4
+
+
+def test_start_pose_option_matches_single_env_and_is_checked() -> None:
+    v = GRRSlamVectorEnv(num_envs=2, n_particles=4)
+    single = gym.make("GRRSlam-v0", n_particles=4)
+    pose = np.array([10.5, 10.75, 0.3])
+    obs, _ = v.reset(seed=1, options={"start_pose": pose})
+    o, _ = single.reset(seed=2, options={"start_pose": pose})
+    np.testing.assert_allclose(obs["pose"][1], o["pose"], atol=TOL)
+    with pytest.raises(ValueError, match="start_pose"):
+        v.reset(seed=1, options={"start_pose": np.array([-100.0, 0.0, 0.0])})
