@@ -33,7 +33,11 @@ _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
 @_jit
 def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    x = a + math.pi
+    if 0.0 < x < 2.0 * math.pi:
+        # the common case, without the float modulo (which returns x itself here): same bits
+        return x - math.pi
+    return x % (2.0 * math.pi) - math.pi
 
 
 @_jit
