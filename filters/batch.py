@@ -272,19 +272,20 @@ class FilterBatch:
             active, self.weights, self.poses, self.lm_mean, self.lm_cov, self.seen,
             self.pose_mean, self.pose_cov, self.mu, self.cov,
         )
-        for k in act:
-            seen = self.seen[k]
-            if not (
-                np.isfinite(self.pose_cov[k]).all()
-                and np.isfinite(self.pose_mean[k]).all()
-                and np.isfinite(self.mu[k][seen]).all()
-                and np.isfinite(self.cov[k][seen]).all()
-            ):
-                # FastSLAMBase._checked_moments
-                raise FilterDivergedError(
-                    f"env {k}, step {int(self.steps[k])}: the belief's moments overflowed "
-                    "(particles or landmarks spread beyond float64's range)"
-                )
+        seen = self.seen[act]
+        finite = (
+            np.isfinite(self.pose_cov[act]).all(axis=(1, 2))
+            & np.isfinite(self.pose_mean[act]).all(axis=1)
+            & (np.isfinite(self.mu[act]).all(axis=2) | ~seen).all(axis=1)
+            & (np.isfinite(self.cov[act]).all(axis=(2, 3)) | ~seen).all(axis=1)
+        )
+        if not finite.all():
+            k = int(act[np.flatnonzero(~finite)[0]])
+            # FastSLAMBase._checked_moments
+            raise FilterDivergedError(
+                f"env {k}, step {int(self.steps[k])}: the belief's moments overflowed "
+                "(particles or landmarks spread beyond float64's range)"
+            )
         carried = np.flatnonzero(active & self.pending)
         if carried.size:
             # FastSLAM2.belief: the mixture covariance adds sum_n w_n Pv_n

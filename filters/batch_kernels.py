@@ -206,11 +206,12 @@ def gather(
     lm_cov: FloatArray, logw: FloatArray, uniform_logw: float, scratch_m: FloatArray,
     scratch_c: FloatArray, pv: FloatArray,
 ) -> None:
-    """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform
-    (``pv (K, N, 9)``: the carried prior covariances, gathered too).
+    """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform.
 
-    ``lm_mean (K, N, 2F)`` and ``lm_cov (K, N, 4F)`` are flat views of the landmark arrays;
-    ``scratch_m (N, 2F)``, ``scratch_c (N, 4F)`` are work buffers."""
+    ``lm_mean (K, N, 2F)``, ``lm_cov (K, N, 4F)`` and ``pv (K, N, 9)`` are flat views of the
+    landmark arrays and the carried prior covariances; ``scratch_m (N, 2F)``, ``scratch_c
+    (N, 4F)`` are work buffers. Rows that keep their own particle (``idx[k, p] == p``) are not
+    copied (all sources are read before any row is written)."""
     n = poses.shape[1]
     p3 = np.empty((n, 3))
     p9 = np.empty((n, 9))
@@ -221,6 +222,8 @@ def gather(
             continue
         for p in range(n):
             s = idx[k, p]
+            if s == p:
+                continue
             for i in range(3):
                 p3[p, i] = poses[k, s, i]
             for i in range(9):
@@ -230,6 +233,9 @@ def gather(
             for i in range(dc):
                 scratch_c[p, i] = lm_cov[k, s, i]
         for p in range(n):
+            logw[k, p] = uniform_logw
+            if idx[k, p] == p:
+                continue
             for i in range(3):
                 poses[k, p, i] = p3[p, i]
             for i in range(9):
@@ -238,7 +244,6 @@ def gather(
                 lm_mean[k, p, i] = scratch_m[p, i]
             for i in range(dc):
                 lm_cov[k, p, i] = scratch_c[p, i]
-            logw[k, p] = uniform_logw
 
 
 @_jit
