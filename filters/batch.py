@@ -190,11 +190,10 @@ class FilterBatch:
         n = self.n_particles
         act = np.flatnonzero(active)
         eps = self._eps
-        d = eps.shape[2]
         rngs = self.rngs
         for k in act:
             if draws_pose_noise(self.kind, self.carry, int(counts[k])):
-                eps[k] = rngs[k].standard_normal((n, d))
+                rngs[k].standard_normal(out=eps[k])  # the stream of standard_normal((n, d))
         if self.kind == FS1 and act.size:
             with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected below
                 moved = fs1_move(
