@@ -288,9 +288,9 @@ class FilterBatch:
         carried = np.flatnonzero(active & self.pending)
         if carried.size:
             # FastSLAM2.belief: the mixture covariance adds sum_n w_n Pv_n
-            for k in carried:
-                self.pose_cov[k] = self.pose_cov[k] + np.einsum(
-                    "n,nij->ij", self.weights[k], self.pv[k]
+            for j in carried:
+                self.pose_cov[j] = self.pose_cov[j] + np.einsum(
+                    "n,nij->ij", self.weights[j], self.pv[j]
                 )
 
     def memory_bytes(self) -> int:
