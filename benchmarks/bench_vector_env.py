@@ -139,17 +139,18 @@ def bench_memory(args: argparse.Namespace) -> None:
 
 def bench_ppo(args: argparse.Namespace) -> None:
     import torch
-    from agents.native_vec import NativeVecEnv
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from agents.native_vec import make_native_vec_env
 
     torch.set_num_threads(1)
     kw: dict[str, Any] = {"filter": args.filter, "resampler": args.resampler,
                           "n_particles": args.n_particles}
     n = args.ppo_envs
     cases = {
-        "native": lambda: NativeVecEnv(GRRSlamVectorEnv(num_envs=n, **kw), seed=0),
+        "native": lambda: make_native_vec_env(n, seed=0, **kw),
         "subproc": lambda: make_vec_env(
             GRRSlamEnv, n_envs=n, seed=0, env_kwargs=kw, vec_env_cls=SubprocVecEnv
         ),
@@ -181,12 +182,14 @@ def main() -> None:
     p.add_argument("--ppo", action="store_true", help="also time PPO training")
     p.add_argument("--ppo-envs", type=int, default=8)
     p.add_argument("--ppo-steps", type=int, default=4096)
+    p.add_argument("--ppo-only", action="store_true", help="only the PPO comparison")
     args = p.parse_args()
     if args.quick:
         args.rounds, args.steps = 3, 100
-    bench_memory(args)
-    bench_steps(args)
-    if args.ppo:
+    if not args.ppo_only:
+        bench_memory(args)
+        bench_steps(args)
+    if args.ppo or args.ppo_only:
         bench_ppo(args)
 
 
