@@ -37,8 +37,10 @@ from filters.batch_kernels import (
     draws_pose_noise,
     fs1_move,
     gather,
+    grr_batch,
     normalise,
     propose_and_fuse,
+    rsr_batch,
 )
 from filters.belief import GrrSelection
 from filters.fastslam import (
@@ -48,7 +50,9 @@ from filters.fastslam import (
     FilterDivergedError,
     mark_far_poses,
 )
-from filters.resampling import Resampler
+from filters.grr import _ABOVE_MEAN, GrrResampler
+from filters.kdtree import _leaf_level
+from filters.resampling import Resampler, RsrResampler, _counts_to_indices, _rsr_counts
 from filters.validation import MAX_COORDINATE
 
 FloatArray = NDArray[np.float64]
@@ -81,8 +85,8 @@ class FilterBatch:
 
     Attributes (read-only views for callers; arrays ``(K, ...)``): ``poses``, ``lm_mean``,
     ``lm_cov``, ``logw``, ``seen``, ``ess``, ``weights_reset``, ``resampled``, ``ancestors``,
-    ``pre_w``, ``pre_poses``, ``grr`` (list of :class:`~filters.belief.GrrSelection` or None),
-    ``steps``; the belief moments after :meth:`moments`: ``pose_mean``, ``pose_cov``, ``mu``,
+    ``pre_w``, ``pre_poses``, ``grr_selected`` (and :meth:`grr`), ``steps``; the belief
+    moments after :meth:`moments`: ``pose_mean``, ``pose_cov``, ``mu``,
     ``cov``, ``weights``.
     """
 
@@ -114,6 +118,26 @@ class FilterBatch:
             getattr(rs, "resample_unchecked", rs.resample) for rs in self.resamplers
         ]
         self._ident = np.arange(n, dtype=np.intp)
+        # RSR and GRR (RSR base) run compiled over all envs: one uniform per env from its
+        # generator (as theirs), then one kernel call; other schemes are called per env
+        rs0 = self.resamplers[0]
+        self._fast: str | None = None
+        if type(rs0) is RsrResampler:
+            self._fast = "rsr"
+        elif type(rs0) is GrrResampler and rs0.base == "rsr":
+            self._fast = "grr"
+            self._grr_depth = rs0.depth_for(n)
+            self._grr_levels = _leaf_level(n, self._grr_depth)
+        self._v = np.zeros(k)
+        self._cells = np.zeros((k, n), dtype=np.intp)
+        self._selected = np.zeros((k, n), dtype=bool)
+        self._qual = np.zeros((k, max(n, 1)), dtype=np.intp)
+        self._n_qual = np.zeros(k, dtype=np.intp)
+        self._reserved = np.zeros(k, dtype=np.intp)
+        self._capped = np.zeros(k, dtype=bool)
+        self._grr_kind = np.zeros(k, dtype=np.int8)  # 0 none, 1 compiled arrays, 2 object
+        #: ``(K,)`` particles GRR selected in the last step (0 for other schemes)
+        self.grr_selected = np.zeros(k, dtype=np.int64)
         self.poses = np.zeros((k, n, 3))
         self.lm_mean = np.zeros((k, n, f, 2))
         self.lm_cov = np.zeros((k, n, f, 2, 2))
@@ -130,7 +154,7 @@ class FilterBatch:
         self.pre_poses = np.zeros((k, n, 3))
         self.log_evidence = np.zeros(k)
         self.n_bad = np.zeros(k, dtype=np.intp)
-        self.grr: list[GrrSelection | None] = [None] * k
+        self._grr_obj: list[GrrSelection | None] = [None] * k
         self.steps = np.zeros(k, dtype=np.int64)
         self.weights = np.full((k, n), 1.0 / n)
         self.pose_mean = np.zeros((k, 3))
@@ -168,7 +192,9 @@ class FilterBatch:
         self.distinct[k] = n
         self.pre_w[k] = 1.0 / n
         self.pre_poses[k] = self.poses[k]
-        self.grr[k] = None
+        self._grr_obj[k] = None
+        self._grr_kind[k] = 0
+        self.grr_selected[k] = 0
         self.steps[k] = 0
 
     def step(
@@ -227,26 +253,75 @@ class FilterBatch:
             if moments:
                 self.moments(mask)
 
+    def grr(self, k: int) -> GrrSelection | None:
+        """What GRR selected in env ``k``'s last step (``None``: other scheme / no
+        resampling), as :attr:`filters.belief.Belief.grr`."""
+        kind = int(self._grr_kind[k])
+        if kind == 2:
+            return self._grr_obj[k]
+        if kind == 0:
+            return None
+        return GrrSelection(
+            selected=self._selected[k].copy(),
+            cells=self._cells[k].copy(),
+            depth=self._grr_depth,
+            qualifying_cells=self._qual[k, : self._n_qual[k]].copy(),
+            reserved=int(self._reserved[k]),
+        )
+
     def _resample(self, act: IntArray, mask: BoolArray) -> None:
         n = self.n_particles
         thr = self.resample_threshold
         due = np.zeros(self.n_envs, dtype=bool)
         due[act] = True if thr is None else self.ess[act] < thr * n
         self.resampled[act] = due[act]
-        for k in act:
-            self.grr[k] = None
-            if not due[k]:
-                self.ancestors[k] = self._ident
-                continue
-            result = self._resample_fns[k](self.pre_w[k], self.rngs[k], self.poses[k])
-            idx = np.asarray(result.indices, dtype=np.intp)
-            if idx.shape != (n,):
-                raise ValueError(
-                    f"resampler {self.resamplers[k].name!r} returned invalid indices "
-                    f"(shape {idx.shape}, expected ({n},) in [0, {n}))"
-                )
-            self.grr[k] = result.grr
-            self.ancestors[k] = idx
+        self._grr_kind[act] = 0
+        self.grr_selected[act] = 0
+        self.ancestors[act[~due[act]]] = self._ident
+        due_idx = act[due[act]]
+        if self._fast is not None:
+            v = self._v
+            for k in due_idx:
+                v[k] = 1.0 - self.rngs[k].random()  # the one uniform RSR / GRR draw
+        if self._fast == "rsr":
+            rsr_batch(due, self.pre_w, self._v, self.ancestors)
+        elif self._fast == "grr":
+            rs = self.resamplers[0]
+            assert isinstance(rs, GrrResampler)
+            grr_batch(
+                due, self.poses, self.pre_w, self._v, self._grr_levels,
+                self._grr_depth - self._grr_levels, rs.weight_floor / n * _ABOVE_MEAN,
+                float(rs.evenness), int(rs.min_group_size), int(rs.extra_copies),
+                self.ancestors, self._cells, self._selected, self._qual, self._n_qual,
+                self._reserved, self._capped,
+            )
+            self._grr_kind[due_idx] = 1
+            self.grr_selected[due_idx] = self._selected[due_idx].sum(axis=1)
+            for k in due_idx[self._capped[due_idx]]:
+                # GrrResampler.resample_unchecked's capped path, with the same uniform
+                w, p = self.pre_w[k], self.poses[k]
+                selection, extra = self.resamplers[k]._select(w, p)
+                counts = _rsr_counts(w, n - selection.reserved, float(self._v[k]))
+                if extra is not None:
+                    counts += extra
+                self.ancestors[k] = _counts_to_indices(counts)
+                self._grr_obj[k] = selection
+                self._grr_kind[k] = 2
+                self.grr_selected[k] = selection.n_selected
+        else:
+            for k in due_idx:
+                result = self._resample_fns[k](self.pre_w[k], self.rngs[k], self.poses[k])
+                idx = np.asarray(result.indices, dtype=np.intp)
+                if idx.shape != (n,):
+                    raise ValueError(
+                        f"resampler {self.resamplers[k].name!r} returned invalid indices "
+                        f"(shape {idx.shape}, expected ({n},) in [0, {n}))"
+                    )
+                self.ancestors[k] = idx
+                if result.grr is not None:
+                    self._grr_obj[k] = result.grr
+                    self._grr_kind[k] = 2
+                    self.grr_selected[k] = result.grr.n_selected
         anc = self.ancestors[act]
         if anc.size and (anc.min() < 0 or anc.max() >= n):
             bad = int(act[np.flatnonzero((anc < 0).any(axis=1) | (anc >= n).any(axis=1))[0]])

@@ -20,7 +20,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from filters import kernels
+from filters.grr import _grr_kernel
 from filters.motion import step as motion_step
+from filters.resampling import _rsr_counts
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -271,6 +273,51 @@ __all__ = [
     "draws_pose_noise",
     "fs1_move",
     "gather",
+    "grr_batch",
     "normalise",
     "propose_and_fuse",
+    "rsr_batch",
 ]
+
+
+@_jit
+def rsr_batch(due: BoolArray, w: FloatArray, v: FloatArray, idx: IntArray) -> None:
+    """RSR (:func:`filters.resampling.rsr`, offset ``v[k]`` = one ``1 - U`` draw) of every due
+    env: ancestor indices ``idx (K, N)``, ascending."""
+    n = w.shape[1]
+    for k in range(w.shape[0]):
+        if not due[k]:
+            continue
+        counts = _rsr_counts(w[k], n, v[k])
+        j = 0
+        for i in range(n):
+            for _ in range(counts[i]):
+                idx[k, j] = i
+                j += 1
+
+
+@_jit
+def grr_batch(
+    due: BoolArray, poses: FloatArray, w: FloatArray, v: FloatArray, levels: int, shift: int,
+    w_floor: float, evenness: float, min_size: int, k_extra: int, idx: IntArray,
+    cells: IntArray, selected: BoolArray, qualifying: IntArray, n_qual: IntArray,
+    reserved: IntArray, capped: BoolArray,
+) -> None:
+    """GRR with the RSR base (:func:`filters.grr._grr_kernel`, offset ``v[k]``) of every due
+    env: indices ``idx (K, N)``, the groups (``cells``, ``selected (K, N)``, ``qualifying[k,
+    :n_qual[k]]``), ``reserved`` slots; ``capped[k]``: too many selected, the caller's capped
+    path computes that env's indices."""
+    for k in range(w.shape[0]):
+        if not due[k]:
+            continue
+        ik, ck, sk, qk, rk, cap = _grr_kernel(
+            poses[k], w[k], levels, shift, w_floor, evenness, min_size, k_extra, v[k]
+        )
+        capped[k] = cap
+        cells[k] = ck
+        selected[k] = sk
+        n_qual[k] = qk.shape[0]
+        qualifying[k, : qk.shape[0]] = qk
+        reserved[k] = rk
+        if not cap:
+            idx[k] = ik

@@ -292,7 +292,7 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
             distinct=int(fb.distinct[k]),
             pre_resample_weights=fb.pre_w[k].copy(),
             pre_resample_poses=fb.pre_poses[k].copy(),
-            grr=fb.grr[k],
+            grr=fb.grr(k),
             weights_reset=bool(fb.weights_reset[k]),
             diagnostics={
                 "nonfinite_particles": float(fb.n_bad[k]),
@@ -664,7 +664,7 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         flat = (fb.ancestors + (np.arange(k) * n)[:, None]).ravel()
         copies = np.bincount(flat, minlength=k * n).reshape(k, n)
         eep = (fb.pre_w * dn * copies).sum(axis=1)
-        grr_sel = np.array([0 if g is None else g.n_selected for g in fb.grr], dtype=np.int64)
+        grr_sel = fb.grr_selected.copy()
         command = self._command.copy()
         command[reset] = 0.0
         n_obs = np.where(reset, 0, self._counts)

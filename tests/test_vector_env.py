@@ -100,6 +100,17 @@ def test_equals_single_envs_random_worlds(filter_name: str) -> None:
     assert counts["autoreset"] >= 3
 
 
+@pytest.mark.parametrize(
+    "params", [{"extra_copies": 6}, {"base": "systematic"}], ids=["grr-capped", "grr-systematic"]
+)
+def test_equals_single_envs_grr_variants(params: dict[str, Any]) -> None:
+    """GRR's capped path (more reserved slots than particles) and a non-RSR base."""
+    run_lockstep(
+        2, 40, seed=4, filter="fastslam2", resampler="grr", n_particles=8,
+        config={"max_steps": 30, "filter_params": {"resampler_params": params}},
+    )
+
+
 def test_equals_single_envs_threshold_and_detection() -> None:
     """Resampling by ESS threshold (some steps do not resample) and p_detect < 1 (extra
     uniform draws in the world stream) keep the streams aligned."""
