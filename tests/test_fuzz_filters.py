@@ -11,7 +11,9 @@ bearings, step lengths), on both filters and several resamplers, each step must 
 Bounded and reproducible in CI (``derandomize=True``, fixed example count). By hand, a longer
 random search::
 
-    GRR_FUZZ_EXAMPLES=20000 GRR_FUZZ_RANDOM=1 python -m pytest tests/test_fuzz_filters.py -q
+    GRR_FUZZ_EXAMPLES=20000 GRR_FUZZ_RANDOM=1 python -m pytest tests/test_fuzz_filters.py -q -s
+
+(``-s`` shows the count of step outcomes at the end.)
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from __future__ import annotations
 import math
 import os
 import traceback
+from collections import Counter
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -31,7 +35,7 @@ from filters.fastslam import FastSLAM1, FastSLAM2, FilterDivergedError
 
 N_LANDMARKS = 5
 N_PARTICLES = 8
-EXAMPLES = int(os.environ.get("GRR_FUZZ_EXAMPLES", "120"))
+EXAMPLES = int(os.environ.get("GRR_FUZZ_EXAMPLES", "150"))
 RANDOM = bool(os.environ.get("GRR_FUZZ_RANDOM"))
 
 #: Extreme and ordinary values a float argument may take.
@@ -40,29 +44,37 @@ EXTREMES = [
     1e6, -1e6, 1e100, 1e154, 1e155, 1e160, -1e160, 1e200, 1e300, -1e300, 1.7976931348623157e308,
     math.inf, -math.inf, math.nan,
 ]
-FLOAT = st.one_of(
-    st.sampled_from(EXTREMES),
+FINITE_EXTREMES = [v for v in EXTREMES if math.isfinite(v)]
+#: Finite values (they pass validation and stress the numerics), often extreme.
+FINITE = st.one_of(
+    st.sampled_from(FINITE_EXTREMES),
     st.floats(-10.0, 10.0),
-    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(allow_nan=False, allow_infinity=False),
 )
+#: Any float, non-finite ones included.
+FLOAT = st.one_of(FINITE, st.sampled_from([math.inf, -math.inf, math.nan]))
+KNOWN_ID = st.integers(0, N_LANDMARKS - 1).map(float)
 LANDMARK_ID = st.one_of(
-    st.integers(-2, N_LANDMARKS + 1).map(float), st.sampled_from([0.5, 1e300, -0.0, math.nan])
+    KNOWN_ID,
+    st.integers(-2, N_LANDMARKS + 1).map(float),
+    st.sampled_from([0.5, 1e300, -0.0, math.nan]),
 )
-RANGE = st.one_of(st.floats(0.1, 30.0), FLOAT)
-ROW = st.tuples(LANDMARK_ID, RANGE, FLOAT)
+ORDINARY_ROW = st.tuples(KNOWN_ID, st.floats(0.5, 20.0), st.floats(-3.2, 3.2))
 OBS = st.one_of(
-    st.lists(st.tuples(st.integers(0, N_LANDMARKS - 1).map(float), st.floats(0.5, 20.0),
-                       st.floats(-3.2, 3.2)), max_size=4),
-    st.lists(ROW, max_size=4),
+    st.lists(ORDINARY_ROW, max_size=4),
+    st.lists(st.tuples(KNOWN_ID, st.one_of(st.floats(0.1, 30.0), FINITE), FINITE), max_size=4),
+    st.lists(st.tuples(LANDMARK_ID, FLOAT, FLOAT), max_size=4),
     st.sampled_from([[], [[0.0, 1.0]], [[[0.0, 1.0, 0.0]]], "abc", None, [["a", 1, 0]]]),
 )
 CONTROL = st.one_of(
     st.tuples(st.floats(-2.0, 2.0), st.floats(-0.5, 0.5)),
+    st.tuples(FINITE, FINITE),
     st.tuples(FLOAT, FLOAT),
     st.sampled_from([[1.0], [1.0, 0.0, 0.0], "ab", None, [[1.0, 0.0]]]),
 )
 DT = st.one_of(
     st.floats(0.01, 1.0),
+    FINITE.map(abs),
     FLOAT,
     st.sampled_from([0, 1, True, "0.1", None, np.float32(0.1), np.int64(1)]),
 )
@@ -75,6 +87,17 @@ STEP = st.tuples(CONTROL, OBS, DT)
 #: poses diverged (``mark_far_poses``), FastSLAM 2.0 does not call it yet. Both cases are
 #: pinned by strict xfail tests below.
 FS2_KNOWN: tuple[type[BaseException], ...] = (ZeroDivisionError,)
+
+
+#: Step outcomes over the module's fuzz run (printed at the end with ``pytest -s``).
+OUTCOMES: Counter[str] = Counter()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _report_outcomes() -> Iterator[None]:
+    yield
+    if OUTCOMES:
+        print("\nfuzz step outcomes:", dict(sorted(OUTCOMES.items())))
 
 
 def _where(exc: BaseException) -> str:
@@ -136,19 +159,23 @@ def test_step_gives_a_clean_error_or_a_finite_belief(
         before = (flt.poses.copy(), flt.landmark_means.copy(), flt.log_weights.copy())
         try:
             flt.step(control, obs, dt)
-        except (ValueError, TypeError):
+        except (ValueError, TypeError) as exc:
+            OUTCOMES[type(exc).__name__] += 1
             after = (flt.poses, flt.landmark_means, flt.log_weights)
             for a, b in zip(before, after, strict=True):
                 np.testing.assert_array_equal(a, b)  # bad input changes nothing
             continue
         except FilterDivergedError:
+            OUTCOMES[f"FilterDivergedError ({name})"] += 1
             flt.reset([1.0, 2.0, 0.3])
             continue
         except FS2_KNOWN as exc:  # see FS2_KNOWN; reported, owned by the FastSLAM2 rewrite
             assert name == "fastslam2" and "FastSLAM2" not in str(exc), _where(exc)
+            OUTCOMES[f"known FS2 {type(exc).__name__}"] += 1
             flt.reset([1.0, 2.0, 0.3])
             continue
         _assert_finite_belief(flt.belief())
+        OUTCOMES[f"finite belief ({name})"] += 1
 
 
 @pytest.mark.xfail(strict=True, raises=ZeroDivisionError, reason="FS2 proposal, issue 16")
