@@ -24,10 +24,16 @@ One step (:meth:`FastSLAMBase.step`)
    underflow or non-finite likelihoods) the weights are reset to uniform and
    :attr:`Belief.weights_reset` is set — never NaN. Particles whose state became non-finite get
    zero weight and are counted in ``Belief.diagnostics["nonfinite_particles"]``; if all do, the step
-   raises :class:`FilterDivergedError`.
+   raises :class:`FilterDivergedError`. FastSLAM 1.0 also counts a particle driven beyond
+   ``|x|, |y| <=`` :data:`~filters.validation.MAX_COORDINATE` (1e9 m, where float64 stops
+   resolving :data:`~filters.validation.MIN_RANGE`) as non-finite.
 5. **Resample** with the configured scheme (every step — the paper — or when
    ``ESS < resample_threshold * N``). Resampling copies everything a particle carries,
    including a carried motion prior.
+6. **Check** the belief's moments (weighted mean and covariance of the poses and landmarks,
+   computed once per step and reused by :meth:`~FastSLAMBase.belief`): if any is non-finite
+   (a spread beyond ~1e154 m overflows the squares) the step raises
+   :class:`FilterDivergedError`. After that error the filter must be ``reset``.
 
 FastSLAM 2.0: the proposal, and the motion prior carried between observations
 -----------------------------------------------------------------------------
