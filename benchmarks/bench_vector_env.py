@@ -11,9 +11,11 @@ policy's cost is not timed. Sub-envs that end are autoreset (next-step mode).
 
 Timing: ``rounds`` rounds; in each, the single env and every ``K`` are timed over the same
 action block (interleaved, so load changes on a shared machine hit all cases alike). Printed per
-case: the median and the interquartile range of the aggregate rate [env-steps/s] over rounds,
-and the median ratio to the single env's rate *in the same round*. Goal (issue 12): >= 20,000
-env-steps/s at K = 32, >= 10x the single env, 128 envs within 2 GB.
+case: the median and the interquartile range of the aggregate rate [env-steps/s] over rounds
+(wall clock), the median ratio to the single env's rate *in the same round*, and the median
+rate per CPU-second of this process (``time.process_time``: what one thread does when it
+has the core to itself; on a shared machine the wall-clock rate is lower). Goal (issue 12):
+>= 20,000 env-steps/s at K = 32, >= 10x the single env, 128 envs within 2 GB.
 
 Memory per env: the batch's state arrays (``GRRSlamVectorEnv.memory_bytes() / K``) and the
 process's resident-set growth when a K = 128 vector env is built, reset and stepped, / 128.
@@ -55,24 +57,26 @@ def record_actions(steps: int, seed: int) -> np.ndarray:
     return np.asarray(out, dtype=np.float32)
 
 
-def time_single(env: GRRSlamEnv, actions: np.ndarray) -> float:
-    """Seconds for ``len(actions)`` steps of one env (reset on episode end, not timed apart)."""
-    t0 = time.perf_counter()
+def time_single(env: GRRSlamEnv, actions: np.ndarray) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds for ``len(actions)`` steps of one env (reset on episode end,
+    not timed apart)."""
+    t0, c0 = time.perf_counter(), time.process_time()
     for a in actions:
         _, _, term, trunc, _ = env.step(a)
         if term or trunc:
             env.reset()
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
-def time_vector(venv: GRRSlamVectorEnv, actions: np.ndarray) -> float:
-    """Seconds for ``len(actions)`` batched steps of ``venv`` (every sub-env the same action)."""
+def time_vector(venv: GRRSlamVectorEnv, actions: np.ndarray) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds for ``len(actions)`` batched steps of ``venv`` (every sub-env
+    the same action)."""
     k = venv.num_envs
     batch = np.repeat(actions[:, None, :], k, axis=1)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for a in batch:
         venv.step(a)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def rss_mb() -> float:
@@ -95,30 +99,35 @@ def bench_steps(args: argparse.Namespace) -> None:
         v.reset(seed=0)
         time_vector(v, warm)
         venvs[k] = v
-    rates: dict[str, list[float]] = {"single": []}
+    names = ["single"] + [f"K={k}" for k in ks]
+    rates: dict[str, list[float]] = {name: [] for name in names}
+    cpu_rates: dict[str, list[float]] = {name: [] for name in names}
     ratios: dict[int, list[float]] = {k: [] for k in ks}
-    for k in ks:
-        rates[f"K={k}"] = []
     for _ in range(args.rounds):
-        s = len(block) / time_single(single, block)
+        wall, cpu = time_single(single, block)
+        s = len(block) / wall
         rates["single"].append(s)
+        cpu_rates["single"].append(len(block) / cpu)
         for k in ks:
-            r = k * len(block) / time_vector(venvs[k], block)
+            wall, cpu = time_vector(venvs[k], block)
+            r = k * len(block) / wall
             rates[f"K={k}"].append(r)
+            cpu_rates[f"K={k}"].append(k * len(block) / cpu)
             ratios[k].append(r / s)
     print(f"{args.filter} + {args.resampler}, N = {args.n_particles}, paper world, "
           f"{len(block)} steps x {args.rounds} rounds (one thread)")
     print(f"  {'case':<8s} {'env-steps/s median':>19s} {'IQR':>20s} {'x single (median)':>18s}"
-          f" {'state MB/env':>13s}")
+          f" {'per CPU-s':>10s} {'state MB/env':>13s}")
     for name, rs in rates.items():
         a = np.asarray(rs)
         q1, q3 = np.percentile(a, [25, 75])
+        cpu_rate = float(np.median(cpu_rates[name]))
         if name == "single":
-            extra = f"{'1.0':>18s} {'':>13s}"
+            extra = f"{'1.0':>18s} {cpu_rate:10,.0f} {'':>13s}"
         else:
             k = int(name[2:])
             mem = venvs[k].memory_bytes() / k / 2**20
-            extra = f"{np.median(ratios[k]):18.1f} {mem:13.2f}"
+            extra = f"{np.median(ratios[k]):18.1f} {cpu_rate:10,.0f} {mem:13.2f}"
         print(f"  {name:<8s} {np.median(a):19,.0f} {f'[{q1:,.0f}, {q3:,.0f}]':>20s} {extra}")
 
 
