@@ -58,6 +58,24 @@ parameter                     default     reasoning
 ``robot_radius``              0.25 m      body radius for the collision test
 ============================  ==========  =========================================================
 
+Presets (:data:`SIM_PRESETS`, ``SimConfig(**SIM_PRESETS[name])``; ``grr-slam compare --sim-preset``)
+--------------------------------------------------------------------------------------------------
+* ``"sparse"`` — controls at 40 Hz, observations at 5 Hz: ``dt = 0.025 s``,
+  ``observe_every = 8``, with the control noise std doubled (``sigma_v = 0.1 m/s``,
+  ``sigma_g = 3 deg``, ``sigma_omega = 0.104 rad/s``) so that its intensity per second is the
+  default's (the variance per step scales with ``dt``); vehicle and sensor as the defaults. On
+  real robots odometry runs far faster than landmark sightings (MRCLAM: 67 Hz odometry); here
+  FastSLAM 2.0's per-step proposal refines only the last control's prior (see
+  :mod:`filters.fastslam`).
+* ``"webmap"`` — Tim Bailey and Juan Nieto's FastSLAM simulator, for the ``webmap`` world (its
+  ``example_webmap`` map) and ``configfile.m``: V = 3 m/s, wheelbase 4 m, max steer 30 deg at
+  20 deg/s, ``dt = 0.025 s``, sigmaV = 0.3 m/s, sigmaG = 3 deg, range 30 m over the half plane
+  ahead (``fov = 180 deg``), sigmaR = 0.1 m, sigmaB = 1 deg, waypoints switched at 1 m. The
+  simulator observes when its running sum of ``dt`` reaches ``8 * dt``; in floating point eight
+  additions of 0.025 fall short of 0.2 (0.19999999999999998), so it observes every **9th**
+  control, and ``observe_every = 9`` here. Its filter settings (not part of the simulation): 100
+  particles, resampling (stratified) when ``N_eff < 0.75 N``.
+
 Why these and not Bailey's raw numbers: with Bailey's per-control noise (sigmaV = 10 %, sigmaG =
 3 deg) at a 4x longer step, a 180 deg / 5 Hz sensor and 1 deg bearing noise, FastSLAM 2.0 (50
 particles, RSR) drifts 1-2 m RMS round the paper world's 114 m outer loop — even 1,000 particles
@@ -255,6 +273,42 @@ class SimConfig:
         if unknown:
             raise ValueError(f"unknown SimConfig field(s) {unknown}; valid: {', '.join(valid)}")
         return cls(**data)
+
+
+#: Named :class:`SimConfig` overrides (module docstring, "Presets").
+SIM_PRESETS: dict[str, dict[str, Any]] = {
+    "sparse": {
+        "dt": 0.025,
+        "observe_every": 8,
+        "sigma_v": 0.1,
+        "sigma_g": math.radians(3.0),
+        "sigma_omega": 0.104,
+    },
+    "webmap": {
+        "dt": 0.025,
+        "speed": 3.0,
+        "max_speed": 3.0,
+        "wheelbase": 4.0,
+        "max_steer": math.radians(30.0),
+        "max_steer_rate": math.radians(20.0),
+        "sigma_v": 0.3,
+        "sigma_g": math.radians(3.0),
+        "max_range": 30.0,
+        "fov": math.pi,
+        "sigma_r": 0.1,
+        "sigma_b": math.radians(1.0),
+        "observe_every": 9,
+        "at_waypoint": 1.0,
+    },
+}
+
+
+def preset_config(name: str, **overrides: Any) -> SimConfig:
+    """``SimConfig`` of the preset ``name`` (:data:`SIM_PRESETS`) with ``overrides`` applied;
+    an unknown name raises ``ValueError`` listing the presets."""
+    if name not in SIM_PRESETS:
+        raise ValueError(f"unknown simulation preset {name!r}; valid: {', '.join(SIM_PRESETS)}")
+    return SimConfig(**{**SIM_PRESETS[name], **overrides})
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,8 @@ given). The same command again resumes: finished runs are skipped. Examples::
     grr-slam compare --sweep --quick --out results/sweep
     grr-slam compare --association ml --quick --out results/ml      # unknown association
     grr-slam compare --association ml --clutter-rate 1 --p-detect 0.9 --prune --out results/mlc
+    grr-slam compare --sim-preset sparse --filters fastslam2,fastslam2_per_step \
+        --resample-threshold 0.5 --quick --out results/sparse   # observations at 5 Hz
 """
 
 from __future__ import annotations
@@ -91,6 +93,13 @@ def register(subparsers: Any) -> None:
         type=_unit_float,
         default=None,
         help="GRR evenness threshold (default: GRR's, the paper's 0.3)",
+    )
+    g.add_argument(
+        "--sim-preset",
+        default=None,
+        metavar="NAME",
+        help="simulation preset of grr_env.simulate.SIM_PRESETS: 'sparse' (controls 40 Hz, "
+        "observations 5 Hz), 'webmap' (Bailey's simulator; with --world webmap --route loop)",
     )
     g.add_argument(
         "--motion-noise",
@@ -210,6 +219,14 @@ def build_config(args: argparse.Namespace) -> Any:
     if grr and "grr" not in args.resamplers:
         raise ValueError("--group-fraction/--evenness are GRR parameters: add grr to --resamplers")
     sim: dict[str, Any] = {}
+    if args.sim_preset is not None:
+        from grr_env.simulate import SIM_PRESETS
+
+        if args.sim_preset not in SIM_PRESETS:
+            raise ValueError(
+                f"unknown --sim-preset {args.sim_preset!r}; valid: {', '.join(SIM_PRESETS)}"
+            )
+        sim.update(SIM_PRESETS[args.sim_preset])
     if args.clutter_rate is not None:
         if args.association != "ml":
             raise ValueError("--clutter-rate needs --association ml (false detections have no id)")
