@@ -7,6 +7,12 @@
 2. FastSLAM 2.0, 50 particles, 50-landmark map, 10 observed per step: GRR's step time vs RSR's.
 3. Step cost against particle count (10 ... 1,000) and map size (50 ... 5,000 landmarks, 10
    observed per step).
+4. Sparse observations (issue 16; target <= 0.06 ms): FastSLAM 2.0, 100 particles, stratified
+   resampling at ESS < 0.75 N, on Bailey's scenario (world ``webmap``, preset ``webmap``:
+   controls at 40 Hz, an observation every 9th control), both proposals: the median over all
+   steps, and over the observation steps and the silent steps separately.
+
+    .venv/bin/python benchmarks/bench_filter.py --sparse    # only figure 4
 
 The scenario is a steady state: every landmark is mapped before timing starts; each timed step
 moves the robot a little on a circle and observes a fixed-size subset of landmarks with noise. The
@@ -67,6 +73,31 @@ def time_steps(
     return np.asarray(times)
 
 
+def time_sparse(proposal: str, steps: int, repeats: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step wall times [s] on the first ``steps`` steps of a ``webmap`` trace, and a mask
+    of the steps with observations (figure 4)."""
+    from grr_env.simulate import preset_config, simulate
+
+    trace = simulate("webmap", "loop", seed=0, config=preset_config("webmap"))
+    steps = min(steps, len(trace))
+    has_obs = np.diff(trace.obs_offsets)[:steps] > 0
+    params = trace.filter_params()
+    times = []
+    for rep in range(repeats + 1):  # the first repetition warms up and is not kept
+        flt = filters.make("fastslam2", proposal=proposal, resampler="stratified",
+                           n_particles=100, seed=rep, resample_threshold=0.75, **params)
+        flt.reset(trace.initial_pose)
+        ts = np.empty(steps)
+        for t in range(steps):
+            u, z, dt = trace.controls[t], trace.observations(t), float(trace.dt[t])
+            t0 = time.perf_counter()
+            flt.step(u, z, dt)
+            ts[t] = time.perf_counter() - t0
+        if rep:
+            times.append(ts)
+    return np.concatenate(times), np.tile(has_obs, repeats)
+
+
 def _fmt(ts: np.ndarray) -> str:
     q1, med, q3 = np.percentile(ts, [25, 50, 75]) * 1e3
     return f"median {med:.4f} ms  (IQR {q1:.4f}-{q3:.4f} ms, {ts.size} steps)"
@@ -75,9 +106,13 @@ def _fmt(ts: np.ndarray) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sparse", action="store_true", help="only figure 4")
     args = ap.parse_args()
     steps, reps = (100, 3) if args.quick else (300, 5)
     print(f"cores visible: {os.cpu_count()}, numpy {np.__version__}")
+    if args.sparse:
+        _sparse(args.quick)
+        return
     print("\n1. FastSLAM 2.0, N=100, F=8, 6 observed/step (target <= 0.3 ms)")
     for res in ("rsr", "grr"):
         print(f"   {res:4s}: {_fmt(time_steps('fastslam2', res, 100, 8, 6, steps, reps))}")
@@ -103,6 +138,19 @@ def main() -> None:
     for f in (50, 500, 1000, 5000):
         ts = time_steps("fastslam2", "grr", 100, f, 10, max(20, steps // 6), 2)
         print(f"   F={f:5d}: {_fmt(ts)}")
+
+    _sparse(args.quick)
+
+
+def _sparse(quick: bool) -> None:
+    print("\n4. sparse observations: FastSLAM 2.0, N=100, webmap, stratified at ESS < 0.75 N "
+          "(target <= 0.06 ms)")
+    n_steps, reps = (1500, 2) if quick else (4000, 3)
+    for proposal in ("interval", "per_step"):
+        ts, obs = time_sparse(proposal, n_steps, reps)
+        print(f"   {proposal:8s} all steps:   {_fmt(ts)}")
+        print(f"   {'':8s} observation: {_fmt(ts[obs])}")
+        print(f"   {'':8s} silent:      {_fmt(ts[~obs])}")
 
 
 if __name__ == "__main__":
