@@ -645,12 +645,13 @@ class FastSLAM2(FastSLAMBase):
                 self._poses, self._pv, u, dt, self.wheelbase, self._model_code,
                 self.control_cov, self._floor_cov,
             )
+            mark_far_poses(self._poses)
             self._pending = True
             return np.zeros(self.n_particles)
         x_pred, pv0, xv, pv = self._proposal(u, dt, ids, z)
         eps = self.rng.standard_normal((self.n_particles, 3))
         xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pv, eps, ids.size > 0)
-        self._poses = xs
+        self._poses = mark_far_poses(xs)
         if self._pending:
             self._pv.fill(0.0)
             self._pending = False
@@ -662,9 +663,8 @@ class FastSLAM2(FastSLAMBase):
             # Only new landmarks observed while a prior is carried: sample the pose from the
             # accumulated prior (no observation refines it; prior / proposal = 1), then map.
             eps = self.rng.standard_normal((self.n_particles, 3))
-            self._poses, _ = kernels.fs2_sample(
-                self._poses, self._pv, self._poses, self._pv, eps, False
-            )
+            xs, _ = kernels.fs2_sample(self._poses, self._pv, self._poses, self._pv, eps, False)
+            self._poses = mark_far_poses(xs)
             self._pv.fill(0.0)
             self._pending = False
         return super()._fuse(ids, z)

@@ -70,13 +70,18 @@ def _predict(
 
 @_jit
 def _inv3(m: FloatArray, out: FloatArray) -> None:
-    """Inverse of a symmetric 3×3 matrix by the adjugate."""
+    """Inverse of a symmetric 3×3 matrix by the adjugate; all NaN if it is singular (a zero
+    determinant, e.g. a pose prior whose ``Gu Q Gu^T`` dwarfs the floor), so that the particle
+    is dropped as non-finite rather than the step failing."""
     a, b, c = m[0, 0], 0.5 * (m[0, 1] + m[1, 0]), 0.5 * (m[0, 2] + m[2, 0])
     d, e, f = m[1, 1], 0.5 * (m[1, 2] + m[2, 1]), m[2, 2]
     c00 = d * f - e * e
     c01 = c * e - b * f
     c02 = b * e - c * d
     det = a * c00 + b * c01 + c * c02
+    if det == 0.0:
+        out[:] = math.nan
+        return
     out[0, 0] = c00 / det
     out[0, 1] = out[1, 0] = c01 / det
     out[0, 2] = out[2, 0] = c02 / det

@@ -68,13 +68,10 @@ DT = st.one_of(
 )
 STEP = st.tuples(CONTROL, OBS, DT)
 
-#: Known, not yet fixed, in FastSLAM 2.0 only (its class and the fs2_* kernels are being
-#: rewritten for issue 16): (1) the proposal divides by a zero determinant when ``Gu Q Gu^T``
-#: dwarfs the pose floor (e.g. ``dt = 2e5 s``); (2) a pose sampled beyond float64's resolution
-#: (``dt = 2e17 s``) meets a new landmark at zero distance in ``fuse``: FastSLAM 1.0 marks such
-#: poses diverged (``mark_far_poses``), FastSLAM 2.0 does not call it yet. Both cases are
-#: pinned by strict xfail tests below.
-FS2_KNOWN: tuple[type[BaseException], ...] = (ZeroDivisionError,)
+#: Known, not yet fixed, errors of FastSLAM 2.0 (none since issue 16: a singular proposal now
+#: drops the particle, and FastSLAM 2.0 marks far poses diverged like FastSLAM 1.0; both cases
+#: are pinned by the tests below).
+FS2_KNOWN: tuple[type[BaseException], ...] = ()
 
 
 def _where(exc: BaseException) -> str:
@@ -151,8 +148,7 @@ def test_step_gives_a_clean_error_or_a_finite_belief(
         _assert_finite_belief(flt.belief())
 
 
-@pytest.mark.xfail(strict=True, raises=ZeroDivisionError, reason="FS2 proposal, issue 16")
-def test_fs2_singular_proposal_is_known() -> None:
+def test_fs2_singular_proposal_is_a_clean_error_or_finite() -> None:
     flt = FastSLAM2(n_particles=N_PARTICLES, n_landmarks=N_LANDMARKS, seed=0)
     flt.reset([1.0, 2.0, 0.3])
     flt.step([1.0, 0.0], [[0.0, 4.0, 0.2]], 0.1)
@@ -163,8 +159,7 @@ def test_fs2_singular_proposal_is_known() -> None:
     _assert_finite_belief(flt.belief())
 
 
-@pytest.mark.xfail(strict=True, raises=ZeroDivisionError, reason="FS2 far pose, issue 16")
-def test_fs2_far_pose_is_known() -> None:
+def test_fs2_far_pose_is_a_clean_error_or_finite() -> None:
     flt = FastSLAM2(n_particles=N_PARTICLES, n_landmarks=N_LANDMARKS, seed=0)
     flt.reset([1.0, 2.0, 0.3])
     flt.step([1.0, 0.0], [[0.0, 4.0, 0.2], [1.0, 6.0, -0.4]], 0.1)
