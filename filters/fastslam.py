@@ -645,7 +645,6 @@ class FastSLAM2(FastSLAMBase):
                 self._poses, self._pv, u, dt, self.wheelbase, self._model_code,
                 self.control_cov, self._floor_cov,
             )
-            mark_far_poses(self._poses)
             self._pending = True
             return np.zeros(self.n_particles)
         x_pred, pv0, xv, pv = self._proposal(u, dt, ids, z)

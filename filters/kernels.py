@@ -330,23 +330,49 @@ def fs2_carry(
 ) -> None:
     """Carry every particle's pose prior one control step, in place: the mean
     ``poses (N,3) <- f(poses, u)`` (noise-free) and the accumulated covariance
-    ``pv (N,3,3) <- Gx pv Gx^T + Gu Q Gu^T + floor`` (Jacobians at the pose before the step).
-    A particle whose covariance is no longer finite gets a NaN pose, so the filter's
-    finiteness check drops it."""
+    ``pv (N,3,3) <- Gx pv Gx^T + Gu Q Gu^T + floor`` (Jacobians at the pose before the step;
+    the same arithmetic as :func:`fs2_carry_proposal`'s prior, written out in scalars for the
+    silent steps' speed). A particle whose covariance is no longer finite gets a NaN pose, so
+    the filter's finiteness check drops it."""
     n = poses.shape[0]
     gu = np.empty((3, 2))
-    tmp = np.empty((3, 3))
     x = np.empty(3)
+    q00, q01, q10, q11 = q[0, 0], q[0, 1], q[1, 0], q[1, 1]
+    v, g = u[0], u[1]
     for p in range(n):
-        _prior(poses[p], pv[p], True, u, dt, wb, model, q, floor, x, pv[p], gu, tmp)
+        th = poses[p, 2]
+        g02, g12 = _pose_jacobian(th, v, g, dt, model)
+        _predict(poses[p, 0], poses[p, 1], th, v, g, dt, wb, model, x, gu)
+        p00, p01, p02 = pv[p, 0, 0], pv[p, 0, 1], pv[p, 0, 2]
+        p10, p11, p12 = pv[p, 1, 0], pv[p, 1, 1], pv[p, 1, 2]
+        p20, p21, p22 = pv[p, 2, 0], pv[p, 2, 1], pv[p, 2, 2]
+        # A = Gx P
+        a00, a01, a02 = p00 + g02 * p20, p01 + g02 * p21, p02 + g02 * p22
+        a10, a11, a12 = p10 + g12 * p20, p11 + g12 * p21, p12 + g12 * p22
+        # C = A Gx^T
+        c00, c01, c02 = a00 + g02 * a02, a01 + g12 * a02, a02
+        c10, c11, c12 = a10 + g02 * a12, a11 + g12 * a12, a12
+        c20, c21, c22 = p20 + g02 * p22, p21 + g12 * p22, p22
+        gpg = ((c00, c01, c02), (c10, c11, c12), (c20, c21, c22))
         ok = True
         for i in range(3):
             for j in range(3):
-                ok = ok and math.isfinite(pv[p, i, j])
+                acc = floor[i, j]
+                acc += 0.5 * (gpg[i][j] + gpg[j][i])
+                acc += gu[i, 0] * q00 * gu[j, 0]
+                acc += gu[i, 0] * q01 * gu[j, 1]
+                acc += gu[i, 1] * q10 * gu[j, 0]
+                acc += gu[i, 1] * q11 * gu[j, 1]
+                pv[p, i, j] = acc
+                ok = ok and math.isfinite(acc)
         if ok:
-            poses[p] = x
+            poses[p, 0] = x[0]
+            poses[p, 1] = x[1]
+            poses[p, 2] = x[2]
         else:
-            poses[p] = math.nan
+            poses[p, 0] = math.nan
+            poses[p, 1] = math.nan
+            poses[p, 2] = math.nan
 
 
 @_jit
