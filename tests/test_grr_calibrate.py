@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -96,3 +97,39 @@ def test_real_rsr_runs_only_and_the_chosen_noise_is_applied(tmp_path: Path) -> N
     assert out.sim["sigma_r"] == pytest.approx(base.sigma_r * cal.sensor)
     assert out.sim["sigma_v"] == pytest.approx(base.sigma_v * cal.motion)
     assert np.isfinite(cal.weight_cv)
+
+
+def test_regime_point_rows_and_markdown(tmp_path: Path) -> None:
+    """One regime point on a short paper-world study with the residual base: GRR is compared
+    with both RSR and the base; the paired differences are those of the per-run RMS; the
+    markdown has the point's line."""
+    from grr_env.study import regimes
+    from grr_env.study.aggregate import Analysis, per_run_values
+    from grr_env.study.runner import load_study
+
+    cfg = regimes._study("fastslam2", None, 1.0, 1.0, "residual", runs=3, max_steps=40)
+    assert cfg.resamplers == ("rsr", "residual", "grr")
+    assert cfg.params_for("grr") == {"base": "residual"}
+    cfg = dataclasses.replace(cfg, particles=20)
+    point = {"filter": "fastslam2", "resampling": "every step", "noise": "default",
+             "motion_scale": 1.0, "sensor_scale": 1.0}  # fmt: skip
+    rows = regimes._point_rows(cfg, point, "residual", tmp_path, Analysis(n_boot=200), workers=1)
+    by = {(r["metric"], r["of"]): r for r in rows}
+    vals = {
+        r: per_run_values(load_study(cfg, tmp_path).runs("fastslam2", r), Analysis(n_boot=200))
+        for r in cfg.resamplers
+    }
+    for ref in ("rsr", "residual"):
+        d = by[("rms_pose_error", f"grr-{ref}")]
+        want = float(np.mean(vals["grr"]["rms_pose_error"] - vals[ref]["rms_pose_error"]))
+        assert d["mean"] == pytest.approx(want) and d["n"] == 3
+    assert by[("weight_cv", "residual")]["mean"] == pytest.approx(
+        float(np.mean(vals["residual"]["weight_cv"]))
+    )
+    md = regimes.markdown(rows, ["calibrated: x"], "python -m grr_env.study.regimes", 3)
+    line = next(ln for ln in md.splitlines() if ln.startswith("| fastslam2 | every step"))
+    assert line.count("|") == md.splitlines()[14].count("|") == 15
+    assert "residual" in line and "- calibrated: x" in md
+    csv_text = regimes.rows_to_csv(rows)
+    assert csv_text.splitlines()[0].startswith("filter,resampling,noise")
+    assert len(csv_text.splitlines()) == len(rows) + 1
