@@ -20,7 +20,11 @@ from tests.test_replay import make_replay_dataset
 TRUE = NoiseModel(0.1**2, 0.08**2, 0.05, 0.02)
 
 
-def simulated(steps: int, seed: int, true: NoiseModel = TRUE, dt: float = 0.1) -> Trace:
+def simulated(
+    steps: int, seed: int, true: NoiseModel = TRUE, dt: float = 0.1, fov: float = np.pi
+) -> Trace:
+    # (a range-proportional ``true`` draws each range's noise with sigma range_sigma * r;
+    # ``fov``: sightings only within +-fov of the heading, a camera)
     """A unicycle driving a wobbly circle (radius about 3 m) among 9 landmarks for ``steps``
     steps of ``dt``; the logged controls carry white noise of ``true``'s densities, sightings of
     the landmarks between 0.5 and 5 m carry its range/bearing noise."""
@@ -38,10 +42,11 @@ def simulated(steps: int, seed: int, true: NoiseModel = TRUE, dt: float = 0.1) -
         for j, point in enumerate(lm):
             d = point - pose[:2]
             r = float(np.hypot(*d))
-            if 0.5 < r < 5.0:
-                b = float(wrap_angle(np.arctan2(d[1], d[0]) - pose[2]))
+            b = float(wrap_angle(np.arctan2(d[1], d[0]) - pose[2]))
+            if 0.5 < r < 5.0 and abs(b) <= fov:
                 b_noisy = float(wrap_angle(b + rng.normal(0.0, true.bearing_sigma)))
-                obs.append([j, r + rng.normal(0.0, true.range_sigma), b_noisy])
+                sr = true.range_sigma * (r if true.range_proportional else 1.0)
+                obs.append([j, r + rng.normal(0.0, sr), b_noisy])
         off.append(len(obs))
     return Trace(
         motion_model="unicycle", initial_pose=poses[0].copy(), controls=np.array(ctrl),
@@ -65,6 +70,24 @@ def test_self_calibration_recovers_known_noise_within_20_percent() -> None:
     assert hist == sorted(hist)
     off = NoiseModel.from_sigmas({k: 3.0 * v for k, v in TRUE.sigmas().items()})
     assert est.details["log_evidence"] > log_evidence(trace, off, max_steps=400)
+
+
+def test_self_calibration_recovers_range_proportional_noise() -> None:
+    """Range sigma 3 % of the range, a camera's field of view (+-0.8 rad: one to three sightings
+    per step, as MRCLAM's; the filter takes one R per step, at the RMS range of the step's
+    sightings): the proportional model recovers it within 20 %, and its evidence beats that of
+    a constant sigma (the estimate at the median range) on the same log."""
+    true = NoiseModel(TRUE.v_psd, TRUE.omega_psd, 0.03, TRUE.bearing_sigma,
+                      range_proportional=True)  # fmt: skip
+    trace = simulated(800, seed=4, true=true, fov=0.8)
+    est = calibrate_self(trace, max_steps=800, range_proportional=True)
+    assert est.range_proportional
+    assert est.range_sigma == pytest.approx(0.03, rel=0.2)
+    assert est.bearing_sigma == pytest.approx(TRUE.bearing_sigma, rel=0.2)
+    assert est.details is not None
+    r_med = float(np.median(trace.obs[:, 1]))
+    const = NoiseModel(est.v_psd, est.omega_psd, est.range_sigma * r_med, est.bearing_sigma)
+    assert est.details["log_evidence"] > log_evidence(trace, const, max_steps=800)
 
 
 def test_log_evidence_is_deterministic_and_prefers_the_truth() -> None:

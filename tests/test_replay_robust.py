@@ -13,8 +13,8 @@ import filters
 from filters.motion import wrap_angle
 from grr_env.metrics import run_rms
 from grr_env.replay.robust import (
-    GatedFilter,
     GateStats,
+    RobustFilter,
     chi2_2_quantile,
     innovations,
     mahalanobis2,
@@ -106,7 +106,7 @@ def test_gate_counts_go_into_the_record_and_the_name_is_released() -> None:
     with registered_filter("fastslam2", cfg) as (name, stats):
         assert name in filters.available_filters()
         flt = filters.make(name, n_particles=10, seed=0, **trace.filter_params())
-        assert isinstance(flt, GatedFilter)
+        assert isinstance(flt, RobustFilter)
         flt.reset(np.zeros(3))
         for t in range(3):
             flt.step(trace.controls[t], trace.observations(t), 1.0)

@@ -14,7 +14,7 @@ from typing import Any
 
 from grr_env.cli_types import name_list, non_negative_int, positive_float, positive_int
 from grr_env.replay.log import Limits
-from grr_env.replay.noise import NOISE_MODES
+from grr_env.replay.noise import NOISE_MODES, RANGE_MODELS
 from grr_env.replay.report import _q, combined_csv, combined_markdown, combined_rows
 from grr_env.replay.runner import FORMATS, ReplayConfig, RobotReplay, parse_robots, replay_robot
 from grr_env.study.aggregate import Analysis
@@ -93,6 +93,12 @@ def register(subparsers: Any) -> None:
         help="self: estimated from the log alone (default); vicon: fitted to the replayed "
         "robot's ground truth (oracle); default: the Dataset 7 robot 1 constants (oracle)",
     )  # fmt: skip
+    p.add_argument(
+        "--range-noise",
+        choices=RANGE_MODELS,
+        default="proportional",
+        help="with --noise self: range sigma proportional to the range (default) or constant",
+    )
     p.add_argument("--calib-steps", type=positive_int, default=1500,
                    help="steps of the log the self-calibration uses (default 1500)")  # fmt: skip
     p.add_argument(
@@ -179,6 +185,7 @@ def build_configs(args: argparse.Namespace) -> list[ReplayConfig]:
             t_end=args.t_end,
             noise=args.noise,
             calib_steps=args.calib_steps,
+            range_noise=args.range_noise,
             gate=args.gate,
             outlier_inflation=args.outlier_inflation,
             max_speed=args.max_speed,

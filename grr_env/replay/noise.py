@@ -80,6 +80,12 @@ DEFAULT_OBS_COV: FloatArray = np.diag([RANGE_SIGMA**2, BEARING_SIGMA**2])
 OUTLIER_SIGMAS: float = 5.0
 _MAD_TO_SIGMA: float = 1.4826
 
+#: Range noise models: one sigma for every range, or a sigma proportional to the range (the
+#: MRCLAM cameras: ``docs/results/mrclam_range_noise.png``, robust sigma about 2-4 % of the range
+#: on every robot of Dataset 7, measured against Vicon).
+RANGE_MODELS: tuple[str, ...] = ("proportional", "constant")
+#: Self-calibration bracket of the range sigma per metre when range-proportional.
+PROPORTIONAL_RANGE: tuple[float, float] = (1e-3, 0.3)
 #: Noise sources of ``--noise`` (module docstring).
 NOISE_MODES: tuple[str, ...] = ("self", "vicon", "default")
 #: Parameters of a :class:`NoiseModel`, in the order of the self-calibration's coordinates.
@@ -107,6 +113,8 @@ class NoiseModel:
         source: where the numbers come from (reported beside every result).
         oracle: they were fitted to ground truth.
         details: the estimator's own numbers (JSON-able).
+        range_proportional: ``range_sigma`` is per metre of range (dimensionless): a sighting at
+            range ``r`` has standard deviation ``range_sigma * r`` (:data:`RANGE_MODELS`).
     """
 
     v_psd: float
@@ -116,6 +124,7 @@ class NoiseModel:
     source: str = ""
     oracle: bool = False
     details: dict[str, Any] | None = None
+    range_proportional: bool = False
 
     def __post_init__(self) -> None:
         for name in ("v_psd", "omega_psd", "range_sigma", "bearing_sigma"):
@@ -129,9 +138,11 @@ class NoiseModel:
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         return np.diag([self.v_psd, self.omega_psd]) / float(dt)
 
-    def obs_cov(self) -> FloatArray:
-        """Observation covariance ``diag(range_sigma^2 [m^2], bearing_sigma^2 [rad^2])``."""
-        return np.diag([self.range_sigma**2, self.bearing_sigma**2])
+    def obs_cov(self, at_range: float = 1.0) -> FloatArray:
+        """Observation covariance ``diag(range sigma^2 [m^2], bearing_sigma^2 [rad^2])`` (range
+        sigma ``range_sigma``, or ``range_sigma * at_range`` when range-proportional)."""
+        r = self.range_sigma * (at_range if self.range_proportional else 1.0)
+        return np.diag([r**2, self.bearing_sigma**2])
 
     def sigmas(self) -> dict[str, float]:
         """The four standard deviations of :data:`PARAMS`."""
@@ -151,13 +162,16 @@ class NoiseModel:
     def apply(self, trace: Trace) -> Trace:
         """``trace`` with this model's covariances (control at the median step length)."""
         dt = float(np.median(trace.dt))
+        r_med = float(np.median(trace.obs[:, 1])) if trace.obs.shape[0] else 1.0
         model = {
             **trace.model,
             "control_cov": self.control_cov(dt).tolist(),
-            "obs_cov": self.obs_cov().tolist(),
+            "obs_cov": self.obs_cov(r_med).tolist(),
             "control_psd": [self.v_psd, self.omega_psd],
             "noise_source": self.source,
             "noise_oracle": self.oracle,
+            "range_noise": "proportional" if self.range_proportional else "constant",
+            "range_sigma": self.range_sigma,
         }
         if self.details is not None:
             model["noise_estimate"] = self.details
@@ -320,12 +334,15 @@ def log_evidence(
     falls below half, filter seed ``seed`` (common random numbers across models).
     """
     import filters
+    from grr_env.replay.robust import RobustFilter
 
     tr = model.apply(trace)
-    flt = filters.make(
+    flt: Any = filters.make(
         filter_name, resampler="systematic", n_particles=particles, seed=seed,
         resample_threshold=0.5, **tr.filter_params(),
     )  # fmt: skip
+    if model.range_proportional:
+        flt = RobustFilter(flt, range_per_metre=model.range_sigma)
     flt.reset(np.asarray(tr.initial_pose, dtype=np.float64))
     steps = len(tr) if max_steps is None else min(len(tr), int(max_steps))
     total = 0.0
@@ -350,6 +367,7 @@ def calibrate_self(
     seed: int = 0,
     xtol: float = 0.1,
     search_range: dict[str, tuple[float, float]] | None = None,
+    range_proportional: bool = False,
 ) -> NoiseModel:
     """Noise from the log alone: maximise :func:`log_evidence` over the four log-sigmas.
 
@@ -360,6 +378,8 @@ def calibrate_self(
     ``details``: the log evidence reached, the evaluations made and the steps used.
     """
     rng_ = dict(SEARCH_RANGE if search_range is None else search_range)
+    if range_proportional and search_range is None:
+        rng_["range_sigma"] = PROPORTIONAL_RANGE
     order = ("range_sigma", "bearing_sigma", "v_sigma", "omega_sigma")
     x = {k: 0.5 * (math.log(rng_[k][0]) + math.log(rng_[k][1])) for k in PARAMS}
     evals = 0
@@ -367,7 +387,9 @@ def calibrate_self(
     def objective(xs: dict[str, float]) -> float:
         nonlocal evals
         evals += 1
-        m = NoiseModel.from_sigmas({k: math.exp(v) for k, v in xs.items()})
+        m = NoiseModel.from_sigmas(
+            {k: math.exp(v) for k, v in xs.items()}, range_proportional=range_proportional
+        )
         return log_evidence(trace, m, max_steps=max_steps, particles=particles, seed=seed)
 
     best = objective(x)
@@ -399,8 +421,9 @@ def calibrate_self(
         ],
     }  # fmt: skip
     return NoiseModel.from_sigmas(
-        sig, source="estimated from the log alone (log-evidence maximisation)", details=details
-    )
+        sig, source="estimated from the log alone (log-evidence maximisation)", details=details,
+        range_proportional=range_proportional,
+    )  # fmt: skip
 
 
 def range_noise_profile(log: Log, edges: FloatArray | None = None) -> dict[str, FloatArray]:

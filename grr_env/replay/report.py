@@ -185,10 +185,15 @@ def noise_line(config: ReplayConfig, trace: Trace) -> str:
     oracle = " **(oracle: fitted to ground truth)**" if m.get("noise_oracle") else ""
     psd = m.get("control_psd", [float("nan")] * 2)
     r = np.sqrt(np.diag(np.asarray(m["obs_cov"], dtype=np.float64)))
+    rng = (
+        f"range σ = {float(m.get('range_sigma', r[0])) * 100:.3g} % of the range"
+        if m.get("range_noise") == "proportional"
+        else f"range σ = {r[0]:.4g} m"
+    )
     return (
         f"Noise model `--noise {config.noise}`{oracle}: {m.get('noise_source', '?')}; odometry "
         f"σ_v = {math.sqrt(psd[0]):.4g} m/s·√s, σ_ω = {math.sqrt(psd[1]):.4g} rad/s·√s, "
-        f"range σ = {r[0]:.4g} m, bearing σ = {r[1]:.4g} rad."
+        f"{rng}, bearing σ = {r[1]:.4g} rad."
     )
 
 

@@ -1,8 +1,9 @@
-"""Robust updates for replays: a χ² innovation gate and an outlier-inflating (clipped) update.
+"""Robust updates for replays: a χ² innovation gate, an outlier-inflating (clipped) update and
+range-proportional observation noise, around any filter of the registry.
 
 Known data association trusts every sighting's identity; on real logs a misread barcode that is
 another valid landmark's, a reflection or a sighting taken during a timing glitch is fused as if
-it were right. :class:`GatedFilter` wraps any filter of the registry and, before each step,
+it were right. :class:`RobustFilter` wraps any filter of the registry and, before each step,
 tests each sighting of an already-mapped landmark against the filter's own belief — nothing in
 :mod:`filters` changes:
 
@@ -67,6 +68,8 @@ def innovations(
 ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:  # fmt: skip
     """Innovations of ``obs (k, 3)`` against a belief propagated by ``control`` over ``dt``.
 
+    ``r``: the observation covariance ``(2, 2)``, or one per row ``(k, 2, 2)``.
+
     Returns ``(v (k, 2), S (k, 2, 2), predicted (k, 2), mapped (k,))``; rows of unmapped
     landmarks have NaN ``v`` and ``mapped`` False.
     """
@@ -92,7 +95,8 @@ def innovations(
     hx = np.stack([np.stack([-dx / d, -dy / d, zero], -1),
                    np.stack([dy / d2, -dx / d2, -np.ones_like(d)], -1)], 1)  # fmt: skip
     hl = np.stack([np.stack([dx / d, dy / d], -1), np.stack([-dy / d2, dx / d2], -1)], 1)
-    sm = hx @ p @ hx.transpose(0, 2, 1) + hl @ c @ hl.transpose(0, 2, 1) + r
+    r_rows = r if r.ndim == 2 else r[mapped]
+    sm = hx @ p @ hx.transpose(0, 2, 1) + hl @ c @ hl.transpose(0, 2, 1) + r_rows
     zp = np.column_stack([d, wrap_angle(np.arctan2(dy, dx) - m2[2])])
     z = obs[mapped, 1:3]
     v[mapped] = np.column_stack([z[:, 0] - zp[:, 0], wrap_angle(z[:, 1] - zp[:, 1])])
@@ -110,14 +114,31 @@ def mahalanobis2(v: FloatArray, s: FloatArray) -> FloatArray:
     return out
 
 
-class GatedFilter:
-    """``inner`` with the χ² gate of the module docstring applied to its sightings."""
+class RobustFilter:
+    """``inner`` with range-proportional noise and/or the χ² gate of the module docstring.
 
-    def __init__(self, inner: Any, gate: float, outlier_inflation: bool, stats: GateStats) -> None:
+    Args:
+        inner: a filter of the registry (``step``, ``belief``, ``reset``, ``obs_cov``,
+            ``control_cov``, ``motion``).
+        gate: χ² probability of the gate, ``None``: no gate.
+        outlier_inflation: clip sightings beyond the gate onto it instead of dropping them.
+        stats: where the gate's counts go.
+        range_per_metre: range sigma per metre of range: before each step ``inner.obs_cov`` is
+            set to ``diag((range_per_metre * r)^2, bearing var)`` with ``r`` the RMS range of the
+            step's sightings (the filter takes one R per step), and the gate uses each
+            sighting's own range. ``None``: the filter's R throughout.
+    """
+
+    def __init__(
+        self, inner: Any, gate: float | None = None, outlier_inflation: bool = False,
+        stats: GateStats | None = None, range_per_metre: float | None = None,
+    ) -> None:  # fmt: skip
         self.inner = inner
-        self.threshold = chi2_2_quantile(gate)
+        self.threshold = chi2_2_quantile(gate) if gate is not None else math.inf
         self.inflate = bool(outlier_inflation)
-        self.stats = stats
+        self.stats = stats if stats is not None else GateStats(enabled=gate is not None)
+        self.range_per_metre = range_per_metre
+        self._bearing_var = float(np.asarray(inner.obs_cov)[1, 1])
         self._belief: Any = None
 
     def __getattr__(self, name: str) -> Any:
@@ -134,13 +155,23 @@ class GatedFilter:
         return self._belief
 
     def step(self, control: ArrayLike, observations: ArrayLike, dt: float) -> None:
-        """Gate ``observations`` against the current belief, then step the wrapped filter."""
+        """Set the step's R, gate ``observations`` against the belief, step the wrapped filter."""
         obs = np.asarray(observations, dtype=np.float64).reshape(-1, 3)
-        if obs.shape[0]:
+        k = self.range_per_metre
+        if obs.shape[0] and k is not None:
+            rms = float(np.sqrt(np.mean(obs[:, 1] ** 2)))
+            self.inner.obs_cov = np.diag([(k * max(rms, 1e-3)) ** 2, self._bearing_var])
+        if obs.shape[0] and math.isfinite(self.threshold):
+            if k is None:
+                r: FloatArray = np.asarray(self.inner.obs_cov, dtype=np.float64)
+            else:
+                r = np.zeros((obs.shape[0], 2, 2))
+                r[:, 0, 0] = (k * np.maximum(obs[:, 1], 1e-3)) ** 2
+                r[:, 1, 1] = self._bearing_var
             b = self._belief if self._belief is not None else self.inner.belief()
             v, s, pred, mapped = innovations(
                 b, np.asarray(control, dtype=np.float64), float(dt), obs,
-                self.inner.control_cov, self.inner.obs_cov, self.inner.motion,
+                self.inner.control_cov, r, self.inner.motion,
                 float(getattr(self.inner, "wheelbase", 1.0)),
             )  # fmt: skip
             d2 = mahalanobis2(v, s)
@@ -168,14 +199,24 @@ def filter_factory(config: Any) -> tuple[Callable[..., Any], GateStats]:
     import filters
 
     stats = GateStats(enabled=config.gate is not None)
-    if config.gate is None:
+    per_metre = _range_per_metre(config)
+    if config.gate is None and per_metre is None:
         return filters.make, stats
 
     def make(name: str, **params: Any) -> Any:
-        return GatedFilter(filters.make(name, **params), float(config.gate),
-                           bool(config.outlier_inflation), stats)  # fmt: skip
+        return RobustFilter(filters.make(name, **params), config.gate,
+                            bool(config.outlier_inflation), stats, per_metre)  # fmt: skip
 
     return make, stats
+
+
+def _range_per_metre(config: Any) -> float | None:
+    """The range sigma per metre of a range-proportional ``config`` (else ``None``)."""
+    if getattr(config, "effective_range_noise", "constant") != "proportional":
+        return None
+    if config.noise_model is None:
+        raise ValueError("the noise model is not resolved yet (resolve_noise)")
+    return float(config.noise_model[2])
 
 
 @contextlib.contextmanager
@@ -187,12 +228,12 @@ def registered_filter(filter_name: str, config: Any) -> Iterator[tuple[str, Gate
     a gate, ``name`` is ``filter_name`` itself.
     """
     make, stats = filter_factory(config)
-    if config.gate is None:
+    if config.gate is None and _range_per_metre(config) is None:
         yield filter_name, stats
         return
     from filters.registry import register_filter, unregister_filter
 
-    name = f"{filter_name}+gate{next(_COUNTER)}"
+    name = f"{filter_name}+robust{next(_COUNTER)}"
     register_filter(name, lambda **params: make(filter_name, **params))
     try:
         yield name, stats

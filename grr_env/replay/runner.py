@@ -48,7 +48,13 @@ from numpy.typing import NDArray
 
 from grr_env import metrics
 from grr_env.replay.log import Limits, Log, clean_log, log_to_trace
-from grr_env.replay.noise import NOISE_MODES, NoiseModel, default_model, vicon_model
+from grr_env.replay.noise import (
+    NOISE_MODES,
+    RANGE_MODELS,
+    NoiseModel,
+    default_model,
+    vicon_model,
+)
 from grr_env.replay.report import robot_markdown
 from grr_env.study.aggregate import METRICS_BY_NAME, Analysis, Row, per_run_values, summarize
 from grr_env.study.config import RECORD_VERSION, StudyConfig, run_seeds
@@ -101,6 +107,9 @@ class ReplayConfig(StudyConfig):
         downsample: odometry intervals merged per filter step.
         t_start, t_end: time window [s] from the robot's first odometry sample (``None``: all).
         noise: ``"self"`` (from the log alone), ``"vicon"`` or ``"default"`` (oracles).
+        range_noise: ``"proportional"`` (range sigma = a constant times the range, estimated by
+            the self-calibration) or ``"constant"``; only with ``noise="self"`` (the oracles
+            fit one range sigma).
         noise_model: the resolved noise ``(v_psd, omega_psd, range_sigma, bearing_sigma)``
             (:func:`resolve_noise` fills it in; ``None``: not resolved yet).
         calib_steps, calib_particles, calib_sweeps: the self-calibration's budget
@@ -134,6 +143,12 @@ class ReplayConfig(StudyConfig):
     gap_factor: float | None = 3.0
     gate: float | None = None
     outlier_inflation: bool = False
+    range_noise: str = "proportional"
+
+    @property
+    def effective_range_noise(self) -> str:
+        """``range_noise`` for ``noise="self"``; the oracles are fitted with one range sigma."""
+        return self.range_noise if self.noise == "self" else "constant"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -152,6 +167,10 @@ class ReplayConfig(StudyConfig):
             raise ValueError(f"noise must be one of {', '.join(NOISE_MODES)}, got {self.noise!r}")
         if self.gate is not None and not 0.0 < float(self.gate) < 1.0:
             raise ValueError(f"gate must be a probability in (0, 1), got {self.gate!r}")
+        if self.range_noise not in RANGE_MODELS:
+            raise ValueError(
+                f"range_noise must be one of {', '.join(RANGE_MODELS)}, got {self.range_noise!r}"
+            )
         if self.outlier_inflation and self.gate is None:
             raise ValueError("outlier_inflation needs a gate")
         self.limits()
@@ -185,6 +204,7 @@ class ReplayConfig(StudyConfig):
             "frame_run": int(self.frame_run),
             "gate": self.gate,
             "outlier_inflation": bool(self.outlier_inflation),
+            "range_noise": self.effective_range_noise,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -281,7 +301,10 @@ def noise_of(config: ReplayConfig) -> NoiseModel:
         "vicon": f"Vicon fit on {config.label} (oracle: uses ground truth)",
         "default": default_model().source,
     }[config.noise]
-    return NoiseModel(*config.noise_model, source=source, oracle=config.noise != "self")
+    return NoiseModel(
+        *config.noise_model, source=source, oracle=config.noise != "self",
+        range_proportional=config.effective_range_noise == "proportional",
+    )  # fmt: skip
 
 
 def load_trace(config: ReplayConfig) -> Trace:
@@ -309,7 +332,7 @@ def resolve_noise(config: ReplayConfig, cache_dir: str | Path | None = None) -> 
         trace = base_trace(config)
         key = hashlib.sha256(json.dumps([
             trace_fingerprint(trace), config.calib_steps, config.calib_particles,
-            config.calib_sweeps, int(config.seed), "selfcal-1",
+            config.calib_sweeps, int(config.seed), config.effective_range_noise, "selfcal-1",
         ]).encode()).hexdigest()[:16]  # fmt: skip
         path = Path(cache_dir) / f"noise_{key}.json" if cache_dir is not None else None
         if path is not None and path.is_file():
@@ -319,6 +342,7 @@ def resolve_noise(config: ReplayConfig, cache_dir: str | Path | None = None) -> 
             m = calibrate_self(
                 trace, max_steps=config.calib_steps, particles=config.calib_particles,
                 sweeps=config.calib_sweeps, seed=int(config.seed),
+                range_proportional=config.effective_range_noise == "proportional",
             )  # fmt: skip
             if path is not None:
                 path.parent.mkdir(parents=True, exist_ok=True)
