@@ -110,6 +110,8 @@ class ReplayConfig(StudyConfig):
         range_noise: ``"proportional"`` (range sigma = a constant times the range, estimated by
             the self-calibration) or ``"constant"``; only with ``noise="self"`` (the oracles
             fit one range sigma).
+        noise_label: replaces the noise model's source text (e.g. for a ``noise_model`` given
+            from elsewhere: the leave-one-robot-out check of ``docs/results/mrclam_loro.py``).
         noise_model: the resolved noise ``(v_psd, omega_psd, range_sigma, bearing_sigma)``
             (:func:`resolve_noise` fills it in; ``None``: not resolved yet).
         calib_steps, calib_particles, calib_sweeps: the self-calibration's budget
@@ -144,6 +146,7 @@ class ReplayConfig(StudyConfig):
     gate: float | None = None
     outlier_inflation: bool = False
     range_noise: str = "proportional"
+    noise_label: str = ""
 
     @property
     def effective_range_noise(self) -> str:
@@ -205,6 +208,7 @@ class ReplayConfig(StudyConfig):
             "gate": self.gate,
             "outlier_inflation": bool(self.outlier_inflation),
             "range_noise": self.effective_range_noise,
+            "noise_label": self.noise_label,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -301,6 +305,8 @@ def noise_of(config: ReplayConfig) -> NoiseModel:
         "vicon": f"Vicon fit on {config.label} (oracle: uses ground truth)",
         "default": default_model().source,
     }[config.noise]
+    if config.noise_label:
+        source = config.noise_label
     return NoiseModel(
         *config.noise_model, source=source, oracle=config.noise != "self",
         range_proportional=config.effective_range_noise == "proportional",
