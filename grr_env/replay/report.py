@@ -489,7 +489,49 @@ def combined_markdown(
             )
     out += ["", "## Per robot", ""]
     out += [f"- robot {rr.config.robot}: [{_rel(rr)}]({_rel(rr)})" for rr in replays]
+    out += ["", *robot_tables(replays)]
     return "\n".join(out) + "\n"
+
+
+#: Columns of :func:`robot_tables`: (metric, header).
+_ROBOT_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("rms_pose_error", "pose RMS [m]"),
+    ("pose_rms_ratio_dr", "÷ dead reckoning"),
+    ("final_feature_error", "landmark RMS, end [m]"),
+    ("median_nees", "median NEES"),
+    ("gate_rejected", "gate rejections"),
+)
+
+
+def robot_tables(replays: Sequence[RobotReplay]) -> list[str]:
+    """Markdown: one table per robot — per filter + resampler (and dead reckoning) the median
+    [25 %, 75 %] over seeds of pose RMS, its ratio to dead reckoning, the end-of-run landmark
+    RMS, the median NEES and the gate's rejected fraction; diverged runs counted apart — and
+    the log's counts (sightings kept, of robots, of unknown barcodes, rejected rows, gaps)."""
+    out: list[str] = []
+    for rr in replays:
+        m = rr.trace.meta
+        out += [
+            f"### {rr.config.label}",
+            "",
+            f"{m.get('sightings_kept')} sightings; dropped: {m.get('sightings_robot', 0)} of "
+            f"robots, {m.get('sightings_unknown_barcode', m.get('sightings_unknown_id', 0))} "
+            f"unknown ids; {m.get('rejected_total', 0)} impossible rows; "
+            f"{m.get('timing_gaps', 0)} timing gaps (longest {m.get('longest_gap', 0):.2f} s). "
+            f"{noise_line(rr.config, rr.trace)}",
+            "",
+            "| | " + " | ".join(h for _, h in _ROBOT_COLUMNS) + " | diverged |",
+            "|---|" + "---|" * (len(_ROBOT_COLUMNS) + 1),
+        ]
+        for filt in rr.config.filters:
+            for res in rr.config.resamplers:
+                cells = [_median_cell(run_values(rr, filt, res, k)) for k, _ in _ROBOT_COLUMNS]
+                bad = run_values(rr, filt, res, "diverged")
+                out.append(f"| {filt} + {res.upper()} | " + " | ".join(cells)
+                           + f" | {int(bad.sum())} of {bad.size} |")  # fmt: skip
+        dr = [_fmt(_dr_value(rr, k)) if k != "gate_rejected" else "–" for k, _ in _ROBOT_COLUMNS]
+        out += ["| dead reckoning | " + " | ".join(dr) + " | – |", ""]
+    return out
 
 
 def _rel(rr: RobotReplay) -> str:
