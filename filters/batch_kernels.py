@@ -15,6 +15,8 @@ from each env's generator (see :func:`draws_pose_noise`).
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +25,7 @@ from filters import kernels
 from filters.grr import _grr_kernel
 from filters.motion import step as motion_step
 from filters.resampling import _rsr_counts
+from filters.validation import MAX_COORDINATE
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -53,6 +56,17 @@ def fs1_move(
     noisy = u + eps @ chol_q.T
     out: FloatArray = motion_step(motion, poses, noisy, dt, wheelbase)
     return out
+
+
+@_jit
+def _mark_far(poses: FloatArray) -> None:
+    """:func:`filters.fastslam.mark_far_poses` of one env's freshly sampled poses ``(N, 3)``:
+    a particle beyond ``|x|, |y| <= MAX_COORDINATE`` (or non-finite) becomes NaN, in place."""
+    for p in range(poses.shape[0]):
+        if not (abs(poses[p, 0]) <= MAX_COORDINATE and abs(poses[p, 1]) <= MAX_COORDINATE):
+            poses[p, 0] = math.nan
+            poses[p, 1] = math.nan
+            poses[p, 2] = math.nan
 
 
 @_jit
@@ -121,6 +135,7 @@ def propose_and_fuse(
                     )
                 xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pvp, eps[k], n_known > 0)
                 poses[k] = xs
+                _mark_far(poses[k])
                 if pending[k]:
                     pv[k] = 0.0
                     pending[k] = False
@@ -130,6 +145,7 @@ def propose_and_fuse(
             # only new landmarks while a prior is carried: sample from the carried prior
             xs, _ = kernels.fs2_sample(poses[k], pv[k], poses[k], pv[k], eps[k], False)
             poses[k] = xs
+            _mark_far(poses[k])
             pv[k] = 0.0
             pending[k] = False
         # map update in rounds in which every id occurs once (a landmark observed twice
