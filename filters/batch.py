@@ -1,0 +1,385 @@
+"""K FastSLAM filters of one configuration stepped together: state arrays with an env axis.
+
+:class:`FilterBatch` holds ``K`` independent particle sets (``K`` filters × ``N`` particles) in
+stacked arrays — poses ``(K, N, 3)``, landmark means ``(K, N, F, 2)`` and covariances
+``(K, N, F, 2, 2)``, log-weights ``(K, N)``, seen flags ``(K, F)`` — and steps all of them in
+one call with the observations of every env padded to ``(K, M, 3)`` plus counts ``(K,)``.
+
+One implementation: the compiled per-env work is the single filter's own kernels
+(:func:`filters.kernels.fs2_proposal`, :func:`~filters.kernels.fs2_sample`,
+:func:`~filters.kernels.fuse`, :func:`~filters.kernels.nonfinite_particles`,
+:func:`~filters.kernels.normalise_log_weights`, :func:`~filters.kernels.belief_moments`) called
+inside a compiled loop over envs, and the FastSLAM 1.0 motion step is the same numpy expression
+over the env axis, so every env's result equals the :class:`~filters.fastslam.FastSLAMBase`
+filter's bit for bit given the same inputs and seed.
+
+Randomness: env ``k`` has its own ``numpy.random.Generator`` (seeded like the single filter,
+``numpy.random.default_rng(seed)``) and its own resampler object; per step each env draws, in the
+single filter's order, its pose noise (``(N, 2)`` FastSLAM 1.0, ``(N, 3)`` FastSLAM 2.0) and
+then the resampler's draws. Those draws (and the resampler, a per-env object) run in a Python
+loop over envs; all arithmetic is batched.
+
+Scope: known data association, observation ids distinct within one env's scan (what the
+simulated sensor reports), FastSLAM 1.0 and 2.0 with any registered resampler.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from filters.batch_kernels import (
+    FS1,
+    FS2,
+    belief_moments_batch,
+    draws_pose_noise,
+    fs1_move,
+    gather,
+    grr_batch,
+    normalise,
+    propose_and_fuse,
+    rsr_batch,
+)
+from filters.belief import GrrSelection
+from filters.fastslam import (
+    FastSLAM1,
+    FastSLAM2,
+    FastSLAMBase,
+    FilterDivergedError,
+    mark_far_poses,
+)
+from filters.grr import _ABOVE_MEAN, GrrResampler
+from filters.kdtree import _leaf_level
+from filters.resampling import Resampler, RsrResampler, _counts_to_indices, _rsr_counts
+from filters.validation import MAX_COORDINATE
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+def _distinct(idx: IntArray, n: int) -> IntArray:
+    """``(K,)`` distinct values per row of ``idx (K, N)`` (values in ``0 .. n-1``)."""
+    k = idx.shape[0]
+    marks = np.zeros((k, n), dtype=bool)
+    marks[np.arange(k)[:, None], idx] = True
+    out: IntArray = marks.sum(axis=1).astype(np.intp)
+    return out
+
+
+class FilterBatch:
+    """``K`` FastSLAM filters (one filter class, resampler and parameter set) with stacked state.
+
+    Built from a template filter (the parameters are read from it; its state is not used).
+    Env ``k`` is (re)started by :meth:`reset_env` with its own seed and initial pose, exactly as
+    ``template`` rebuilt with that seed and ``reset(pose)``; :meth:`step` advances every env in
+    ``active`` with its control and observations.
+
+    Args:
+        template: a :class:`~filters.fastslam.FastSLAM1` or :class:`~filters.fastslam.FastSLAM2`
+            instance (known data association).
+        n_envs: ``K`` (> 0).
+        make_resampler: builds the resampler object of one env (called at every
+            :meth:`reset_env`, so per-env resampler state never leaks across episodes).
+
+    Attributes (read-only views for callers; arrays ``(K, ...)``): ``poses``, ``lm_mean``,
+    ``lm_cov``, ``logw``, ``seen``, ``ess``, ``weights_reset``, ``resampled``, ``ancestors``,
+    ``pre_w``, ``pre_poses``, ``grr_selected`` (and :meth:`grr`), ``steps``; the belief
+    moments after :meth:`moments`: ``pose_mean``, ``pose_cov``, ``mu``,
+    ``cov``, ``weights``.
+    """
+
+    def __init__(self, template: FastSLAMBase, n_envs: int, make_resampler: Any) -> None:
+        if type(template) not in (FastSLAM1, FastSLAM2):
+            raise ValueError(
+                f"FilterBatch: only fastslam1/fastslam2 with known association are batched, "
+                f"got {type(template).__name__}"
+            )
+        if n_envs < 1:
+            raise ValueError(f"n_envs: expected an int >= 1, got {n_envs!r}")
+        self.kind = FS2 if isinstance(template, FastSLAM2) else FS1
+        self.carry = bool(getattr(template, "_carry", False))
+        self.n_envs = k = int(n_envs)
+        self.n_particles = n = template.n_particles
+        self.n_landmarks = f = template.n_landmarks
+        self.motion = template.motion
+        self._model_code = template._model_code
+        self.wheelbase = template.wheelbase
+        self.control_cov = template.control_cov
+        self.obs_cov = template.obs_cov
+        self._floor_cov = template._floor_cov
+        self._chol_q = template._chol_q
+        self.resample_threshold = template.resample_threshold
+        self._make_resampler = make_resampler
+        self.rngs: list[np.random.Generator] = [np.random.default_rng(0) for _ in range(k)]
+        self.resamplers: list[Resampler] = [make_resampler() for _ in range(k)]
+        self._resample_fns: list[Any] = [
+            getattr(rs, "resample_unchecked", rs.resample) for rs in self.resamplers
+        ]
+        self._ident = np.arange(n, dtype=np.intp)
+        # RSR and GRR (RSR base) run compiled over all envs: one uniform per env from its
+        # generator (as theirs), then one kernel call; other schemes are called per env
+        rs0 = self.resamplers[0]
+        self._fast: str | None = None
+        if type(rs0) is RsrResampler:
+            self._fast = "rsr"
+        elif type(rs0) is GrrResampler and rs0.base == "rsr":
+            self._fast = "grr"
+            self._grr_depth = rs0.depth_for(n)
+            self._grr_levels = _leaf_level(n, self._grr_depth)
+        self._v = np.zeros(k)
+        self._cells = np.zeros((k, n), dtype=np.intp)
+        self._selected = np.zeros((k, n), dtype=bool)
+        self._qual = np.zeros((k, max(n, 1)), dtype=np.intp)
+        self._n_qual = np.zeros(k, dtype=np.intp)
+        self._reserved = np.zeros(k, dtype=np.intp)
+        self._capped = np.zeros(k, dtype=bool)
+        self._grr_kind = np.zeros(k, dtype=np.int8)  # 0 none, 1 compiled arrays, 2 object
+        #: ``(K,)`` particles GRR selected in the last step (0 for other schemes)
+        self.grr_selected = np.zeros(k, dtype=np.int64)
+        self.poses = np.zeros((k, n, 3))
+        self.lm_mean = np.zeros((k, n, f, 2))
+        self.lm_cov = np.zeros((k, n, f, 2, 2))
+        self.logw = np.full((k, n), -np.log(n))
+        self.seen = np.zeros((k, f), dtype=bool)
+        self.pv = np.zeros((k, n, 3, 3))
+        self.pending = np.zeros(k, dtype=bool)
+        self.ess = np.full(k, float(n))
+        self.weights_reset = np.zeros(k, dtype=bool)
+        self.resampled = np.zeros(k, dtype=bool)
+        self.ancestors = np.tile(np.arange(n, dtype=np.intp), (k, 1))
+        self.distinct = np.full(k, n, dtype=np.intp)
+        self.pre_w = np.full((k, n), 1.0 / n)
+        self.pre_poses = np.zeros((k, n, 3))
+        self.log_evidence = np.zeros(k)
+        self.n_bad = np.zeros(k, dtype=np.intp)
+        self._grr_obj: list[GrrSelection | None] = [None] * k
+        self.steps = np.zeros(k, dtype=np.int64)
+        self.weights = np.full((k, n), 1.0 / n)
+        self.pose_mean = np.zeros((k, 3))
+        self.pose_cov = np.zeros((k, 3, 3))
+        self.mu = np.full((k, f, 2), np.nan)
+        self.cov = np.full((k, f, 2, 2), np.nan)
+        self._scratch_m = np.empty((n, 2 * f))
+        self._scratch_c = np.empty((n, 4 * f))
+        self._eps = np.zeros((k, n, 3 if self.kind == FS2 else 2))
+        self._uniform_logw = float(-np.log(n))
+        #: envs per chunk of :meth:`step` (default all: smaller chunks, to keep a chunk's
+        #: particle sets in cache, measured slower at K = 32, N = 50, F = 50)
+        self.chunk = k
+
+    def reset_env(self, k: int, seed: int, pose: FloatArray) -> None:
+        """Restart env ``k``: a fresh generator ``default_rng(seed)`` and resampler, every
+        particle at ``pose (3,)``, an empty map (the single filter's construction + reset)."""
+        n = self.n_particles
+        self.rngs[k] = np.random.default_rng(seed)
+        rs = self._make_resampler()
+        self.resamplers[k] = rs
+        # built-in schemes skip re-validating what the filter guarantees (as the single filter)
+        self._resample_fns[k] = getattr(rs, "resample_unchecked", rs.resample)
+        self.poses[k] = pose
+        self.lm_mean[k] = 0.0
+        self.lm_cov[k] = 0.0
+        self.seen[k] = False
+        self.pv[k] = 0.0
+        self.pending[k] = False
+        self.logw[k] = -np.log(n)
+        self.ess[k] = float(n)
+        self.weights_reset[k] = False
+        self.resampled[k] = False
+        self.ancestors[k] = np.arange(n)
+        self.distinct[k] = n
+        self.pre_w[k] = 1.0 / n
+        self.pre_poses[k] = self.poses[k]
+        self._grr_obj[k] = None
+        self._grr_kind[k] = 0
+        self.grr_selected[k] = 0
+        self.steps[k] = 0
+
+    def step(
+        self, active: BoolArray, controls: FloatArray, obs: FloatArray, counts: IntArray,
+        dt: float, moments: bool = True,
+    ) -> None:
+        """Advance every env with ``active[k]`` by ``controls[k] (2,)`` over ``dt`` [s] and fuse
+        its ``counts[k]`` observation rows ``obs[k, :counts[k]]`` ``(id, range [m], bearing
+        [rad])`` (valid ids; the caller's sensor guarantees it); with ``moments`` also compute
+        the stepped envs' belief moments (:meth:`moments`).
+
+        The envs are processed in chunks of :attr:`chunk` (pose sampling, weighting, map
+        update, resampling, moments), so one chunk's particle sets stay in cache through
+        the whole step.
+
+        Raises:
+            FilterDivergedError: every particle of some env became non-finite.
+        """
+        n = self.n_particles
+        act = np.flatnonzero(active)
+        eps = self._eps
+        rngs = self.rngs
+        for k in act:
+            if draws_pose_noise(self.kind, self.carry, int(counts[k])):
+                rngs[k].standard_normal(out=eps[k])  # the stream of standard_normal((n, d))
+        if self.kind == FS1 and act.size:
+            with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected below
+                moved = fs1_move(
+                    self.poses[act], controls[act][:, None, :], eps[act], self._chol_q,
+                    self.motion, dt, self.wheelbase,
+                )
+            self.poses[act] = mark_far_poses(moved.reshape(-1, 3)).reshape(moved.shape)
+        for start in range(0, act.size, self.chunk):
+            part = act[start : start + self.chunk]
+            mask = np.zeros(self.n_envs, dtype=bool)
+            mask[part] = True
+            propose_and_fuse(
+                self.kind, mask, self.poses, controls, dt, self.wheelbase, self._model_code,
+                self.control_cov, self._floor_cov, self.lm_mean, self.lm_cov, obs, counts,
+                self.seen, self.obs_cov, eps, self.logw, self.n_bad, self.carry, self.pv,
+                self.pending,
+            )
+            if np.any(self.n_bad[part] == n):
+                bad_env = int(part[np.flatnonzero(self.n_bad[part] == n)[0]])
+                raise FilterDivergedError(
+                    f"env {bad_env}, step {int(self.steps[bad_env]) + 1}: every particle's "
+                    f"state became non-finite or left |x|, |y| <= {MAX_COORDINATE:g} m (check "
+                    "controls, dt and noise covariances)"
+                )
+            ok = np.ones(self.n_envs, dtype=bool)
+            normalise(mask, self.logw, self.pre_w, ok, self.ess, self.log_evidence)
+            self.weights_reset[part] = ~ok[part]
+            self.steps[part] += 1
+            self.pre_poses[part] = self.poses[part]
+            self._resample(part, mask)
+            if moments:
+                self.moments(mask)
+
+    def grr(self, k: int) -> GrrSelection | None:
+        """What GRR selected in env ``k``'s last step (``None``: other scheme / no
+        resampling), as :attr:`filters.belief.Belief.grr`."""
+        kind = int(self._grr_kind[k])
+        if kind == 2:
+            return self._grr_obj[k]
+        if kind == 0:
+            return None
+        return GrrSelection(
+            selected=self._selected[k].copy(),
+            cells=self._cells[k].copy(),
+            depth=self._grr_depth,
+            qualifying_cells=self._qual[k, : self._n_qual[k]].copy(),
+            reserved=int(self._reserved[k]),
+        )
+
+    def _resample(self, act: IntArray, mask: BoolArray) -> None:
+        n = self.n_particles
+        thr = self.resample_threshold
+        due = np.zeros(self.n_envs, dtype=bool)
+        due[act] = True if thr is None else self.ess[act] < thr * n
+        self.resampled[act] = due[act]
+        self._grr_kind[act] = 0
+        self.grr_selected[act] = 0
+        self.ancestors[act[~due[act]]] = self._ident
+        due_idx = act[due[act]]
+        if self._fast is not None:
+            v = self._v
+            for k in due_idx:
+                v[k] = 1.0 - self.rngs[k].random()  # the one uniform RSR / GRR draw
+        if self._fast == "rsr":
+            rsr_batch(due, self.pre_w, self._v, self.ancestors)
+        elif self._fast == "grr":
+            rs = self.resamplers[0]
+            assert isinstance(rs, GrrResampler)
+            grr_batch(
+                due, self.poses, self.pre_w, self._v, self._grr_levels,
+                self._grr_depth - self._grr_levels, rs.weight_floor / n * _ABOVE_MEAN,
+                float(rs.evenness), int(rs.min_group_size), int(rs.extra_copies),
+                self.ancestors, self._cells, self._selected, self._qual, self._n_qual,
+                self._reserved, self._capped,
+            )
+            self._grr_kind[due_idx] = 1
+            self.grr_selected[due_idx] = self._selected[due_idx].sum(axis=1)
+            for k in due_idx[self._capped[due_idx]]:
+                # GrrResampler.resample_unchecked's capped path, with the same uniform
+                w, p = self.pre_w[k], self.poses[k]
+                selection, extra = self.resamplers[k]._select(w, p)
+                counts = _rsr_counts(w, n - selection.reserved, float(self._v[k]))
+                if extra is not None:
+                    counts += extra
+                self.ancestors[k] = _counts_to_indices(counts)
+                self._grr_obj[k] = selection
+                self._grr_kind[k] = 2
+                self.grr_selected[k] = selection.n_selected
+        else:
+            for k in due_idx:
+                result = self._resample_fns[k](self.pre_w[k], self.rngs[k], self.poses[k])
+                idx = np.asarray(result.indices, dtype=np.intp)
+                if idx.shape != (n,):
+                    raise ValueError(
+                        f"resampler {self.resamplers[k].name!r} returned invalid indices "
+                        f"(shape {idx.shape}, expected ({n},) in [0, {n}))"
+                    )
+                self.ancestors[k] = idx
+                if result.grr is not None:
+                    self._grr_obj[k] = result.grr
+                    self._grr_kind[k] = 2
+                    self.grr_selected[k] = result.grr.n_selected
+        anc = self.ancestors[act]
+        if anc.size and (anc.min() < 0 or anc.max() >= n):
+            bad = int(act[np.flatnonzero((anc < 0).any(axis=1) | (anc >= n).any(axis=1))[0]])
+            raise ValueError(
+                f"resampler {self.resamplers[bad].name!r} returned invalid indices "
+                f"(expected values in [0, {n}))"
+            )
+        k, f = self.n_envs, self.n_landmarks
+        gather(
+            due, self.ancestors, self.poses, self.lm_mean.reshape(k, n, 2 * f),
+            self.lm_cov.reshape(k, n, 4 * f), self.logw, self._uniform_logw,
+            self._scratch_m, self._scratch_c, self.pv.reshape(k, n, 9),
+        )
+        self.distinct[act] = _distinct(anc, n)
+
+    def moments(self, active: BoolArray) -> None:
+        """The belief moments of every active env (``weights``, ``pose_mean``, ``pose_cov``,
+        ``mu``, ``cov``; :meth:`filters.fastslam.FastSLAMBase.belief`'s arithmetic)."""
+        act = np.flatnonzero(active)
+        self.weights[act] = np.exp(self.logw[act])
+        belief_moments_batch(
+            active, self.weights, self.poses, self.lm_mean, self.lm_cov, self.seen,
+            self.pose_mean, self.pose_cov, self.mu, self.cov,
+        )
+        seen = self.seen[act]
+        finite = (
+            np.isfinite(self.pose_cov[act]).all(axis=(1, 2))
+            & np.isfinite(self.pose_mean[act]).all(axis=1)
+            & (np.isfinite(self.mu[act]).all(axis=2) | ~seen).all(axis=1)
+            & (np.isfinite(self.cov[act]).all(axis=(2, 3)) | ~seen).all(axis=1)
+        )
+        if not finite.all():
+            k = int(act[np.flatnonzero(~finite)[0]])
+            # FastSLAMBase._checked_moments
+            raise FilterDivergedError(
+                f"env {k}, step {int(self.steps[k])}: the belief's moments overflowed "
+                "(particles or landmarks spread beyond float64's range)"
+            )
+        carried = np.flatnonzero(active & self.pending)
+        if carried.size:
+            # FastSLAM2.belief: the mixture covariance adds sum_n w_n Pv_n
+            for j in carried:
+                self.pose_cov[j] = self.pose_cov[j] + np.einsum(
+                    "n,nij->ij", self.weights[j], self.pv[j]
+                )
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the stacked state arrays."""
+        return int(
+            sum(
+                a.nbytes
+                for a in (
+                    self.poses, self.lm_mean, self.lm_cov, self.pv, self.logw, self.pre_w,
+                    self.pre_poses, self.ancestors, self.mu, self.cov, self.weights,
+                    self._scratch_m, self._scratch_c, self._eps,
+                )
+            )
+        )
+
+
+__all__ = ["FS1", "FS2", "FilterBatch", "belief_moments_batch"]
