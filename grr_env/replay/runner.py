@@ -551,7 +551,8 @@ def dead_reckoning_record(trace: Trace) -> Record:
         gx, gu = jacobians(
             trace.motion_model, poses[t], trace.controls[t], float(trace.dt[t]), wheelbase
         )
-        p = gx[0] @ p @ gx[0].T + gu[0] @ q @ gu[0].T
+        with np.errstate(over="ignore", invalid="ignore"):  # absurd odometry: inf/NaN, reported
+            p = gx[0] @ p @ gx[0].T + gu[0] @ q @ gu[0].T
         cov[t] = p
     est = poses[1:]
     f = trace.n_landmarks
