@@ -133,3 +133,19 @@ def test_regime_point_rows_and_markdown(tmp_path: Path) -> None:
     csv_text = regimes.rows_to_csv(rows)
     assert csv_text.splitlines()[0].startswith("filter,resampling,noise")
     assert len(csv_text.splitlines()) == len(rows) + 1
+
+
+def test_regime_map_keeps_the_other_filters_rows(tmp_path: Path) -> None:
+    from grr_env.study import regimes
+
+    row = {"filter": "fastslam2", "resampling": "every step", "noise": "default",
+           "motion_scale": 1.0, "sensor_scale": 1.0, "base": "rsr", "metric": "weight_cv",
+           "of": "rsr", "kind": "value", "mean": 0.6, "std": 0.02, "n": 20}  # fmt: skip
+    (tmp_path / "regimes.csv").write_text(regimes.rows_to_csv([row]))
+    cal = "calibrated noise for weight CV 0.284 (fastslam2, RSR, ...)"
+    (tmp_path / "regimes.md").write_text(regimes.markdown([row], [cal], "cmd2", 20))
+    (tmp_path / "command.txt").write_text("cmd2\n")
+    rows, cals, cmds = regimes._previous(tmp_path, ("fastslam1",))
+    assert len(rows) == 1 and rows[0]["mean"] == 0.6 and rows[0]["n"] == 20
+    assert math.isnan(rows[0]["ci_low"]) and cals == [cal] and cmds == ["cmd2"]
+    assert regimes._previous(tmp_path, ("fastslam2",)) == ([], [], [])

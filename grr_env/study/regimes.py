@@ -24,6 +24,12 @@ and ``command.txt``)::
     python -m grr_env.study.regimes --runs 20 --workers 2 \\
         --records results/regimes --out docs/results/regimes
 
+Built one filter at a time (``--filters``), the rows of the other filters already in ``--out``
+are kept. FastSLAM 1.0 needs ``--calibrate-max 2.83``: its CV reaches 0.284 only near sensor
+×3.1, where the simulator draws a negative range near the sensor's 0.2 m minimum in one run of
+20 (the trace is then refused); ×2.83 simulates all 20 runs cleanly, so the search stops there
+and reports the CV it reached.
+
 Budget: 2 filters × 2 resampling rules × 3 noise regimes × (rsr, grr, residual, grr over
 residual) × ``--runs`` runs, plus the calibration (9 × ``--calibrate-runs`` RSR runs per
 filter). A full-lap run takes about 1.5-2.5 s on one free core, so ``--runs 20`` is about 1000
@@ -230,20 +236,24 @@ def run_regimes(
     calibrate_runs: int = 4,
     filters: Sequence[str] = FILTERS,
     max_steps: int | None = None,
+    calibrate_max: float = 4.0,
     analysis: Analysis | None = None,
     command: str = "",
     **run_kw: Any,
 ) -> list[dict[str, Any]]:
-    """Run (or resume) the whole map; write ``regimes.md``/``regimes.csv``/``command.txt``."""
+    """Run (or resume) the map for ``filters``; write ``regimes.md``/``regimes.csv`` and add
+    the command to ``command.txt``. Rows and calibrations of *other* filters already in
+    ``out_dir`` are kept, so the map can be built one filter at a time."""
     a = analysis or Analysis(n_boot=5000)
     rec_root = Path(records_dir)
-    rows: list[dict[str, Any]] = []
-    cal_lines: list[str] = []
+    out = Path(out_dir)
+    rows, cal_lines, commands = _previous(out, filters)
+    commands.append(command)
     for filt in filters:
         cal = calibrate(
             StudyConfig(filters=(filt,), resamplers=("rsr",), max_steps=max_steps),
             PAPER_WEIGHT_CV, rec_root / filt,
-            runs=calibrate_runs, **run_kw,
+            runs=calibrate_runs, c_max=calibrate_max, **run_kw,
         )  # fmt: skip
         cal_lines.append(cal.describe())
         print(cal.describe(), file=sys.stderr, flush=True)
@@ -260,12 +270,43 @@ def run_regimes(
                     rows += _point_rows(cfg, point, base, rec_root / filt, a, **run_kw)
                     print(f"regimes: {filt}, {point['resampling']}, {label}, {base}: done",
                           file=sys.stderr, flush=True)  # fmt: skip
-                out = Path(out_dir)  # write as we go: a partial map is still a map
+                # write as we go: a partial map is still a map
                 atomic_write_text(out / "regimes.csv", rows_to_csv(rows))
-                atomic_write_text(out / "regimes.md", markdown(rows, cal_lines, command, runs))
-    out = Path(out_dir)
-    atomic_write_text(out / "command.txt", command + "\n")
+                atomic_write_text(
+                    out / "regimes.md", markdown(rows, cal_lines, "\n".join(commands), runs)
+                )
+    atomic_write_text(out / "command.txt", "\n".join(commands) + "\n")
     return rows
+
+
+_NUMERIC = {"motion_scale", "sensor_scale", "mean", "std", "ci_low", "ci_high", "rel_change",
+            "rel_ci_low", "rel_ci_high", "p_value"}  # fmt: skip
+
+
+def _previous(
+    out: Path, filters: Sequence[str]
+) -> tuple[list[dict[str, Any]], list[str], list[str]]:
+    """Rows, calibration lines and commands of other filters already in ``out``."""
+    rows: list[dict[str, Any]] = []
+    cals: list[str] = []
+    commands: list[str] = []
+    if (out / "regimes.csv").exists():
+        for r in csv.DictReader(io.StringIO((out / "regimes.csv").read_text())):
+            if r["filter"] in filters:
+                continue
+            row: dict[str, Any] = dict(r)
+            for k in _NUMERIC:
+                row[k] = float(r[k]) if r[k] != "" else math.nan
+            row["n"] = int(r["n"])
+            rows.append(row)
+    kept = {r["filter"] for r in rows}
+    if (out / "regimes.md").exists():
+        for line in (out / "regimes.md").read_text().splitlines():
+            if line.startswith("- calibrated noise") and any(f"({f}," in line for f in kept):
+                cals.append(line[2:])
+    if (out / "command.txt").exists() and kept:
+        commands = [c for c in (out / "command.txt").read_text().splitlines() if c]
+    return rows, cals, commands
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -276,6 +317,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--filters", default=",".join(FILTERS), help="comma-separated filters")
     p.add_argument("--workers", type=int, default=None, help="worker processes")
     p.add_argument("--max-steps", type=int, default=None, help="first steps only (smoke tests)")
+    p.add_argument(
+        "--calibrate-max", type=float, default=4.0,
+        help="upper end of the calibration's noise scale c (sensor xc, motion x1/c)",
+    )  # fmt: skip
     p.add_argument("--records", default="results/regimes", help="records folder (resumable)")
     p.add_argument("--out", default="docs/results/regimes", help="where the map is written")
     args = p.parse_args(argv)
@@ -287,7 +332,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     run_regimes(
         args.records, args.out, runs=args.runs, calibrate_runs=args.calibrate_runs,
         filters=tuple(f for f in args.filters.split(",") if f), command=command,
-        max_steps=args.max_steps,
+        max_steps=args.max_steps, calibrate_max=args.calibrate_max,
         workers=args.workers, progress=False,
     )  # fmt: skip
     return 0
