@@ -96,7 +96,11 @@ copies diverge at the next sample.
 ``N(f(x, u), Gu Q Gu^T + F)`` refined by that step's observations of mapped landmarks — the
 prior alone when there are none. Where observations are sparser than controls it refines only
 the last step's prior, and the proposal misses the noise of the steps before it, so the weights
-are more uneven (lower ESS) than they need be. Kept for comparison (``fastslam2_per_step``).
+are more uneven (lower ESS) than they need be. Kept for comparison (``fastslam2_per_step``),
+and because the carried Gaussian is an approximation too: on simulated sparse traces the carried
+prior raises the ESS, halves the resampling and is never less accurate, but on MRCLAM robot 1
+with the (large) self-estimated odometry noise the per-step proposal was the more accurate
+(``docs/results/sparse/README.md``).
 
 A landmark observed twice in one step is handled in rounds (the second sighting updates the
 estimate the first produced); the proposal uses every sighting of a landmark mapped before the step.
