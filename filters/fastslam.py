@@ -98,8 +98,8 @@ prior alone when there are none. Where observations are sparser than controls it
 the last step's prior, and the proposal misses the noise of the steps before it, so the weights
 are more uneven (lower ESS) than they need be. Kept for comparison (``fastslam2_per_step``),
 and because the carried Gaussian is an approximation too: on simulated sparse traces the carried
-prior raises the ESS, halves the resampling and is never less accurate, but on MRCLAM robot 1
-with the (large) self-estimated odometry noise the per-step proposal was the more accurate
+prior raises the ESS, cuts the resampling and is not less accurate; on MRCLAM robot 1 which
+proposal is the more accurate depends on the odometry noise model
 (``docs/results/sparse/README.md``).
 
 A landmark observed twice in one step is handled in rounds (the second sighting updates the
