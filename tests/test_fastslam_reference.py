@@ -27,11 +27,14 @@ def _check(case: tuple[str, str, str, dict[str, Any]], **extra: Any) -> None:
         assert np.array_equal(arr, want, equal_nan=True), f"{k}/{name} differs"
 
 
-@pytest.mark.parametrize("case", refs.cases(), ids=lambda c: refs.key(*c))
+#: Where the defaults must not have changed: everything but FastSLAM 2.0 on the sparse trace
+#: (its default proposal there is the new one; see the last test).
+_UNCHANGED = [c for c in refs.cases() if not (c[0] == "sparse" and c[1] == "fastslam2")]
+
+
+@pytest.mark.parametrize("case", _UNCHANGED, ids=lambda c: refs.key(*c))
 def test_default_filters_reproduce_the_recorded_beliefs(case) -> None:
     """Every filter with its default options, where the default must not have changed."""
-    if case[0] == "sparse" and case[1] == "fastslam2":
-        pytest.skip("the default FastSLAM 2.0 proposal differs on sparse observations")
     _check(case)
 
 
