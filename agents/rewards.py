@@ -47,12 +47,32 @@ crash no more often than the greedy explorer: measured on random worlds (20 dev 
 -1 undervalues survival; -5 prices a crash at five landmarks — about what a crash mid-episode
 costs within the horizon. It stays a small fraction of an episode's discovery (20-50), so
 exploring still dominates.
+
+:data:`CAREFUL` (``"careful"``) is :data:`EXPLORER` plus one **shaping term that is not an env
+term**, ``clearance`` (:class:`ClearanceShaping`, applied as a training wrapper only, so an
+evaluation's return is the env's ``explorer`` return): ``-|v| * proximity`` each step, with
+``v`` the applied speed / max speed and ``proximity = clip(1 - gap / gap_scale, 0, 1)``, ``gap``
+the smallest *estimated* wall range (the egocentric observation's ``wall_ranges``, from the
+belief, not the truth) within ``half_angle`` of the direction of motion, less the robot radius.
+Why: the ``explorer`` policy crashed in every paper-world episode driving at full speed with
+0.4 m clearance while its estimate was 0.05-0.2 m off, i.e. the termination at the wall (a
+sparse -5) did not teach it to slow down near walls; this term gives a dense cost of speed near
+a wall ahead, which slowing down or keeping to the corridor's middle removes. ``gap_scale`` 1 m:
+the term starts 1.25 m from a wall ahead (a 2.5 m corridor's half width; the robot turns on a
+0.87 m radius and drives 0.1 m a step at full speed), and is 0 on a 2.5 m corridor's centre line.
+Weight 0.1: full speed with a 0.15 m gap costs 0.085 a step, and a corner taken at full speed
+about 0.4, i.e. under half a landmark, well below what a crash costs (5 plus the landmarks it
+forfeits), so it cannot make crashing pay.
 """
 
 from __future__ import annotations
 
 import copy
-from typing import Any, Final
+import math
+from typing import Any, Final, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
 
 from grr_env.env import REWARD_TERMS
 
@@ -73,12 +93,23 @@ EXPLORATION: Final[dict[str, float]] = {
 #: docstring): :data:`EXPLORATION` with a five-landmark collision penalty.
 EXPLORER: Final[dict[str, float]] = {**EXPLORATION, "collision": -5.0}
 
+#: :data:`EXPLORER`'s env weights; the preset adds the ``clearance`` shaping term
+#: (:data:`SHAPING`, :class:`ClearanceShaping`; see the module docstring).
+CAREFUL: Final[dict[str, float]] = dict(EXPLORER)
+
 #: Presets by name; ``"env"`` means the env's own defaults (no override).
 PRESETS: Final[dict[str, dict[str, float] | None]] = {
     ENV_DEFAULT: None,
     "exploration": EXPLORATION,
     "explorer": EXPLORER,
+    "careful": CAREFUL,
 }
+
+#: Shaping terms that are not env terms (applied by a training wrapper), by preset name.
+SHAPING: Final[dict[str, dict[str, float]]] = {"careful": {"clearance": 0.1}}
+
+#: Names of the shaping terms :func:`shaping_weights` may return.
+SHAPING_TERMS: Final[tuple[str, ...]] = ("clearance",)
 
 assert set(EXPLORATION) == set(REWARD_TERMS), "the preset must weight every env reward term"
 
@@ -90,6 +121,73 @@ def reward_preset(name: str) -> dict[str, float] | None:
         raise ValueError(f"unknown reward preset {name!r}; valid: {', '.join(PRESETS)}")
     w = PRESETS[name]
     return None if w is None else dict(w)
+
+
+def shaping_weights(name: str) -> dict[str, float]:
+    """The shaping-term weights of preset ``name`` (empty for presets without shaping)."""
+    reward_preset(name)  # ValueError for an unknown name
+    return dict(SHAPING.get(name, {}))
+
+
+class ClearanceShaping(gym.Wrapper[Any, Any, Any, Any]):
+    """Adds ``weight * clearance`` to the reward; ``clearance = -|v| * proximity`` (see the
+    module docstring), also reported unweighted in ``info["reward_terms"]["clearance"]``.
+
+    Reads only the egocentric observation (``config["observation"] = "egocentric"``): its
+    ``wall_ranges`` (estimated pose, ``n`` rays anticlockwise from the heading) and ``motion``
+    (applied speed / max speed first), so the term uses the belief, never the true pose.
+
+    Args:
+        env: a ``GRRSlam-v0`` env with the egocentric observation.
+        weight: weight of the term (>= 0).
+        gap_scale: gap to the wall [m] below which the term starts (> 0).
+        half_angle: rays within this angle of the direction of motion count [rad], in (0, pi].
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        weight: float = 0.1,
+        gap_scale: float = 1.0,
+        half_angle: float = 3 * math.pi / 8,
+    ) -> None:
+        super().__init__(env)
+        space = env.observation_space
+        if not isinstance(space, gym.spaces.Dict) or not {"wall_ranges", "motion"} <= set(
+            space.spaces
+        ):
+            raise ValueError(
+                "ClearanceShaping needs the egocentric observation (wall_ranges and motion); "
+                "set config['observation'] = 'egocentric'"
+            )
+        if not (math.isfinite(weight) and weight >= 0):
+            raise ValueError(f"weight: expected a finite number >= 0, got {weight!r}")
+        if not (math.isfinite(gap_scale) and gap_scale > 0):
+            raise ValueError(f"gap_scale: expected a finite number > 0, got {gap_scale!r}")
+        if not (0 < half_angle <= math.pi):
+            raise ValueError(f"half_angle: expected a value in (0, pi], got {half_angle!r}")
+        self.weight = float(weight)
+        self.gap_scale = float(gap_scale)
+        n = int(np.prod(space.spaces["wall_ranges"].shape or (0,)))
+        ang = 2 * np.pi * np.arange(n) / n
+        self._ahead = np.cos(ang) >= math.cos(half_angle) - 1e-9
+        self._behind = np.cos(ang) <= -math.cos(half_angle) + 1e-9
+        self.robot_radius = float(env.unwrapped.sim_config.robot_radius)  # type: ignore[attr-defined]
+
+    def clearance(self, obs: dict[str, Any]) -> float:
+        """The unweighted term of observation ``obs`` (<= 0)."""
+        v = float(obs["motion"][0])
+        ranges = np.asarray(obs["wall_ranges"], dtype=np.float64)
+        d = float(ranges[self._ahead if v >= 0 else self._behind].min())
+        proximity = min(max(1.0 - (d - self.robot_radius) / self.gap_scale, 0.0), 1.0)
+        return -abs(v) * proximity
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        term = self.clearance(obs)
+        info = dict(info)
+        info["reward_terms"] = {**dict(info.get("reward_terms") or {}), "clearance": term}
+        return obs, float(reward) + self.weight * term, terminated, truncated, info
 
 
 def with_reward(env_kwargs: dict[str, Any], preset: str) -> dict[str, Any]:
@@ -105,4 +203,16 @@ def with_reward(env_kwargs: dict[str, Any], preset: str) -> dict[str, Any]:
     return out
 
 
-__all__ = ["ENV_DEFAULT", "EXPLORATION", "EXPLORER", "PRESETS", "reward_preset", "with_reward"]
+__all__ = [
+    "CAREFUL",
+    "ENV_DEFAULT",
+    "EXPLORATION",
+    "EXPLORER",
+    "PRESETS",
+    "SHAPING",
+    "SHAPING_TERMS",
+    "ClearanceShaping",
+    "reward_preset",
+    "shaping_weights",
+    "with_reward",
+]

@@ -65,7 +65,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 import grr_env  # noqa: F401  (registers GRRSlam-v0 in this process)
 from agents.curve import LearningCurveCallback
 from agents.observations import WallRanges
-from agents.rewards import reward_preset, with_reward
+from agents.rewards import ClearanceShaping, reward_preset, shaping_weights, with_reward
 from grr_env.registration import ENV_ID
 
 #: Algorithms by name.
@@ -235,6 +235,17 @@ class TrainConfig:
                 f"as JSON), got {type(world).__name__}"
             )
         reward_preset(self.reward)  # ValueError listing the presets
+        if shaping_weights(self.reward):
+            if self.observation != "egocentric":
+                raise ValueError(
+                    f"reward: preset {self.reward!r} has a shaping term that reads the egocentric "
+                    "observation; set env_kwargs['config']['observation'] = 'egocentric'"
+                )
+            if self.vec_env == "native":
+                raise ValueError(
+                    f"reward: preset {self.reward!r} has a shaping term (a wrapper), which the "
+                    "native vector env does not support; use vec_env 'subproc' or 'auto'"
+                )
         wr = self.wall_rays
         if isinstance(wr, bool) or not isinstance(wr, int) or wr < 0:
             raise ValueError(f"wall_rays: expected an int >= 0, got {wr!r}")
@@ -271,6 +282,12 @@ class TrainConfig:
         if self.wall_rays == 0:
             return None
         return functools.partial(WallRanges, n_rays=self.wall_rays)
+
+    def train_wrapper(self) -> Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None:
+        """The wrapper of the training envs: :meth:`wrapper` and then the reward preset's
+        shaping terms (:func:`agents.rewards.shaping_weights`; evaluation uses :meth:`wrapper`
+        only, so its return is the env's)."""
+        return training_wrapper(self.wall_rays, shaping_weights(self.reward))
 
     def make_single_env(self, **overrides: Any) -> gym.Env[Any, Any]:
         """One env as the run trained on (reward preset and observation wrapper applied);
@@ -329,6 +346,31 @@ def tensorboard_available() -> bool:
     return importlib.util.find_spec("tensorboard") is not None
 
 
+def _wrap(
+    env: gym.Env[Any, Any], wall_rays: int, shaping: dict[str, float]
+) -> gym.Env[Any, Any]:
+    if wall_rays > 0:
+        env = WallRanges(env, n_rays=wall_rays)
+    if shaping.get("clearance", 0.0) > 0:
+        env = ClearanceShaping(env, weight=shaping["clearance"])
+    return env
+
+
+def training_wrapper(
+    wall_rays: int, shaping: dict[str, float] | None = None
+) -> Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None:
+    """The training env wrapper: :class:`~agents.observations.WallRanges` with
+    ``wall_rays > 0``, then :class:`~agents.rewards.ClearanceShaping` with a ``clearance``
+    weight in ``shaping``; ``None`` when neither applies."""
+    shaping = dict(shaping or {})
+    unknown = sorted(set(shaping) - {"clearance"})
+    if unknown:
+        raise ValueError(f"shaping: unknown term(s) {unknown}; valid: clearance")
+    if wall_rays == 0 and not shaping:
+        return None
+    return functools.partial(_wrap, wall_rays=wall_rays, shaping=shaping)
+
+
 def make_env(
     env_kwargs: dict[str, Any] | None = None,
     n_envs: int = 1,
@@ -336,12 +378,16 @@ def make_env(
     vec_env: str = "auto",
     start_method: str | None = None,
     wall_rays: int = 0,
+    shaping: dict[str, float] | None = None,
 ) -> VecEnv:
     """``n_envs`` ``GRRSlam-v0`` envs in a ``Monitor`` each (and a
-    :class:`~agents.observations.WallRanges` wrapper with ``wall_rays > 0``), vectorised (see
-    the module docstring); env ``k`` is seeded with ``seed + k`` at its first reset."""
+    :class:`~agents.observations.WallRanges` wrapper with ``wall_rays > 0``, then the shaping
+    wrapper of :func:`training_wrapper`), vectorised (see the module docstring); env ``k`` is
+    seeded with ``seed + k`` at its first reset."""
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env: unknown {vec_env!r}; valid: {', '.join(VEC_ENVS)}")
+    if vec_env == "native" and shaping:
+        raise ValueError("shaping: the native vector env does not support shaping wrappers")
     if vec_env == "native":
         from agents.native_vec import make_native_vec_env
 
@@ -365,8 +411,7 @@ def make_env(
         vec_env_cls=SubprocVecEnv if use_subproc else DummyVecEnv,
         vec_env_kwargs={"start_method": start_method} if use_subproc else None,
         monitor_kwargs={"info_keywords": MONITOR_KEYS},
-        wrapper_class=WallRanges if wall_rays > 0 else None,
-        wrapper_kwargs={"n_rays": wall_rays} if wall_rays > 0 else None,
+        wrapper_class=training_wrapper(wall_rays, shaping),
     )
 
 
@@ -453,6 +498,7 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
         config.vec_env,
         config.start_method,
         config.wall_rays,
+        shaping_weights(config.reward),
     )
     try:
         tb = str(out / "tb") if config.tensorboard else None

@@ -14,7 +14,9 @@ seeded ``0, 1, ...`` once and then run on):
 2. the policy with RSR and with GRR belief on random worlds (``--filter-episodes``).
 
 Greedy and random read the ``belief`` observation (they need world coordinates), the policy its
-own (``egocentric``); the rewards are the same for all. Paired differences are
+own (``egocentric``); the rewards are the same for all (the env's, without training-only shaping
+terms). Random worlds are always the env's default ones (a training ``config["random_world"]``
+is dropped), so every model is compared on the same worlds. Paired differences are
 :func:`grr_env.study.stats.paired_mean_difference` (mean difference, bootstrap 95% interval,
 Wilcoxon signed-rank p). The RMS pose error is also compared over equal driving time (the first
 ``K`` steps, ``K`` the shorter episode of the pair; :func:`agents.evaluate.equal_time_pose_rms`).
@@ -65,6 +67,9 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
         kw.setdefault("config", {})["observation"] = "belief"
         kw["config"].pop("egocentric", None)
     kw["world"] = world
+    # Evaluated on the env's default random worlds, whatever the training distribution was
+    # (a model may train on wider worlds, ``config["random_world"]``): one table for all models.
+    kw.setdefault("config", {}).pop("random_world", None)
     if resampler is not None:
         kw["resampler"] = resampler
     key = {"policy": policy, "env_kwargs": kw, "episodes": episodes, "seed": seed}

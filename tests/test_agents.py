@@ -490,3 +490,85 @@ def test_wall_ranges_wrapper_follows_the_estimate() -> None:
     np.testing.assert_allclose(obs["wall_ranges"], [7.5, 1.25, 2.5, 1.25], atol=1e-5)
     with pytest.raises(ValueError, match="n_rays"):
         WallRanges(gym.make("GRRSlam-v0", **SMALL), n_rays=0)
+
+
+# ------------------------------------------------------------------------ clearance shaping
+
+#: The egocentric observation on a small env (10 particles).
+EGO: dict[str, Any] = {"n_particles": 10, "config": {"observation": "egocentric"}}
+
+
+def test_clearance_shaping_prices_speed_near_a_wall_ahead_from_the_estimate() -> None:
+    from agents.rewards import ClearanceShaping
+
+    env = ClearanceShaping(gym.make("GRRSlam-v0", **EGO), weight=0.1, gap_scale=1.0)
+    bare = gym.make("GRRSlam-v0", **EGO)
+    obs, _ = env.reset(seed=0)
+    bare.reset(seed=0)
+    # paper world start A = (10, 10.75) heading east, wall ahead at x = 17.5 (7.5 m away)
+    assert env.clearance(obs) == 0.0  # standing, walls 1.25 m to the sides
+    full = np.array([1.0, 0.0], dtype=np.float32)
+    terms, gaps = [], []
+    for _ in range(200):
+        obs, r, term, trunc, info = env.step(full)
+        _, r0, _, _, info0 = bare.step(full)
+        c = info["reward_terms"]["clearance"]
+        assert set(info["reward_terms"]) == set(info0["reward_terms"]) | {"clearance"}
+        assert float(r) == pytest.approx(float(r0) + 0.1 * c)  # the env's reward plus the term
+        terms.append(c)
+        gaps.append(float(obs["wall_ranges"][0]) - 0.25)
+        if term or trunc:
+            break
+    assert term, "driving straight east must hit the wall at x = 17.5"
+    t = np.array(terms)
+    g = np.array(gaps)
+    assert np.all(t[g > 1.05] == 0.0)  # no cost far from the wall ahead (estimate noise: 5 cm)
+    near = t[g < 0.9]
+    assert len(near) >= 5 and np.all(near < 0) and np.all(np.diff(near) <= 1e-9)  # grows nearer
+    assert t[-1] <= -0.85 and t.min() >= -1.0
+    # at rest the term is 0 whatever the walls: the cost is on speed, not on position
+    stop = np.array([-1.0, 0.0], dtype=np.float32)  # speed 0 (no reverse by default)
+    env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(stop)
+    assert abs(float(obs["motion"][0])) < 1e-6 and env.clearance(obs) == 0.0
+
+
+def test_clearance_shaping_refuses_other_observations_and_bad_weights() -> None:
+    from agents.rewards import ClearanceShaping, shaping_weights
+
+    with pytest.raises(ValueError, match="egocentric observation"):
+        ClearanceShaping(gym.make("GRRSlam-v0", **SMALL))
+    with pytest.raises(ValueError, match="weight"):
+        ClearanceShaping(gym.make("GRRSlam-v0", **EGO), weight=-1.0)
+    with pytest.raises(ValueError, match="gap_scale"):
+        ClearanceShaping(gym.make("GRRSlam-v0", **EGO), gap_scale=0.0)
+    assert shaping_weights("explorer") == {}
+    assert shaping_weights("careful") == {"clearance": 0.1}
+    with pytest.raises(ValueError, match="unknown reward preset"):
+        shaping_weights("fast")
+    with pytest.raises(ValueError, match="egocentric"):  # a config that could not train
+        TrainConfig(reward="careful", wall_rays=0, env_kwargs=SMALL).validate()
+
+
+def test_careful_run_trains_with_the_shaping_and_loads_safely(tmp_path: Path) -> None:
+    from agents.rewards import CAREFUL, EXPLORER, ClearanceShaping
+
+    assert CAREFUL == EXPLORER  # the env's weights are the explorer's: comparable returns
+    kw = {**EGO, "config": {**EGO["config"], "max_steps": 40}}
+    cfg = TrainConfig(
+        timesteps=64, n_envs=1, seed=1, env_kwargs=kw, reward="careful", wall_rays=0,
+        algo_kwargs=TINY_PPO, vec_env="dummy",
+    )
+    res = train(cfg, tmp_path)
+    model, loaded = load_model(tmp_path)  # the safe loader: rebuilt from config.json
+    assert loaded.reward == "careful" and loaded.to_dict() == cfg.to_dict()
+    assert loaded.wrapper() is None  # evaluation: the env's reward only
+    wrap = loaded.train_wrapper()
+    assert wrap is not None
+    env = wrap(gym.make("GRRSlam-v0", **loaded.resolved_env_kwargs()))
+    assert isinstance(env, ClearanceShaping) and env.weight == 0.1
+    obs, _ = loaded.make_single_env().reset(seed=2)
+    a, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(a)
+    assert res.model_path.is_file() and res.config_path.is_file()
