@@ -63,6 +63,12 @@ the term starts 1.25 m from a wall ahead (a 2.5 m corridor's half width; the rob
 Weight 0.1: full speed with a 0.15 m gap costs 0.085 a step, and a corner taken at full speed
 about 0.4, i.e. under half a landmark, well below what a crash costs (5 plus the landmarks it
 forfeits), so it cannot make crashing pay.
+
+Measured (one run, 1.2M steps on wider random worlds, evaluation seeds 1000+; tables in
+``docs/results/exploration/careful/``): fewer crashes than the shipped ``explorer`` policy
+(random worlds 17/40 against 23/40, paper world 8/10 against 10/10) but slower driving and
+fewer landmarks (21.8 against 25.0 on random worlds); not significant either way, so not
+shipped. The remaining paper-world crashes are slow, at a T junction.
 """
 
 from __future__ import annotations
