@@ -11,7 +11,11 @@ How the batch is laid out (``K`` envs, ``N`` particles, ``F`` landmark slots, ``
   (random worlds have different wall and landmark counts per sub-env);
 * true robot: pose ``(K, 3)``, steering angle, step count and the wall-distance bound ``(K,)``;
 * filter: :class:`filters.batch.FilterBatch` (``(K, N, ...)`` particle sets);
-* observations of one step: padded ``(K, F, 3)`` rows ``(id, range, bearing)`` + counts ``(K,)``.
+* observations of one step: padded ``(K, F, 3)`` rows ``(id, range, bearing)`` + counts ``(K,)``;
+* the egocentric observation (``config["observation"] = "egocentric"``): free-cell and
+  explored-cell grids ``(K, NX, NY)`` padded to the largest world's grid with each sub-env's
+  origin and shape ``(K, 2)``, the applied motion ``(K, 2)``; built every step by the single
+  env's compiled builder :func:`grr_env.observation.observe` over all ``K`` envs at once.
 
 One step is a fixed number of numpy expressions over the env axis plus compiled kernels
 (collision and occlusion: :mod:`grr_env.geometry`'s ``*_batch`` kernels; the filter: the single
@@ -54,6 +58,7 @@ from filters.belief import Belief
 from filters.motion import step as motion_step
 from filters.motion import wrap_angle
 from filters.resampling import get_resampler
+from grr_env import observation as ego
 from grr_env.env import (
     RESET_OPTIONS,
     REWARD_TERMS,
@@ -220,9 +225,25 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         self._prev_h_pose = np.zeros(k)
         self._terms = {t: np.zeros(k) for t in REWARD_TERMS}
 
-        # observation layout (the single env's)
-        self._obs_buf = np.zeros((k, proto._obs_size))
-        self._slices = proto._slices
+        # observation layout (the single env's): the belief or the egocentric observation
+        self._egocentric = bool(proto._egocentric)
+        if self._egocentric:
+            self._ego_params = proto._ego_params
+            self._ego_layout = proto._ego_layout
+            self._obs_buf = np.zeros((k, self._ego_layout.size))
+            self._slices = dict(self._ego_layout.slices)
+            self._ego_origin = np.zeros((k, 2))
+            self._ego_dims = np.ones((k, 2), dtype=np.int64)
+            nx, ny = ego.grid_shape(proto.world.bounds, self._ego_params.cell)
+            self._free = np.zeros((k, nx, ny), dtype=np.bool_)
+            self._explored = np.zeros((k, nx, ny), dtype=np.bool_)
+            self._ego_world: list[World | None] = [None] * k  # world whose free grid is set
+            self._motion = np.zeros((k, 2))
+            turn = sim.max_steer if sim.motion == "bicycle" else sim.max_turn_rate
+            self._motion_scale = np.array([sim.max_speed, turn])
+        else:
+            self._obs_buf = np.zeros((k, proto._obs_size))
+            self._slices = proto._slices
 
         self._np_randoms: list[np.random.Generator | None] = [None] * k
         self._np_random_seeds: list[int | None] = [None] * k
@@ -343,10 +364,52 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         self._collided[j] = False
         self._counts[j] = 0
         self._last_obs_rows[j] = np.zeros((0, 3))
+        if self._egocentric:
+            self._reset_ego_env(j)
         if self._paths is not None:
             for p in self._paths:
                 p[j].clear()
             self._paths[0][j].append(start[:2])
+
+    def _reset_ego_env(self, j: int) -> None:
+        """Sub-env ``j``'s explored grid (cleared) and free cells (of its current world), as
+        the single env's ``_reset_ego_state``; grids padded to the largest world's shape."""
+        p = self._ego_params
+        world = self.worlds[j]
+        nx, ny = ego.grid_shape(world.bounds, p.cell)
+        NX, NY = self._free.shape[1:]
+        if nx > NX or ny > NY:
+            shape = (self.num_envs, max(nx, NX), max(ny, NY))
+            free = np.zeros(shape, dtype=np.bool_)
+            explored = np.zeros(shape, dtype=np.bool_)
+            free[:, :NX, :NY] = self._free
+            explored[:, :NX, :NY] = self._explored
+            self._free, self._explored = free, explored
+        self._explored[j] = False
+        self._motion[j] = 0.0
+        if self._ego_world[j] is world:
+            return
+        xmin, _, ymin, _ = world.bounds
+        self._ego_origin[j] = (xmin, ymin)
+        self._ego_dims[j] = (nx, ny)
+        src = next((i for i, w in enumerate(self._ego_world) if w is world), None)
+        if src is not None:  # same world (e.g. the paper world in every sub-env): copy
+            self._free[j] = self._free[src]
+        else:
+            sl = slice(j, j + 1)
+            ego.free_cells(
+                self._free[sl], self._walls[sl], self._n_walls[sl], self._ego_origin[sl],
+                self._ego_dims[sl], p.cell, p.clearance,
+            )
+        self._ego_world[j] = world
+
+    def explored_cells(self, k: int) -> NDArray[np.bool_]:
+        """Sub-env ``k``'s ``(nx, ny)`` explored grid of the egocentric observation (a copy, as
+        :meth:`grr_env.env.GRRSlamEnv.explored_cells`); empty with the belief observation."""
+        if not self._egocentric or not self._started:
+            return np.zeros((0, 0), dtype=bool)
+        nx, ny = self._ego_dims[k]
+        return np.array(self._explored[k, :nx, :ny])
 
     def _after_reset(self, mask: BoolArray) -> None:
         """Belief moments and reward state of the freshly reset sub-envs."""
@@ -415,7 +478,7 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         self._after_reset(mask)
         self._started = True
         self._done[mask] = False
-        obs = self._observe()
+        obs = self._observe(mask)
         info = self._info(reset=mask)
         return obs, info
 
@@ -513,6 +576,8 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         if c.motion == "bicycle":
             self._steer[active] = applied[active, 1]
         self._applied[active] = applied[active]
+        if self._egocentric:
+            self._motion[active] = applied[active] / self._motion_scale
         self._t[active] += 1
         observing = active & (self._t % c.observe_every == 0)
         # sensor: true range/bearing of every landmark slot, visibility, occlusion
@@ -635,13 +700,40 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
                 self._paths[1][j].append(fb.pose_mean[j, :2])
         return reward
 
-    def _observe(self) -> ObsDict:
+    def _observe(self, mask: BoolArray | None = None) -> ObsDict:
+        """The observations of every sub-env (the single env's builders); with ``mask`` only
+        those sub-envs' rows are rebuilt (the others keep their last observation)."""
         fb = self._fb
-        proto = self._proto
-        _fill_observations(
-            self._obs_buf, proto._obs_starts, fb.pose_mean, fb.pose_cov, fb.mu, fb.cov,
-            fb.seen, fb.ess / self.n_particles, proto._flat_lo, proto._flat_hi,
-        )
+        idx: NDArray[np.intp] | slice = slice(None)
+        buf = self._obs_buf
+        part = False
+        if mask is not None and not mask.all():
+            part = True
+            idx = np.flatnonzero(mask)
+            buf = np.empty((idx.shape[0], self._obs_buf.shape[1]))
+        ess_frac = fb.ess[idx] / self.n_particles
+        if self._egocentric:
+            p = self._ego_params
+            lay = self._ego_layout
+            explored = self._explored[idx] if part else self._explored
+            ego.observe(
+                buf, explored, self._free[idx], self._ego_origin[idx], self._ego_dims[idx],
+                self._walls[idx], self._n_walls[idx], fb.pose_mean[idx], fb.pose_cov[idx],
+                fb.mu[idx], fb.cov[idx], fb.seen[idx], ess_frac, self._motion[idx],
+                lay.starts, lay.lo, lay.hi, p.n_landmarks, p.n_rays, p.ray_range, p.cell,
+                float(p.explore_range or 0.0), self.sim_config.fov, p.lookahead, p.n_sectors,
+                p.coverage_radius,
+            )
+            if part:
+                self._explored[idx] = explored
+        else:
+            proto = self._proto
+            _fill_observations(
+                buf, proto._obs_starts, fb.pose_mean[idx], fb.pose_cov[idx], fb.mu[idx],
+                fb.cov[idx], fb.seen[idx], ess_frac, proto._flat_lo, proto._flat_hi,
+            )
+        if part:
+            self._obs_buf[idx] = buf
         out = self._obs_buf.astype(np.float32)
         return {key: out[:, s] for key, s in self._slices.items()}
 

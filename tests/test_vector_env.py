@@ -274,3 +274,77 @@ def test_start_pose_option_matches_single_env_and_is_checked() -> None:
     np.testing.assert_allclose(obs["pose"][1], o["pose"], atol=TOL)
     with pytest.raises(ValueError, match="start_pose"):
         v.reset(seed=1, options={"start_pose": np.array([-100.0, 0.0, 0.0])})
+
+
+EGO: dict[str, Any] = {"observation": "egocentric"}
+
+
+@pytest.mark.parametrize("world", ["paper", "random"])
+def test_egocentric_equals_single_envs(world: str) -> None:
+    """The egocentric observation (explored grid, wall rays, frontier cues, per sub-env state
+    across autoresets) equals the single env's over whole episodes."""
+    counts = run_lockstep(
+        3, 70, seed=11 if world == "paper" else 5, filter="fastslam2", resampler="grr",
+        n_particles=8, world=world, config={"max_steps": 30, **EGO},
+    )
+    assert counts["autoreset"] >= 3
+
+
+def test_egocentric_same_step_explored_grid_and_final_obs() -> None:
+    """SAME_STEP: the final observation is the episode's last, the reset observation a fresh
+    grid's; the explored grids equal the single envs' (cell for cell) throughout."""
+    kw: dict[str, Any] = {"n_particles": 6, "world": "random", "config": {"max_steps": 6, **EGO}}
+    v = GRRSlamVectorEnv(num_envs=2, autoreset_mode="SameStep", **kw)
+    singles = [gym.make("GRRSlam-v0", **kw) for _ in range(2)]
+    v.reset(seed=3)
+    for k, e in enumerate(singles):
+        e.reset(seed=3 + k)
+    rng = np.random.default_rng(0)
+    ended = 0
+    grew = False
+    for t in range(14):
+        a = _actions(rng, 2)
+        obs, _, term, trunc, info = v.step(a)
+        for k, e in enumerate(singles):
+            o, _, te, tr, _ = e.step(a[k])
+            grid = e.unwrapped.explored_cells()  # type: ignore[attr-defined]
+            grew |= int(grid.sum()) > 0
+            if te or tr:
+                ended += 1
+                for key in o:
+                    np.testing.assert_allclose(info["final_obs"][k][key], o[key], atol=TOL)
+                o, _ = e.reset()
+                grid = e.unwrapped.explored_cells()  # type: ignore[attr-defined]
+            np.testing.assert_array_equal(v.explored_cells(k), grid, err_msg=f"t {t} env {k}")
+            for key in o:
+                np.testing.assert_allclose(obs[key][k], o[key], atol=TOL, err_msg=key)
+        ended_now = term | trunc
+        assert ended_now.any() == ("final_obs" in info)
+        if ended_now.any():
+            np.testing.assert_array_equal(info["_final_obs"], ended_now)
+    assert ended >= 2 and grew
+
+
+def test_sb3_adapter_egocentric() -> None:
+    """The SB3 adapter serves the egocentric observation (its own Dict space) unchanged."""
+    pytest.importorskip("stable_baselines3")
+    from agents.native_vec import make_native_vec_env
+
+    kw: dict[str, Any] = {"n_particles": 6, "config": {"max_steps": 5, **EGO}}
+    venv = make_native_vec_env(2, seed=4, **kw)
+    single = gym.make("GRRSlam-v0", **kw)
+    assert venv.observation_space == single.observation_space
+    obs = venv.reset()
+    o, _ = single.reset(seed=4)
+    a = np.array([[0.5, 0.2], [0.3, -0.1]], dtype=np.float32)
+    for _ in range(7):
+        for key in o:
+            np.testing.assert_allclose(obs[key][0], o[key], atol=TOL, err_msg=key)
+        obs, _, dones, infos = venv.step(a)
+        o, _, te, tr, _ = single.step(a[0])
+        assert bool(dones[0]) == (te or tr)
+        if te or tr:
+            for key in o:
+                np.testing.assert_allclose(infos[0]["terminal_observation"][key], o[key],
+                                           atol=TOL)
+            o, _ = single.reset()
