@@ -333,28 +333,25 @@ class FilterBatch:
         gather(
             due, self.ancestors, self.poses, self.lm_mean.reshape(k, n, 2 * f),
             self.lm_cov.reshape(k, n, 4 * f), self.logw, self._uniform_logw,
-            self._scratch_m, self._scratch_c, self.pv.reshape(k, n, 9),
+            self._scratch_m, self._scratch_c, self.pv.reshape(k, n, 9), self.seen,
         )
         self.distinct[act] = _distinct(anc, n)
 
     def moments(self, active: BoolArray) -> None:
         """The belief moments of every active env (``weights``, ``pose_mean``, ``pose_cov``,
         ``mu``, ``cov``; :meth:`filters.fastslam.FastSLAMBase.belief`'s arithmetic)."""
-        act = np.flatnonzero(active)
-        self.weights[act] = np.exp(self.logw[act])
+        if active.all():
+            np.exp(self.logw, out=self.weights)
+        else:
+            act = np.flatnonzero(active)
+            self.weights[act] = np.exp(self.logw[act])
+        finite = np.ones(self.n_envs, dtype=bool)
         belief_moments_batch(
             active, self.weights, self.poses, self.lm_mean, self.lm_cov, self.seen,
-            self.pose_mean, self.pose_cov, self.mu, self.cov,
-        )
-        seen = self.seen[act]
-        finite = (
-            np.isfinite(self.pose_cov[act]).all(axis=(1, 2))
-            & np.isfinite(self.pose_mean[act]).all(axis=1)
-            & (np.isfinite(self.mu[act]).all(axis=2) | ~seen).all(axis=1)
-            & (np.isfinite(self.cov[act]).all(axis=(2, 3)) | ~seen).all(axis=1)
+            self.pose_mean, self.pose_cov, self.mu, self.cov, finite,
         )
         if not finite.all():
-            k = int(act[np.flatnonzero(~finite)[0]])
+            k = int(np.flatnonzero(~finite)[0])
             # FastSLAMBase._checked_moments
             raise FilterDivergedError(
                 f"env {k}, step {int(self.steps[k])}: the belief's moments overflowed "

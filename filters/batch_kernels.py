@@ -222,22 +222,29 @@ def normalise(
 def gather(
     resampled: BoolArray, idx: IntArray, poses: FloatArray, lm_mean: FloatArray,
     lm_cov: FloatArray, logw: FloatArray, uniform_logw: float, scratch_m: FloatArray,
-    scratch_c: FloatArray, pv: FloatArray,
+    scratch_c: FloatArray, pv: FloatArray, seen: BoolArray,
 ) -> None:
     """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform.
 
     ``lm_mean (K, N, 2F)``, ``lm_cov (K, N, 4F)`` and ``pv (K, N, 9)`` are flat views of the
     landmark arrays and the carried prior covariances; ``scratch_m (N, 2F)``, ``scratch_c
     (N, 4F)`` are work buffers. Rows that keep their own particle (``idx[k, p] == p``) are not
-    copied (all sources are read before any row is written)."""
+    copied (all sources are read before any row is written), and only the slots of landmarks
+    with ``seen[k, q]`` are: an unseen slot holds the reset value (0) in every particle — only
+    the map update writes a slot, and it marks it seen — so copying it changes nothing."""
     n = poses.shape[1]
+    f = seen.shape[1]
     p3 = np.empty((n, 3))
     p9 = np.empty((n, 9))
-    dm = lm_mean.shape[2]
-    dc = lm_cov.shape[2]
+    slots = np.empty(f, dtype=np.intp)
     for k in range(poses.shape[0]):
         if not resampled[k]:
             continue
+        ns = 0
+        for q in range(f):
+            if seen[k, q]:
+                slots[ns] = q
+                ns += 1
         for p in range(n):
             s = idx[k, p]
             if s == p:
@@ -246,10 +253,12 @@ def gather(
                 p3[p, i] = poses[k, s, i]
             for i in range(9):
                 p9[p, i] = pv[k, s, i]
-            for i in range(dm):
-                scratch_m[p, i] = lm_mean[k, s, i]
-            for i in range(dc):
-                scratch_c[p, i] = lm_cov[k, s, i]
+            for j in range(ns):
+                q = slots[j]
+                scratch_m[p, 2 * q] = lm_mean[k, s, 2 * q]
+                scratch_m[p, 2 * q + 1] = lm_mean[k, s, 2 * q + 1]
+                for i in range(4 * q, 4 * q + 4):
+                    scratch_c[p, i] = lm_cov[k, s, i]
         for p in range(n):
             logw[k, p] = uniform_logw
             if idx[k, p] == p:
@@ -258,20 +267,24 @@ def gather(
                 poses[k, p, i] = p3[p, i]
             for i in range(9):
                 pv[k, p, i] = p9[p, i]
-            for i in range(dm):
-                lm_mean[k, p, i] = scratch_m[p, i]
-            for i in range(dc):
-                lm_cov[k, p, i] = scratch_c[p, i]
+            for j in range(ns):
+                q = slots[j]
+                lm_mean[k, p, 2 * q] = scratch_m[p, 2 * q]
+                lm_mean[k, p, 2 * q + 1] = scratch_m[p, 2 * q + 1]
+                for i in range(4 * q, 4 * q + 4):
+                    lm_cov[k, p, i] = scratch_c[p, i]
 
 
 @_jit
 def belief_moments_batch(
     active: BoolArray, w: FloatArray, poses: FloatArray, lm_mean: FloatArray,
     lm_cov: FloatArray, seen: BoolArray, pose_mean: FloatArray, pose_cov: FloatArray,
-    mu: FloatArray, cov: FloatArray,
+    mu: FloatArray, cov: FloatArray, finite: BoolArray,
 ) -> None:
     """:func:`filters.kernels.belief_moments` of every active env into ``pose_mean (K, 3)``,
-    ``pose_cov (K, 3, 3)``, ``mu (K, F, 2)`` and ``cov (K, F, 2, 2)``."""
+    ``pose_cov (K, 3, 3)``, ``mu (K, F, 2)`` and ``cov (K, F, 2, 2)``; ``finite[k]``: every
+    pose moment and every seen landmark's moments are finite (the single filter's check)."""
+    f = seen.shape[1]
     for k in range(poses.shape[0]):
         if not active[k]:
             continue
@@ -280,6 +293,18 @@ def belief_moments_batch(
         pose_cov[k] = pc
         mu[k] = m
         cov[k] = c
+        ok = True
+        for i in range(3):
+            ok = ok and math.isfinite(pm[i])
+            for j in range(3):
+                ok = ok and math.isfinite(pc[i, j])
+        for q in range(f):
+            if seen[k, q]:
+                ok = ok and math.isfinite(m[q, 0]) and math.isfinite(m[q, 1])
+                for i in range(2):
+                    for j in range(2):
+                        ok = ok and math.isfinite(c[q, i, j])
+        finite[k] = ok
 
 
 __all__ = [

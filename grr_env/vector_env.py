@@ -778,11 +778,14 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
             "step": self._t.copy(),
         }
         terms: dict[str, Any] = {t: self._terms[t].copy() for t in REWARD_TERMS}
-        for t in REWARD_TERMS:
-            terms["_" + t] = np.ones(k, dtype=bool)
+        keys = list(info)
+        # every mask True: rows of one array (one allocation; each key its own row)
+        masks = np.ones((len(REWARD_TERMS) + len(keys) + 1, k), dtype=bool)
+        for i, t in enumerate(REWARD_TERMS):
+            terms["_" + t] = masks[i]
         info["reward_terms"] = terms
-        for key in list(info):
-            info["_" + key] = np.ones(k, dtype=bool)
+        for i, key in enumerate((*keys, "reward_terms")):
+            info["_" + key] = masks[len(REWARD_TERMS) + i]
         return info
 
     # ------------------------------------------------------------------ rendering

@@ -11,6 +11,7 @@ from gymnasium.vector import AutoresetMode
 
 import filters
 import grr_env  # noqa: F401  (registers GRRSlam-v0)
+from grr_env.env import GRRSlamEnv
 from grr_env.vector_env import GRRSlamVectorEnv
 
 TOL = 1e-6
@@ -348,3 +349,39 @@ def test_sb3_adapter_egocentric() -> None:
                 np.testing.assert_allclose(infos[0]["terminal_observation"][key], o[key],
                                            atol=TOL)
             o, _ = single.reset()
+
+
+@pytest.mark.parametrize("filter_name", ["fastslam1", "fastslam2"])
+def test_filter_state_bit_identical_to_single_envs(filter_name: str) -> None:
+    """The batched filter's particle state (poses, landmark means and covariances, log-weights)
+    equals each single env's filter bit for bit through resampling and autoresets."""
+    kw: dict[str, Any] = {"filter": filter_name, "resampler": "grr", "n_particles": 16,
+                          "world": "random", "config": {"max_steps": 20}}
+    v = GRRSlamVectorEnv(num_envs=2, **kw)
+    singles = [GRRSlamEnv(**kw) for _ in range(2)]
+    v.reset(seed=21)
+    for k, e in enumerate(singles):
+        e.reset(seed=21 + k)
+    rng = np.random.default_rng(1)
+    fb = v.filter_batch
+    done = [False, False]
+    resampled = 0
+    for _ in range(45):
+        a = _actions(rng, 2)
+        v.step(a)
+        for k, e in enumerate(singles):
+            if done[k]:
+                e.reset()
+                done[k] = False
+            else:
+                _, _, te, tr, _ = e.step(a[k])
+                done[k] = te or tr
+            flt = e.filter
+            np.testing.assert_array_equal(fb.poses[k], flt._poses)
+            np.testing.assert_array_equal(fb.lm_mean[k], flt._lm_mean)
+            np.testing.assert_array_equal(fb.lm_cov[k], flt._lm_cov)
+            np.testing.assert_array_equal(fb.logw[k], flt._logw)
+            np.testing.assert_array_equal(fb.pose_mean[k], e.belief.pose_mean)
+            np.testing.assert_array_equal(fb.mu[k], e.belief.landmark_means)
+            resampled += int(fb.resampled[k])
+    assert resampled >= 10
