@@ -164,6 +164,7 @@ class FilterBatch:
         self._scratch_m = np.empty((n, 2 * f))
         self._scratch_c = np.empty((n, 4 * f))
         self._eps = np.zeros((k, n, 3 if self.kind == FS2 else 2))
+        self._eps_views = list(self._eps)  # per-env views (no indexing per step)
         self._uniform_logw = float(-np.log(n))
         #: envs per chunk of :meth:`step` (default all: smaller chunks, to keep a chunk's
         #: particle sets in cache, measured slower at K = 32, N = 50, F = 50)
@@ -217,9 +218,14 @@ class FilterBatch:
         act = np.flatnonzero(active)
         eps = self._eps
         rngs = self.rngs
-        for k in act:
-            if draws_pose_noise(self.kind, self.carry, int(counts[k])):
-                rngs[k].standard_normal(out=eps[k])  # the stream of standard_normal((n, d))
+        views = self._eps_views
+        if self.kind == FS1 or not self.carry:
+            for k in act.tolist():
+                rngs[k].standard_normal(out=views[k])  # the stream of standard_normal((n, d))
+        else:
+            for k in act.tolist():
+                if draws_pose_noise(self.kind, self.carry, int(counts[k])):
+                    rngs[k].standard_normal(out=views[k])
         if self.kind == FS1 and act.size:
             with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected below
                 moved = fs1_move(
@@ -280,9 +286,9 @@ class FilterBatch:
         self.ancestors[act[~due[act]]] = self._ident
         due_idx = act[due[act]]
         if self._fast is not None:
-            v = self._v
-            for k in due_idx:
-                v[k] = 1.0 - self.rngs[k].random()  # the one uniform RSR / GRR draw
+            rngs = self.rngs
+            # the one uniform RSR / GRR draw per env (1 - U in float64, as the resamplers)
+            self._v[due_idx] = [1.0 - rngs[k].random() for k in due_idx.tolist()]
         if self._fast == "rsr":
             rsr_batch(due, self.pre_w, self._v, self.ancestors)
         elif self._fast == "grr":

@@ -611,7 +611,24 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         keep = np.ones(rows_k.shape[0], dtype=bool) if p_detect < 1.0 else None
         e_obs = np.zeros((rows_k.shape[0], 2))
         combined = c.control_noise and sensor_noise and keep is None
-        for j in np.flatnonzero(active):
+        act = np.flatnonzero(active)
+        if combined and act.size:
+            # each env draws its control noise and its observation noise in one call (the
+            # stream of standard_normal(2) then standard_normal((n, 2))); the draws are
+            # concatenated once and scattered by index (the same doubles, no arithmetic)
+            sizes = 2 + 2 * counts[act]
+            flat = np.concatenate(
+                [rngs[j].standard_normal(sz)  # type: ignore[union-attr]
+                 for j, sz in zip(act.tolist(), sizes.tolist(), strict=True)]
+            )
+            base = np.zeros(k, dtype=np.intp)
+            base[act] = np.cumsum(sizes) - sizes
+            e_ctrl[act] = flat[base[act, None] + np.arange(2)]
+            if rows_k.shape[0]:
+                pos = np.arange(rows_k.shape[0]) - off[rows_k]
+                e_obs = flat[(base[rows_k] + 2 + 2 * pos)[:, None] + np.arange(2)]
+            act = act[:0]
+        for j in act:
             rng = rngs[j]
             assert rng is not None
             nj = int(counts[j])
