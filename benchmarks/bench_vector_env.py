@@ -12,10 +12,10 @@ policy's cost is not timed. Sub-envs that end are autoreset (next-step mode).
 Timing: ``rounds`` rounds; in each, the single env and every ``K`` are timed over the same
 action block (interleaved, so load changes on a shared machine hit all cases alike). Printed per
 case: the median and the interquartile range of the aggregate rate [env-steps/s] over rounds
-(wall clock), the median ratio to the single env's rate *in the same round*, and the median
-rate per CPU-second of this process (``time.process_time``: what one thread does when it
-has the core to itself; on a shared machine the wall-clock rate is lower). Goal (issue 12):
->= 20,000 env-steps/s at K = 32, >= 10x the single env, 128 envs within 2 GB.
+(wall clock) and its median ratio to the single env's rate *in the same round*, and the same
+three for the rate per CPU-second of this process (``time.process_time``: what one thread
+does when it has the core to itself; on a shared machine the wall-clock rate is lower).
+Goal (issue 12): >= 20,000 env-steps/s at K = 32, >= 10x the single env, 128 envs within 2 GB.
 
 Memory per env: the batch's state arrays (``GRRSlamVectorEnv.memory_bytes() / K``) and the
 process's resident-set growth when a K = 128 vector env is built, reset and stepped, / 128.
@@ -116,19 +116,24 @@ def bench_steps(args: argparse.Namespace) -> None:
             ratios[k].append(r / s)
     print(f"{args.filter} + {args.resampler}, N = {args.n_particles}, paper world, "
           f"{len(block)} steps x {args.rounds} rounds (one thread)")
-    print(f"  {'case':<8s} {'env-steps/s median':>19s} {'IQR':>20s} {'x single (median)':>18s}"
-          f" {'per CPU-s':>10s} {'state MB/env':>13s}")
+    print(f"  {'case':<8s} {'wall env-steps/s':>17s} {'IQR':>18s} {'x single':>9s}"
+          f" {'per CPU-s':>10s} {'IQR':>18s} {'x single':>9s} {'state MB/env':>13s}")
+    single_cpu = np.asarray(cpu_rates["single"])
     for name, rs in rates.items():
         a = np.asarray(rs)
+        c = np.asarray(cpu_rates[name])
         q1, q3 = np.percentile(a, [25, 75])
-        cpu_rate = float(np.median(cpu_rates[name]))
+        c1, c3 = np.percentile(c, [25, 75])
         if name == "single":
-            extra = f"{'1.0':>18s} {cpu_rate:10,.0f} {'':>13s}"
+            ratio, cpu_ratio, mem = "1.0", "1.0", ""
         else:
             k = int(name[2:])
-            mem = venvs[k].memory_bytes() / k / 2**20
-            extra = f"{np.median(ratios[k]):18.1f} {cpu_rate:10,.0f} {mem:13.2f}"
-        print(f"  {name:<8s} {np.median(a):19,.0f} {f'[{q1:,.0f}, {q3:,.0f}]':>20s} {extra}")
+            ratio = f"{np.median(ratios[k]):.1f}"
+            cpu_ratio = f"{np.median(c / single_cpu):.1f}"
+            mem = f"{venvs[k].memory_bytes() / k / 2**20:.2f}"
+        print(f"  {name:<8s} {np.median(a):17,.0f} {f'[{q1:,.0f}, {q3:,.0f}]':>18s} {ratio:>9s}"
+              f" {np.median(c):10,.0f} {f'[{c1:,.0f}, {c3:,.0f}]':>18s} {cpu_ratio:>9s}"
+              f" {mem:>13s}")
 
 
 def bench_memory(args: argparse.Namespace) -> None:

@@ -34,6 +34,7 @@ from filters.batch_kernels import (
     FS1,
     FS2,
     belief_moments_batch,
+    distinct_batch,
     draws_pose_noise,
     fs1_move,
     gather,
@@ -58,15 +59,6 @@ from filters.validation import MAX_COORDINATE
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
-
-def _distinct(idx: IntArray, n: int) -> IntArray:
-    """``(K,)`` distinct values per row of ``idx (K, N)`` (values in ``0 .. n-1``)."""
-    k = idx.shape[0]
-    marks = np.zeros((k, n), dtype=bool)
-    marks[np.arange(k)[:, None], idx] = True
-    out: IntArray = marks.sum(axis=1).astype(np.intp)
-    return out
-
 
 class FilterBatch:
     """``K`` FastSLAM filters (one filter class, resampler and parameter set) with stacked state.
@@ -165,6 +157,11 @@ class FilterBatch:
         self._scratch_c = np.empty((n, 4 * f))
         self._eps = np.zeros((k, n, 3 if self.kind == FS2 else 2))
         self._eps_views = list(self._eps)  # per-env views (no indexing per step)
+        #: flat views of the landmark means, covariances and carried priors (for gather)
+        self._flat = (
+            self.lm_mean.reshape(k, n, 2 * f), self.lm_cov.reshape(k, n, 4 * f),
+            self.pv.reshape(k, n, 9),
+        )
         self._uniform_logw = float(-np.log(n))
         #: envs per chunk of :meth:`step` (default all: smaller chunks, to keep a chunk's
         #: particle sets in cache, measured slower at K = 32, N = 50, F = 50)
@@ -328,20 +325,20 @@ class FilterBatch:
                     self._grr_obj[k] = result.grr
                     self._grr_kind[k] = 2
                     self.grr_selected[k] = result.grr.n_selected
-        anc = self.ancestors[act]
-        if anc.size and (anc.min() < 0 or anc.max() >= n):
-            bad = int(act[np.flatnonzero((anc < 0).any(axis=1) | (anc >= n).any(axis=1))[0]])
-            raise ValueError(
-                f"resampler {self.resamplers[bad].name!r} returned invalid indices "
-                f"(expected values in [0, {n}))"
-            )
-        k, f = self.n_envs, self.n_landmarks
+        if self._fast is None:  # compiled RSR / GRR give valid indices by construction
+            anc = self.ancestors[act]
+            if anc.size and (anc.min() < 0 or anc.max() >= n):
+                bad = int(act[np.flatnonzero((anc < 0).any(axis=1) | (anc >= n).any(axis=1))[0]])
+                raise ValueError(
+                    f"resampler {self.resamplers[bad].name!r} returned invalid indices "
+                    f"(expected values in [0, {n}))"
+                )
+        m, c, pv = self._flat
         gather(
-            due, self.ancestors, self.poses, self.lm_mean.reshape(k, n, 2 * f),
-            self.lm_cov.reshape(k, n, 4 * f), self.logw, self._uniform_logw,
-            self._scratch_m, self._scratch_c, self.pv.reshape(k, n, 9), self.seen,
+            due, self.ancestors, self.poses, m, c, self.logw, self._uniform_logw,
+            self._scratch_m, self._scratch_c, pv, self.seen,
         )
-        self.distinct[act] = _distinct(anc, n)
+        distinct_batch(mask, self.ancestors, self.distinct)
 
     def moments(self, active: BoolArray) -> None:
         """The belief moments of every active env (``weights``, ``pose_mean``, ``pose_cov``,

@@ -311,6 +311,7 @@ __all__ = [
     "FS1",
     "FS2",
     "belief_moments_batch",
+    "distinct_batch",
     "draws_pose_noise",
     "fs1_move",
     "gather",
@@ -319,6 +320,25 @@ __all__ = [
     "propose_and_fuse",
     "rsr_batch",
 ]
+
+
+@_jit
+def distinct_batch(active: BoolArray, idx: IntArray, out: IntArray) -> None:
+    """``out[k]``: distinct values in ``idx[k] (N,)`` (values in ``0 .. N-1``) of every active
+    env."""
+    n = idx.shape[1]
+    marks = np.zeros(n, dtype=np.bool_)
+    for k in range(idx.shape[0]):
+        if not active[k]:
+            continue
+        marks[:] = False
+        c = 0
+        for p in range(n):
+            s = idx[k, p]
+            if not marks[s]:
+                marks[s] = True
+                c += 1
+        out[k] = c
 
 
 @_jit
