@@ -385,3 +385,25 @@ def test_filter_state_bit_identical_to_single_envs(filter_name: str) -> None:
             np.testing.assert_array_equal(fb.mu[k], e.belief.landmark_means)
             resampled += int(fb.resampled[k])
     assert resampled >= 10
+
+
+@pytest.mark.parametrize(
+    ("wall_rays", "config"), [(16, {}), (0, EGO)], ids=["default-belief+rays", "egocentric"]
+)
+def test_train_on_native_vector_env(tmp_path: Any, wall_rays: int, config: dict[str, Any]) -> None:
+    """``grr-slam train --vec-env native`` trains with the default observation (belief + 16 wall
+    rays) and with the egocentric one; the policy sees the single env's observation space."""
+    pytest.importorskip("stable_baselines3")
+    from agents.native_vec import NativeVecEnv
+    from agents.train import TrainConfig, train
+
+    cfg = TrainConfig(
+        timesteps=64, n_envs=2, vec_env="native", wall_rays=wall_rays,
+        env_kwargs={"n_particles": 6, "config": {"max_steps": 20, **config}},
+        algo_kwargs={"n_steps": 32, "batch_size": 32, "n_epochs": 1},
+    )
+    res = train(cfg, tmp_path)
+    assert res.model.num_timesteps >= 64 and res.model_path.exists()
+    venv = res.model.get_env()
+    assert venv is not None and isinstance(venv.unwrapped, NativeVecEnv)
+    assert res.model.observation_space == cfg.make_single_env().observation_space
