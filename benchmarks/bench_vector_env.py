@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/bench_vector_env.py                 # K = 1, 8, 32, 128
     .venv/bin/python benchmarks/bench_vector_env.py --quick         # fewer rounds
     .venv/bin/python benchmarks/bench_vector_env.py --ppo           # + PPO timesteps/s
+    .venv/bin/python benchmarks/bench_vector_env.py --observation egocentric --k 32
 
 Scenario: the paper world, FastSLAM 2.0 (or ``--filter``) with GRR (or ``--resampler``), 50
 particles; the actions are the truth-driven waypoint autopilot's over the first ``--steps`` steps
@@ -79,14 +80,19 @@ def time_vector(venv: GRRSlamVectorEnv, actions: np.ndarray) -> tuple[float, flo
     return time.perf_counter() - t0, time.process_time() - c0
 
 
+def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The env's keyword arguments of the benchmark (filter, resampler, N, observation)."""
+    return {"filter": args.filter, "resampler": args.resampler, "n_particles": args.n_particles,
+            "config": {"observation": args.observation}}
+
+
 def rss_mb() -> float:
     """Peak resident set size of this process [MB] (Linux: ru_maxrss is in kB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def bench_steps(args: argparse.Namespace) -> None:
-    kw: dict[str, Any] = {"filter": args.filter, "resampler": args.resampler,
-                          "n_particles": args.n_particles}
+    kw = env_kwargs(args)
     actions = record_actions(args.warmup + args.steps, seed=0)
     warm, block = actions[: args.warmup], actions[args.warmup :]
     single = GRRSlamEnv(**kw)
@@ -115,6 +121,7 @@ def bench_steps(args: argparse.Namespace) -> None:
             cpu_rates[f"K={k}"].append(k * len(block) / cpu)
             ratios[k].append(r / s)
     print(f"{args.filter} + {args.resampler}, N = {args.n_particles}, paper world, "
+          f"{args.observation} observation, "
           f"{len(block)} steps x {args.rounds} rounds (one thread)")
     print(f"  {'case':<8s} {'wall env-steps/s':>17s} {'IQR':>18s} {'x single':>9s}"
           f" {'per CPU-s':>10s} {'IQR':>18s} {'x single':>9s} {'state MB/env':>13s}")
@@ -137,8 +144,7 @@ def bench_steps(args: argparse.Namespace) -> None:
 
 
 def bench_memory(args: argparse.Namespace) -> None:
-    kw: dict[str, Any] = {"filter": args.filter, "resampler": args.resampler,
-                          "n_particles": args.n_particles}
+    kw = env_kwargs(args)
     before = rss_mb()
     v = GRRSlamVectorEnv(num_envs=128, **kw)
     v.reset(seed=0)
@@ -160,8 +166,7 @@ def bench_ppo(args: argparse.Namespace) -> None:
     from agents.native_vec import make_native_vec_env
 
     torch.set_num_threads(1)
-    kw: dict[str, Any] = {"filter": args.filter, "resampler": args.resampler,
-                          "n_particles": args.n_particles}
+    kw = env_kwargs(args)
     n = args.ppo_envs
     cases = {
         "native": lambda: make_native_vec_env(n, seed=0, **kw),
@@ -188,6 +193,7 @@ def main() -> None:
     p.add_argument("--filter", default="fastslam2")
     p.add_argument("--resampler", default="grr")
     p.add_argument("--n-particles", type=int, default=50)
+    p.add_argument("--observation", default="belief", help="belief | egocentric")
     p.add_argument("--k", default="1,8,32,128", help="comma-separated K values")
     p.add_argument("--steps", type=int, default=200, help="steps per timed block")
     p.add_argument("--warmup", type=int, default=50)
