@@ -5,6 +5,7 @@
 Per point: the share of GRR's resampling steps on which it selected any particle, how many it
 selected when it did, and the mean over all resampling steps (the summary's grr_selected).
 """
+
 import json
 from pathlib import Path
 
