@@ -24,10 +24,16 @@ One step (:meth:`FastSLAMBase.step`)
    underflow or non-finite likelihoods) the weights are reset to uniform and
    :attr:`Belief.weights_reset` is set — never NaN. Particles whose state became non-finite get
    zero weight and are counted in ``Belief.diagnostics["nonfinite_particles"]``; if all do, the step
-   raises :class:`FilterDivergedError`.
+   raises :class:`FilterDivergedError`. FastSLAM 1.0 also counts a particle driven beyond
+   ``|x|, |y| <=`` :data:`~filters.validation.MAX_COORDINATE` (1e9 m, where float64 stops
+   resolving :data:`~filters.validation.MIN_RANGE`) as non-finite.
 5. **Resample** with the configured scheme (every step — the paper — or when
    ``ESS < resample_threshold * N``). Resampling copies everything a particle carries,
    including a carried motion prior.
+6. **Check** the belief's moments (weighted mean and covariance of the poses and landmarks,
+   computed once per step and reused by :meth:`~FastSLAMBase.belief`): if any is non-finite
+   (a spread beyond ~1e154 m overflows the squares) the step raises
+   :class:`FilterDivergedError`. After that error the filter must be ``reset``.
 
 FastSLAM 2.0: the proposal, and the motion prior carried between observations
 -----------------------------------------------------------------------------
@@ -96,7 +102,11 @@ copies diverge at the next sample.
 ``N(f(x, u), Gu Q Gu^T + F)`` refined by that step's observations of mapped landmarks — the
 prior alone when there are none. Where observations are sparser than controls it refines only
 the last step's prior, and the proposal misses the noise of the steps before it, so the weights
-are more uneven (lower ESS) than they need be. Kept for comparison (``fastslam2_per_step``).
+are more uneven (lower ESS) than they need be. Kept for comparison (``fastslam2_per_step``),
+and because the carried Gaussian is an approximation too: on simulated sparse traces the carried
+prior raises the ESS, cuts the resampling and is not less accurate; on MRCLAM robot 1 which
+proposal is the more accurate depends on the odometry noise model
+(``docs/results/sparse/README.md``).
 
 A landmark observed twice in one step is handled in rounds (the second sighting updates the
 estimate the first produced); the proposal uses every sighting of a landmark mapped before the step.
@@ -106,19 +116,20 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any, Self, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from filters import kernels
+from filters import batch_kernels, kernels
 from filters.belief import Belief, GrrSelection
 from filters.landmarks import symmetrize
 from filters.motion import MOTION_MODELS, wrap_angle
-from filters.motion import step as motion_step
 from filters.registry import register_filter
 from filters.resampling import Resampler, get_resampler
 from filters.validation import (
+    MAX_COORDINATE,
     check_control,
     check_cov,
     check_dt,
@@ -129,6 +140,10 @@ from filters.validation import (
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+
+_NO_IDS = np.zeros(0, dtype=np.intp)
+_NO_Z = np.zeros((0, 2))
+_ONE_ACTIVE = np.ones(1, dtype=np.bool_)
 
 #: FastSLAM 2.0 proposals (:class:`FastSLAM2` ``proposal=``); the first is the default.
 PROPOSALS: tuple[str, ...] = ("interval", "per_step")
@@ -149,6 +164,37 @@ class FilterDivergedError(FloatingPointError):
     """Every particle's state became non-finite: the filter cannot continue."""
 
 
+@dataclass(frozen=True)
+class _Moments:
+    """:meth:`FastSLAMBase.belief`'s moments of one state (``state``: the arrays they came
+    from, compared by identity together with ``step``)."""
+
+    state: tuple[NDArray[Any], ...]
+    step: int
+    weights: FloatArray
+    pose_mean: FloatArray
+    pose_cov: FloatArray
+    landmark_means: FloatArray
+    landmark_covs: FloatArray
+
+    def is_current(self, flt: FastSLAMBase) -> bool:
+        """Whether ``flt`` still holds the state these moments describe."""
+        now = (flt._poses, flt._lm_mean, flt._lm_cov, flt._logw, flt._seen)
+        return self.step == flt._step and all(a is b for a, b in zip(now, self.state, strict=True))
+
+
+def mark_far_poses(poses: FloatArray) -> FloatArray:
+    """``poses (N, 3)`` with every particle beyond ``|x|, |y| <=``
+    :data:`~filters.validation.MAX_COORDINATE` (or non-finite) set to NaN, in place: float64
+    cannot resolve a landmark near such a pose (zero distances in the EKF), so the particle has
+    diverged; the step's non-finite check then drops it (all of them:
+    :class:`FilterDivergedError`). Call on freshly sampled poses, before the map update."""
+    if not np.abs(poses[:, :2]).max() <= MAX_COORDINATE:  # NaN fails this test too
+        far = ~(np.abs(poses[:, :2]) <= MAX_COORDINATE).all(axis=1)
+        poses[far] = np.nan
+    return poses
+
+
 def _cholesky(cov: FloatArray) -> FloatArray:
     """Batched Cholesky factor; retries with a relative jitter if rounding broke definiteness."""
     try:
@@ -158,19 +204,6 @@ def _cholesky(cov: FloatArray) -> FloatArray:
         scale = np.trace(cov, axis1=-2, axis2=-1)[..., None, None]
         eye = np.eye(cov.shape[-1])
         return np.linalg.cholesky(symmetrize(cov) + 1e-12 * scale * eye + 1e-300 * eye)
-
-
-def _occurrence_rounds(ids: IntArray) -> list[NDArray[np.intp]]:
-    """Split observation rows into rounds in which every landmark id occurs at most once."""
-    if ids.size == np.unique(ids).size:
-        return [np.arange(ids.size, dtype=np.intp)]
-    order = np.argsort(ids, kind="stable")
-    sorted_ids = ids[order]
-    first = np.r_[True, sorted_ids[1:] != sorted_ids[:-1]]
-    group_start = np.maximum.accumulate(np.where(first, np.arange(ids.size), 0))
-    rank = np.empty(ids.size, dtype=np.intp)
-    rank[order] = np.arange(ids.size) - group_start
-    return [np.flatnonzero(rank == r) for r in range(int(rank.max()) + 1)]
 
 
 class FastSLAMBase:
@@ -203,6 +236,8 @@ class FastSLAMBase:
     """
 
     name = "fastslam"
+    #: :mod:`filters.batch_kernels` kind of the compiled step (set by the subclasses).
+    _kernel_kind = 0
     #: Subclasses that implement ``association != "known"`` themselves set this.
     _handles_association = False
 
@@ -349,21 +384,41 @@ class FastSLAMBase:
             raise RuntimeError("call reset(initial_pose) before step()")
         u = check_control(control)
         dt = check_dt(dt)
-        obs = check_observations(observations, self.n_landmarks)
-        ids = obs[:, 0].astype(np.intp)
-        z = obs[:, 1:3]
-        known_before = self._seen[ids]
-
-        logw = self._logw.copy()
-        logw += self._sample_poses(u, dt, ids[known_before], z[known_before])
-        for rows in _occurrence_rounds(ids):
-            logw += self._fuse(ids[rows], z[rows])
-
-        nonfinite = kernels.nonfinite_particles(
-            self._poses, self._lm_mean, self._lm_cov, ids, logw
+        obs = np.ascontiguousarray(check_observations(observations, self.n_landmarks))
+        m = obs.shape[0]
+        n = self.n_particles
+        kind = self._kernel_kind
+        carry = bool(getattr(self, "_carry", False))
+        # The compiled step is batch_kernels.propose_and_fuse over K = 1 filter (views of this
+        # filter's arrays): the same implementation the batched vector env runs over K envs.
+        if kind == batch_kernels.FS1:
+            self._sample_poses(u, dt, _NO_IDS, _NO_Z)
+            eps = np.zeros((n, 2))
+        elif batch_kernels.draws_pose_noise(kind, carry, m):
+            eps = self.rng.standard_normal((n, 3))
+        else:
+            eps = np.zeros((n, 3))
+        pv = getattr(self, "_pv", None)
+        if pv is None:
+            pv = np.zeros((n, 3, 3))
+        pending = np.array([bool(getattr(self, "_pending", False))])
+        logw = self._logw.copy()[None]
+        n_bad = np.zeros(1, dtype=np.intp)
+        batch_kernels.propose_and_fuse(
+            kind, _ONE_ACTIVE, self._poses[None], u[None], dt, self.wheelbase,
+            self._model_code, self.control_cov, self._floor_cov, self._lm_mean[None],
+            self._lm_cov[None], obs[None], np.array([m], dtype=np.intp), self._seen[None],
+            self.obs_cov, eps[None], logw, n_bad, carry, pv[None], pending,
         )
-        n_bad = self._drop_nonfinite(nonfinite, logw)
-        self._finish_step(logw, n_bad, obs.shape[0])
+        if hasattr(self, "_pending"):
+            self._pending = bool(pending[0])
+        if n_bad[0] == n:
+            raise FilterDivergedError(
+                f"step {self._step + 1}: every particle's state became non-finite "
+                f"or left |x|, |y| <= {MAX_COORDINATE:g} m (check controls, dt and noise "
+                "covariances); reset the filter"
+            )
+        self._finish_step(logw[0], int(n_bad[0]), m)
 
     def _drop_nonfinite(
         self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]
@@ -376,7 +431,8 @@ class FastSLAMBase:
         if n_bad == self.n_particles:
             raise FilterDivergedError(
                 f"step {self._step + 1}: every particle's state became non-finite "
-                "(check controls, dt and noise covariances)"
+                f"or left |x|, |y| <= {MAX_COORDINATE:g} m (check controls, dt and noise "
+                "covariances); reset the filter"
             )
         if n_bad:
             logw[nonfinite] = -np.inf
@@ -402,24 +458,44 @@ class FastSLAMBase:
             **diagnostics,
         }
         self._resample(w)
+        self._moments = self._checked_moments()
+
+    def _checked_moments(self) -> _Moments:
+        """The belief's weighted moments of the current state; :class:`FilterDivergedError`
+        when any is non-finite although every particle is (a spread beyond ~1e154 m, e.g. from
+        a huge control or range, overflows the squared deviations). Kept for :meth:`belief`
+        until the state changes."""
+        w = np.exp(self._logw)
+        mean, pose_cov, lm_mean, lm_cov = kernels.belief_moments(
+            w, self._poses, self._lm_mean, self._lm_cov, self._seen
+        )
+        k = min(self._seen.shape[0], lm_mean.shape[0])  # the ML filter's map has its own size
+        seen = self._seen[:k]
+        if not (
+            np.isfinite(pose_cov).all()
+            and np.isfinite(mean).all()
+            and np.isfinite(lm_mean[:k][seen]).all()
+            and np.isfinite(lm_cov[:k][seen]).all()
+        ):
+            raise FilterDivergedError(
+                f"step {self._step}: the belief's moments overflowed (particles or landmarks "
+                "spread beyond float64's range; check controls, ranges and dt); reset the filter"
+            )
+        return _Moments(
+            (self._poses, self._lm_mean, self._lm_cov, self._logw, self._seen),
+            self._step,
+            w,
+            mean,
+            pose_cov,
+            lm_mean,
+            lm_cov,
+        )
 
     def _sample_poses(
         self, u: FloatArray, dt: float, ids: IntArray, z: FloatArray
     ) -> FloatArray:
         """Draw new poses in place; return the proposal's log-weight correction ``(N,)``."""
         raise NotImplementedError
-
-    def _fuse(self, ids: IntArray, z: FloatArray) -> FloatArray:
-        """Weight and map update for observations with distinct ids; returns ``(N,)`` log-lik."""
-        if ids.size == 0:
-            return np.zeros(self.n_particles)
-        known = self._seen[ids]
-        loglik: FloatArray = kernels.fuse(
-            self._poses, self._lm_mean, self._lm_cov, ids, np.ascontiguousarray(z), known,
-            self.obs_cov,
-        )
-        self._seen[ids] = True
-        return loglik
 
     def _resample(self, w: FloatArray) -> None:
         n = self.n_particles
@@ -451,13 +527,21 @@ class FastSLAMBase:
 
     # ------------------------------------------------------------------ belief
     def belief(self) -> Belief:
-        """A snapshot of the current posterior (see :class:`filters.belief.Belief`)."""
-        w = np.exp(self._logw)
+        """A snapshot of the current posterior (see :class:`filters.belief.Belief`).
+
+        Every float array is finite (landmark moments are NaN only where unseen): a step whose
+        moments overflow raises :class:`FilterDivergedError` (so does this method on a filter
+        left in that state).
+        """
+        m = getattr(self, "_moments", None)
+        if m is None or not m.is_current(self):
+            m = self._checked_moments()
+            self._moments = m
         poses = self._poses
         seen = self._seen.copy()
-        mean, pose_cov, lm_mean, lm_cov = kernels.belief_moments(
-            w, poses, self._lm_mean, self._lm_cov, seen
-        )
+        w = m.weights.copy()
+        mean, pose_cov = m.pose_mean.copy(), m.pose_cov.copy()
+        lm_mean, lm_cov = m.landmark_means.copy(), m.landmark_covs.copy()
         return Belief(
             step=self._step,
             pose_mean=mean,
@@ -484,12 +568,17 @@ class FastSLAM1(FastSLAMBase):
     """FastSLAM 1.0: poses sampled from the motion model; weight = observation likelihood."""
 
     name = "fastslam1"
+    _kernel_kind = batch_kernels.FS1
 
     def _sample_poses(
         self, u: FloatArray, dt: float, ids: IntArray, z: FloatArray
     ) -> FloatArray:
-        noisy = u + self.rng.standard_normal((self.n_particles, 2)) @ self._chol_q.T
-        self._poses = motion_step(self.motion, self._poses, noisy, dt, self.wheelbase)
+        eps = self.rng.standard_normal((self.n_particles, 2))
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected below
+            poses = batch_kernels.fs1_move(
+                self._poses, u, eps, self._chol_q, self.motion, dt, self.wheelbase
+            )
+        self._poses = mark_far_poses(poses)
         return np.zeros(self.n_particles)
 
 
@@ -508,6 +597,7 @@ class FastSLAM2(FastSLAMBase):
     """
 
     name = "fastslam2"
+    _kernel_kind = batch_kernels.FS2
     #: Proposals this class implements; the first is the default.
     proposals: tuple[str, ...] = PROPOSALS
 
@@ -558,40 +648,6 @@ class FastSLAM2(FastSLAMBase):
             self._floor_cov, self._lm_mean, self._lm_cov, ids, zc, self.obs_cov,
         )
         return out
-
-    def _sample_poses(
-        self, u: FloatArray, dt: float, ids: IntArray, z: FloatArray
-    ) -> FloatArray:
-        if self._carry and ids.size == 0:
-            # No mapped landmark observed: carry the prior (sampled in _fuse if a new landmark
-            # is mapped this step, else at the next observation of a mapped landmark).
-            kernels.fs2_carry(
-                self._poses, self._pv, u, dt, self.wheelbase, self._model_code,
-                self.control_cov, self._floor_cov,
-            )
-            self._pending = True
-            return np.zeros(self.n_particles)
-        x_pred, pv0, xv, pv = self._proposal(u, dt, ids, z)
-        eps = self.rng.standard_normal((self.n_particles, 3))
-        xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pv, eps, ids.size > 0)
-        self._poses = xs
-        if self._pending:
-            self._pv.fill(0.0)
-            self._pending = False
-        out: FloatArray = corr
-        return out
-
-    def _fuse(self, ids: IntArray, z: FloatArray) -> FloatArray:
-        if ids.size and self._pending:
-            # Only new landmarks observed while a prior is carried: sample the pose from the
-            # accumulated prior (no observation refines it; prior / proposal = 1), then map.
-            eps = self.rng.standard_normal((self.n_particles, 3))
-            self._poses, _ = kernels.fs2_sample(
-                self._poses, self._pv, self._poses, self._pv, eps, False
-            )
-            self._pv.fill(0.0)
-            self._pending = False
-        return super()._fuse(ids, z)
 
     def _drop_nonfinite(
         self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]

@@ -236,8 +236,9 @@ def test_model_without_config_needs_the_algorithm(tmp_path: Path, trained: Path)
     lone.write_bytes((trained / "model.zip").read_bytes())
     with pytest.raises(ValueError, match=r"no config\.json beside it"):
         load_model(lone)
-    model, cfg = load_model(lone, algo="ppo")
-    assert cfg is None and model.observation_space is not None
+    # rebuilt from the TrainConfig defaults for ppo, which this net_arch [16] model does not fit
+    with pytest.raises(ValueError, match="do not fit the network rebuilt from its config"):
+        load_model(lone, algo="ppo")
 
 
 def test_observation_space_mismatch_is_a_clear_error(
@@ -458,8 +459,12 @@ def test_reward_presets() -> None:
     assert set(EXPLORATION) == set(REWARD_TERMS)
     assert EXPLORATION["accuracy"] == 0.0 and EXPLORATION["step"] == 0.0  # no per-step term
     assert reward_preset("env") is None
-    with pytest.raises(ValueError, match="unknown reward preset 'fast'; valid: env, exploration"):
+    with pytest.raises(
+        ValueError, match="unknown reward preset 'fast'; valid: env, exploration, explorer"
+    ):
         reward_preset("fast")
+    explorer = reward_preset("explorer")
+    assert explorer is not None and explorer == {**EXPLORATION, "collision": -5.0}
     kw = with_reward({"config": {"max_steps": 5, "reward": {"discovery": 2.0}}}, "exploration")
     assert kw["config"]["max_steps"] == 5
     assert kw["config"]["reward"] == {**EXPLORATION, "discovery": 2.0}  # given weights win
