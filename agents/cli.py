@@ -167,7 +167,10 @@ def register_train(subparsers: Any) -> None:
         default=1,
         help="torch CPU threads (torch.set_num_threads)",
     )
-    p.add_argument("--verbose", type=int, choices=(0, 1, 2), default=0)
+    p.add_argument(
+        "--verbose", type=int, choices=(0, 1, 2), default=0,
+        help="stable-baselines3 log level: 0 quiet, 1 training info, 2 debug",
+    )  # fmt: skip
     _add_env_args(p, "resampler to train with (env default: grr)")
     p.set_defaults(func=_cmd_train)
 
@@ -242,7 +245,11 @@ def register_evaluate(subparsers: Any) -> None:
         "--resampler rsr,grr the same policy and seeds run with each resampler and the paired "
         "differences are reported.",
     )
-    p.add_argument("policy", metavar="MODEL|autopilot|random|greedy")
+    p.add_argument(
+        "policy", metavar="MODEL|autopilot|random|greedy",
+        help="a trained run directory or its model.zip (loaded without unpickling), "
+        "or a scripted policy by name",
+    )  # fmt: skip
     p.add_argument(
         "--episodes", type=positive_int, default=10, help="episodes per policy and resampler"
     )

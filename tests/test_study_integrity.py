@@ -599,10 +599,9 @@ def test_the_agents_options_have_help() -> None:
     subs = _subparsers(grr_env.cli.build_parser())
     if "train" not in subs:
         pytest.skip("the agents commands are not installed as a grr_slam.commands entry point")
-    opts = {o: a for a in subs["train"]._actions for o in a.option_strings}
-    assert opts["--seed"].help and opts["--torch-threads"].help
-    ev = {o: a for a in subs["evaluate"]._actions for o in a.option_strings}
-    assert ev["--episodes"].help
+    for name in ("train", "evaluate"):
+        for a in subs[name]._actions:  # every option and positional, --help's own included
+            assert a.help, (name, a.option_strings or a.dest)
 
 
 def test_unknown_names_say_valid() -> None:
