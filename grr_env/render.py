@@ -269,6 +269,11 @@ class _Canvas:
         alpha = _text_bitmap(s)
         if alpha.size == 0:
             return 0
+        full_h = int(alpha.shape[0])
+        # Crop the bitmap to the canvas on every side (a small frame may place text off it).
+        if row < 0 or col < 0:
+            alpha = alpha[max(0, -row) :, max(0, -col) :]
+            row, col = max(row, 0), max(col, 0)
         h, w = alpha.shape
         H, W = self.img.shape[:2]
         h = min(h, H - row)
@@ -279,7 +284,7 @@ class _Canvas:
         region = self.img[row : row + h, col : col + w].astype(np.float32)
         blended = region * (1.0 - a) + np.asarray(color, dtype=np.float32) * a
         self.img[row : row + h, col : col + w] = np.rint(blended).astype(np.uint8)
-        return int(alpha.shape[0])
+        return full_h
 
 
 def _clip_segments(

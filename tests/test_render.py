@@ -188,3 +188,26 @@ def test_every_mark_has_a_legend_entry() -> None:
     assert count_color(hit, render.COLLIDED) > 100 * LEGEND_SWATCH
     # the estimate-to-truth line is drawn beyond its legend swatch
     assert count_color(hit, render.ERROR) > LEGEND_SWATCH
+
+
+@pytest.mark.parametrize("height", [96, 120, 150])
+def test_small_frames_render_whole(height: int) -> None:
+    """Every allowed frame height renders (text placed off a small canvas is cropped)."""
+    env = gym.make("GRRSlam-v0", render_mode="rgb_array", config={"render_height": height})
+    env.reset(seed=0)
+    env.step(np.array([0.5, 0.0], dtype=np.float32))
+    frame = env.render()
+    assert isinstance(frame, np.ndarray) and frame.shape[0] == height and frame.shape[2] == 3
+    assert frame.std() > 0  # something was drawn
+    env.close()
+
+
+def test_text_off_the_canvas_is_cropped_not_misplaced() -> None:
+    img = np.full((40, 60, 3), 255, dtype=np.uint8)
+    canvas = render._Canvas(img)
+    full = canvas.text(10, 10, "ab")
+    assert full > 4
+    img[:] = 255
+    assert canvas.text(-3, -4, "ab") == full  # the advance is the text's height, cropped or not
+    changed = np.argwhere(np.any(img != 255, axis=2))
+    assert changed.size and changed[:, 0].max() < full - 4 and changed[:, 1].max() < 60
