@@ -9,8 +9,9 @@
    observed per step).
 4. Sparse observations (issue 16; target <= 0.06 ms): FastSLAM 2.0, 100 particles, stratified
    resampling at ESS < 0.75 N, on Bailey's scenario (world ``webmap``, preset ``webmap``:
-   controls at 40 Hz, an observation every 9th control), both proposals: the median over all
-   steps, and over the observation steps and the silent steps separately.
+   controls at 40 Hz, an observation every 9th control), both proposals and the carried prior
+   with ``refine="sequential"``: the median over all steps, and over the observation steps and
+   the silent steps separately.
 
     .venv/bin/python benchmarks/bench_filter.py --sparse    # only figure 4
 
@@ -73,7 +74,9 @@ def time_steps(
     return np.asarray(times)
 
 
-def time_sparse(proposal: str, steps: int, repeats: int) -> tuple[np.ndarray, np.ndarray]:
+def time_sparse(
+    proposal: str, steps: int, repeats: int, refine: str = "batch"
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-step wall times [s] on the first ``steps`` steps of a ``webmap`` trace, and a mask
     of the steps with observations (figure 4)."""
     from grr_env.simulate import preset_config, simulate
@@ -85,7 +88,8 @@ def time_sparse(proposal: str, steps: int, repeats: int) -> tuple[np.ndarray, np
     times = []
     for rep in range(repeats + 1):  # the first repetition warms up and is not kept
         flt = filters.make("fastslam2", proposal=proposal, resampler="stratified",
-                           n_particles=100, seed=rep, resample_threshold=0.75, **params)
+                           n_particles=100, seed=rep, resample_threshold=0.75, refine=refine,
+                           **params)
         flt.reset(trace.initial_pose)
         ts = np.empty(steps)
         for t in range(steps):
@@ -146,11 +150,13 @@ def _sparse(quick: bool) -> None:
     print("\n4. sparse observations: FastSLAM 2.0, N=100, webmap, stratified at ESS < 0.75 N "
           "(target <= 0.06 ms)")
     n_steps, reps = (1500, 2) if quick else (4000, 3)
-    for proposal in ("interval", "per_step"):
-        ts, obs = time_sparse(proposal, n_steps, reps)
-        print(f"   {proposal:8s} all steps:   {_fmt(ts)}")
-        print(f"   {'':8s} observation: {_fmt(ts[obs])}")
-        print(f"   {'':8s} silent:      {_fmt(ts[~obs])}")
+    for proposal, refine in (("interval", "batch"), ("interval", "sequential"),
+                             ("per_step", "batch")):
+        ts, obs = time_sparse(proposal, n_steps, reps, refine)
+        name = f"{proposal}/{refine}"
+        print(f"   {name:19s} all steps:   {_fmt(ts)}")
+        print(f"   {'':19s} observation: {_fmt(ts[obs])}")
+        print(f"   {'':19s} silent:      {_fmt(ts[~obs])}")
 
 
 if __name__ == "__main__":

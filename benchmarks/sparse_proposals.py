@@ -15,6 +15,10 @@ the Wilcoxon signed-rank p of the paired differences.
         --route loop --seeds 30 --particles 100 --resampler stratified --threshold 0.75 \\
         --out docs/results/sparse/webmap
 
+``--a`` / ``--b`` choose the two filters compared (default ``interval`` against ``per_step``):
+a proposal, optionally with ``/REFINE`` (``batch`` or ``sequential``, ``FastSLAM2(refine=)``)
+and ``/floor=F`` (``pose_floor``), e.g. ``--a interval/sequential --b interval``.
+
 Writes ``OUT.csv`` (one row per seed and proposal) and ``OUT.md`` (the summary and command).
 """
 
@@ -48,12 +52,24 @@ METRICS = (
 )
 
 
+def variant_params(spec: str) -> dict[str, Any]:
+    """``FastSLAM2`` parameters of a variant ``PROPOSAL[/REFINE][/floor=F]`` (module docs)."""
+    parts = spec.split("/")
+    out: dict[str, Any] = {"proposal": parts[0]}
+    for part in parts[1:]:
+        if part.startswith("floor="):
+            out["pose_floor"] = float(part[len("floor="):])
+        else:
+            out["refine"] = part
+    return out
+
+
 def replay(trace: Trace, proposal: str, particles: int, resampler: str,
            threshold: float | None, seed: int) -> dict[str, float]:
-    """One run's per-run figures (module docstring)."""
-    flt = filters.make("fastslam2", proposal=proposal, resampler=resampler,
+    """One run's per-run figures (module docstring); ``proposal`` is a variant spec."""
+    flt = filters.make("fastslam2", resampler=resampler,
                        n_particles=particles, seed=seed, resample_threshold=threshold,
-                       **trace.filter_params())
+                       **{**trace.filter_params(), **variant_params(proposal)})
     flt.reset(trace.initial_pose)
     assert trace.true_poses is not None
     truth = trace.true_poses[1:]
@@ -95,19 +111,21 @@ def _q(v: np.ndarray) -> str:
     return f"{med:.4g} [{q1:.4g}, {q3:.4g}]"
 
 
-def summary(rows: list[dict[str, Any]]) -> list[str]:
-    """Markdown table of medians, quartiles and paired differences."""
+def summary(rows: list[dict[str, Any]], names: tuple[str, str] = PROPOSALS) -> list[str]:
+    """Markdown table of medians, quartiles (and the maximum) and paired differences of the
+    variants ``names`` (A, B)."""
+    na, nb = names
     by = {p: sorted((r for r in rows if r["proposal"] == p), key=lambda r: r["seed"])
-          for p in PROPOSALS}
+          for p in names}
     out = [
-        "| metric | interval: median [Q1, Q3] | per_step: median [Q1, Q3] | "
-        "paired diff interval - per_step: median [Q1, Q3] | interval better | "
+        f"| metric | {na}: median [Q1, Q3] (max) | {nb}: median [Q1, Q3] (max) | "
+        f"paired diff {na} - {nb}: median [Q1, Q3] | {na} better | "
         "signed-rank p |",
         "|---|---|---|---|---|---|",
     ]
     for key, label, better in METRICS:
-        a = np.array([r[key] for r in by["interval"]])
-        b = np.array([r[key] for r in by["per_step"]])
+        a = np.array([r[key] for r in by[na]])
+        b = np.array([r[key] for r in by[nb]])
         d = a - b
         if better == "lower":
             wins = int(np.sum(d < 0))
@@ -116,7 +134,8 @@ def summary(rows: list[dict[str, Any]]) -> list[str]:
         else:
             wins = int(np.sum(np.abs(a - 3) < np.abs(b - 3)))
         p = wilcoxon_p(a, b) if np.any(d != 0) else 1.0
-        out.append(f"| {label} | {_q(a)} | {_q(b)} | {_q(d)} | {wins}/{d.size} | {p:.2g} |")
+        out.append(f"| {label} | {_q(a)} ({a.max():.4g}) | {_q(b)} ({b.max():.4g}) | {_q(d)} | "
+                   f"{wins}/{d.size} | {p:.2g} |")
     return out
 
 
@@ -130,14 +149,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resampler", default="rsr")
     ap.add_argument("--threshold", type=float, default=None,
                     help="resample when ESS < f N (default: every step)")
+    ap.add_argument("--a", default=PROPOSALS[0], help="variant A (module docstring)")
+    ap.add_argument("--b", default=PROPOSALS[1], help="variant B (module docstring)")
+    ap.add_argument("--seed-start", type=int, default=0, help="first seed")
     ap.add_argument("--out", type=Path, required=True, help="output stem (writes .csv, .md)")
     args = ap.parse_args(argv)
     cfg = preset_config(args.preset)
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
-    for seed in range(args.seeds):
+    names = (args.a, args.b)
+    for name in names:
+        variant_params(name)
+    for seed in range(args.seed_start, args.seed_start + args.seeds):
         trace = simulate(args.world, args.route, seed=seed, config=cfg)
-        for prop in PROPOSALS:
+        for prop in names:
             r = replay(trace, prop, args.particles, args.resampler, args.threshold,
                        seed=10_000 + seed)
             rows.append({"seed": seed, "proposal": prop, **r})
@@ -154,14 +179,15 @@ def main(argv: list[str] | None = None) -> int:
     text = [
         f"# FastSLAM 2.0 proposals on `{args.world}`/`{args.route}`, preset `{args.preset}`",
         "",
-        f"{args.seeds} seeds (0-{args.seeds - 1}), {args.particles} particles, resampler "
+        f"{args.seeds} seeds ({args.seed_start}-{args.seed_start + args.seeds - 1}), "
+        f"{args.particles} particles, resampler "
         f"`{args.resampler}`, "
         + ("resampling every step" if args.threshold is None
            else f"resampling when ESS < {args.threshold} N")
         + f"; {int(r0['steps'])} control steps, {int(r0['weighing_steps'])} weighing steps "
-        f"(seed 0). Paired: both proposals replay the same trace with the same filter seed.",
+        f"(first seed). Paired: both variants replay the same trace with the same filter seed.",
         "",
-        *summary(rows),
+        *summary(rows, names),
         "",
         f"Command (wall time {time.perf_counter() - t0:.0f} s on a shared 2-core machine):",
         "",

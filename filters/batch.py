@@ -100,6 +100,8 @@ class FilterBatch:
             raise ValueError(f"n_envs: expected an int >= 1, got {n_envs!r}")
         self.kind = FS2 if isinstance(template, FastSLAM2) else FS1
         self.carry = bool(getattr(template, "_carry", False))
+        # FastSLAM 2.0 refine="sequential" (filters.fastslam.FastSLAM2): passed to the kernels
+        self.sequential = bool(getattr(template, "_sequential", False))
         self.n_envs = k = int(n_envs)
         self.n_particles = n = template.n_particles
         self.n_landmarks = f = template.n_landmarks
@@ -235,7 +237,7 @@ class FilterBatch:
                 self.kind, mask, self.poses, controls, dt, self.wheelbase, self._model_code,
                 self.control_cov, self._floor_cov, self.lm_mean, self.lm_cov, obs, counts,
                 self.seen, self.obs_cov, eps, self.logw, self.n_bad, self.carry, self.pv,
-                self.pending,
+                self.pending, self.sequential,
             )
             if np.any(self.n_bad[part] == n):
                 bad_env = int(part[np.flatnonzero(self.n_bad[part] == n)[0]])

@@ -75,6 +75,7 @@ def propose_and_fuse(
     model: int, q: FloatArray, floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
     obs: FloatArray, counts: IntArray, seen: BoolArray, r: FloatArray, eps: FloatArray,
     logw: FloatArray, n_bad: IntArray, carry: bool, pv: FloatArray, pending: BoolArray,
+    sequential: bool = False,
 ) -> None:
     """Pose sampling (FastSLAM 2.0 proposal; FastSLAM 1.0 poses are already moved), weighting
     and map update of every active env, in place: the known-association FastSLAM step before
@@ -88,7 +89,9 @@ def propose_and_fuse(
     prior covariances and ``pending[k]`` whether env ``k`` carries one (the poses are then the
     predicted means); a step without an observation of a mapped landmark carries the prior
     (:func:`filters.kernels.fs2_carry`), and one with observations samples once from ``eps[k]``
-    (drawn by the caller iff the env has observations or ``carry`` is off)."""
+    (drawn by the caller iff the env has observations or ``carry`` is off). ``sequential``:
+    FastSLAM 2.0's ``refine="sequential"`` (the proposal refined one observation at a time,
+    :func:`filters.kernels._refine`); the default is ``refine="batch"``."""
     n_env = poses.shape[0]
     n = poses.shape[1]
     for k in range(n_env):
@@ -126,12 +129,12 @@ def propose_and_fuse(
                 if pending[k]:
                     x_pred, pv0, xv, pvp = kernels.fs2_carry_proposal(
                         poses[k], pv[k], u[k], dt, wb, model, q, floor, lm_mean[k],
-                        lm_cov[k], kid, kz, r,
+                        lm_cov[k], kid, kz, r, sequential,
                     )
                 else:
                     x_pred, pv0, xv, pvp = kernels.fs2_proposal(
                         poses[k], u[k], dt, wb, model, q, floor, lm_mean[k], lm_cov[k], kid,
-                        kz, r,
+                        kz, r, sequential,
                     )
                 xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pvp, eps[k], n_known > 0)
                 poses[k] = xs

@@ -64,11 +64,17 @@ pose and landmark at ``(x̄_t, mu_j)``, ``Sf_j = Hf_j P_j Hf_j^T + R`` and innov
 
     Pv = (Pv_t^-1 + sum_j Hv_j^T Sf_j^-1 Hv_j)^-1,    xv = x̄_t + Pv sum_j Hv_j^T Sf_j^-1 v_j
 
-and ``x_t ~ N(xv, Pv)``. This is the information form of Bailey's one-observation-at-a-time
-refinement; his re-linearises each observation at the mean refined by the previous ones, this
-linearises all at ``x̄_t``; the two agree exactly for one observation and to first order for
-several (the difference is second order in the prior's spread, which is small against the
-landmark ranges).
+and ``x_t ~ N(xv, Pv)``. This (``refine="batch"``, the default) is the information form of
+Bailey's one-observation-at-a-time refinement. ``refine="sequential"`` is his loop itself: the
+observations in order, each linearised at the mean the previous ones refined::
+
+    Pv <- (Pv^-1 + Hv_j^T Sf_j^-1 Hv_j)^-1,    xv <- xv + Pv Hv_j^T Sf_j^-1 v_j(xv)
+
+from ``(xv, Pv) = (x̄_t, Pv_t)``. The two are the same arithmetic for one observation (bit for
+bit) and agree to first order for several: the difference is second order in the prior's
+spread, which is small against the landmark ranges. On Bailey's scenario (``webmap``: 0-2
+mapped landmarks per observation) the two proposal means differ by at most ~2e-4 standard
+deviations (``docs/results/sparse/README.md``).
 
 *Weight over the interval.* The target density of the pose at ``t`` given ``x_s`` is the
 accumulated prior times the observation likelihood with the map marginalised,
@@ -143,6 +149,9 @@ _ONE_ACTIVE = np.ones(1, dtype=np.bool_)
 
 #: FastSLAM 2.0 proposals (:class:`FastSLAM2` ``proposal=``); the first is the default.
 PROPOSALS: tuple[str, ...] = ("interval", "per_step")
+#: FastSLAM 2.0 refinements of the proposal by several observations (:class:`FastSLAM2`
+#: ``refine=``); the first is the default.
+REFINEMENTS: tuple[str, ...] = ("batch", "sequential")
 
 #: Default control noise Q: 0.1 m/s on speed, 3 degrees on steering (the simulator's defaults).
 DEFAULT_CONTROL_COV: tuple[tuple[float, float], ...] = (
@@ -405,6 +414,7 @@ class FastSLAMBase:
             self._model_code, self.control_cov, self._floor_cov, self._lm_mean[None],
             self._lm_cov[None], obs[None], np.array([m], dtype=np.intp), self._seen[None],
             self.obs_cov, eps[None], logw, n_bad, carry, pv[None], pending,
+            bool(getattr(self, "_sequential", False)),
         )
         if hasattr(self, "_pending"):
             self._pending = bool(pending[0])
@@ -589,6 +599,11 @@ class FastSLAM2(FastSLAMBase):
             one-step prior refined by that step's observations (the project's FastSLAM 2.0
             before issue 16). The two coincide bit for bit when every step observes a mapped
             landmark. See the module docstring.
+        refine: how the observations of several mapped landmarks refine the prior:
+            ``"batch"`` (default; information form, all linearised at the predicted pose) or
+            ``"sequential"`` (Bailey's ``sample_proposal``: one at a time, each re-linearised
+            at the mean refined by the previous ones). Identical with one observation per
+            step. See the module docstring.
         **kwargs: see :class:`FastSLAMBase`.
     """
 
@@ -597,7 +612,19 @@ class FastSLAM2(FastSLAMBase):
     #: Proposals this class implements; the first is the default.
     proposals: tuple[str, ...] = PROPOSALS
 
-    def __init__(self, *, proposal: str | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self, *, proposal: str | None = None, refine: str = "batch", **kwargs: Any
+    ) -> None:
+        if refine not in REFINEMENTS:
+            raise ValueError(
+                f"unknown refine {refine!r}; valid: " + ", ".join(map(repr, REFINEMENTS))
+            )
+        if refine != "batch" and type(self)._handles_association:
+            raise ValueError(
+                f"refine={refine!r} is implemented for association='known' only"
+            )
+        self.refine = refine
+        self._sequential = refine == "sequential"
         valid = type(self).proposals
         if proposal is None:
             proposal = valid[0]
@@ -635,13 +662,14 @@ class FastSLAM2(FastSLAMBase):
                 kernels.fs2_carry_proposal(
                     self._poses, self._pv, u, dt, self.wheelbase, self._model_code,
                     self.control_cov, self._floor_cov, self._lm_mean, self._lm_cov, ids, zc,
-                    self.obs_cov,
+                    self.obs_cov, self._sequential,
                 )
             )
             return out
         out = kernels.fs2_proposal(
             self._poses, u, dt, self.wheelbase, self._model_code, self.control_cov,
             self._floor_cov, self._lm_mean, self._lm_cov, ids, zc, self.obs_cov,
+            self._sequential,
         )
         return out
 

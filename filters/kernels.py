@@ -280,16 +280,35 @@ def _prior(
 def _refine(
     x_pred: FloatArray, pv0: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray,
     z: FloatArray, r: FloatArray, info: FloatArray, eta: FloatArray, xv: FloatArray,
-    pv: FloatArray,
+    pv: FloatArray, sequential: bool,
 ) -> None:
     """One particle's FastSLAM 2.0 proposal ``(xv (3,), pv (3,3))`` from its prior
     ``N(x_pred, pv0)`` and the observations ``ids``/``z`` of its mapped landmarks
-    ``lm_mean (F,2)``, ``lm_cov (F,2,2)``: information form, Jacobians at ``x_pred``; with no
-    observation the proposal is the prior."""
+    ``lm_mean (F,2)``, ``lm_cov (F,2,2)``; with no observation the proposal is the prior.
+
+    ``sequential=False`` (``refine="batch"``): information form, every Jacobian and innovation
+    at ``x_pred``. ``sequential=True`` (``refine="sequential"``, Bailey's ``sample_proposal``):
+    one observation at a time, each linearised at the mean the previous ones refined,
+    ``Pv <- (Pv^-1 + Hv^T Sf^-1 Hv)^-1``, ``xv <- xv + Pv Hv^T Sf^-1 v`` (heading wrapped after
+    each). For one observation the two are the same arithmetic, bit for bit."""
     k = ids.shape[0]
     if k == 0:
         xv[:] = x_pred
         pv[:] = pv0
+        return
+    if sequential:
+        xv[:] = x_pred
+        pv[:] = pv0
+        for o in range(k):
+            lid = ids[o]
+            _inv3(pv, info)
+            eta[:] = 0.0
+            v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = landmark_terms(
+                lm_mean[lid, 0], lm_mean[lid, 1], lm_cov[lid], xv[0], xv[1], xv[2], z[o, 0],
+                z[o, 1], r,
+            )
+            add_information(info, eta, v0, v1, f00, f01, f10, f11, s00, s01, s11)
+            solve_proposal(info, eta, xv, pv, xv)  # reads xv[i] before writing it
         return
     _inv3(pv0, info)
     eta[:] = 0.0
@@ -307,7 +326,7 @@ def _refine(
 def fs2_proposal(
     poses: FloatArray, u: FloatArray, dt: float, wb: float, model: int, q: FloatArray,
     floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, z: FloatArray,
-    r: FloatArray,
+    r: FloatArray, sequential: bool = False,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """FastSLAM 2.0 per-step proposal of every particle: ``(x_pred (N,3), Pv0 (N,3,3),
     xv (N,3), Pv (N,3,3))`` with the one-step prior ``Pv0 = Gu Q Gu^T + floor``, Jacobians at
@@ -323,7 +342,8 @@ def fs2_proposal(
     eta = np.empty(3)
     for p in range(n):
         _prior(poses[p], pv0[p], False, u, dt, wb, model, q, floor, x_pred[p], pv0[p], gu, tmp)
-        _refine(x_pred[p], pv0[p], lm_mean[p], lm_cov[p], ids, z, r, info, eta, xv[p], pv[p])
+        _refine(x_pred[p], pv0[p], lm_mean[p], lm_cov[p], ids, z, r, info, eta, xv[p], pv[p],
+                sequential)
     return x_pred, pv0, xv, pv
 
 
@@ -383,7 +403,7 @@ def fs2_carry(
 def fs2_carry_proposal(
     poses: FloatArray, pv_acc: FloatArray, u: FloatArray, dt: float, wb: float, model: int,
     q: FloatArray, floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray,
-    z: FloatArray, r: FloatArray,
+    z: FloatArray, r: FloatArray, sequential: bool = False,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """FastSLAM 2.0 proposal over an interval: the carried prior ``N(poses, pv_acc)`` (the
     predicted means and accumulated covariances since the last sample) carried through this
@@ -401,7 +421,8 @@ def fs2_carry_proposal(
     eta = np.empty(3)
     for p in range(n):
         _prior(poses[p], pv_acc[p], True, u, dt, wb, model, q, floor, x_pred[p], pv0[p], gu, tmp)
-        _refine(x_pred[p], pv0[p], lm_mean[p], lm_cov[p], ids, z, r, info, eta, xv[p], pv[p])
+        _refine(x_pred[p], pv0[p], lm_mean[p], lm_cov[p], ids, z, r, info, eta, xv[p], pv[p],
+                sequential)
     return x_pred, pv0, xv, pv
 
 
