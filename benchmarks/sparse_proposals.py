@@ -37,7 +37,7 @@ import numpy as np
 import filters
 from filters.motion import wrap_angle
 from grr_env import metrics
-from grr_env.simulate import SIM_PRESETS, preset_config, simulate
+from grr_env.simulate import SIM_PRESETS, SimConfig, preset_config, simulate
 from grr_env.study.stats import wilcoxon_p
 from grr_env.trace import Trace
 
@@ -141,7 +141,9 @@ def summary(rows: list[dict[str, Any]], names: tuple[str, str] = PROPOSALS) -> l
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    ap.add_argument("--preset", choices=sorted(SIM_PRESETS), default="sparse")
+    ap.add_argument("--preset", choices=[*sorted(SIM_PRESETS), "none"], default="sparse",
+                    help="simulation preset ('none': the default SimConfig, an observation "
+                    "every step)")
     ap.add_argument("--world", default="paper")
     ap.add_argument("--route", default="lap")
     ap.add_argument("--seeds", type=int, default=30, help="seeds 0 .. S-1")
@@ -154,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed-start", type=int, default=0, help="first seed")
     ap.add_argument("--out", type=Path, required=True, help="output stem (writes .csv, .md)")
     args = ap.parse_args(argv)
-    cfg = preset_config(args.preset)
+    cfg = SimConfig() if args.preset == "none" else preset_config(args.preset)
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     names = (args.a, args.b)

@@ -59,3 +59,10 @@ def test_interval_proposal_differs_where_observations_are_sparse() -> None:
     got = refs.record(_TRACES["sparse"], "fastslam2", "rsr")
     want = _REF[f"{refs.key(*case)}/pose_mean"]
     assert not np.array_equal(got["pose_mean"], want)
+
+
+@pytest.mark.parametrize("case", _FS2_CASES, ids=lambda c: refs.key(*c))
+def test_batch_refinement_by_name_reproduces_the_recorded_beliefs(case) -> None:
+    """``refine="batch"`` (the default) named explicitly, with the per-step proposal: the
+    FastSLAM 2.0 of before issue 16, bit for bit, on every trace."""
+    _check(case, proposal="per_step", refine="batch")
