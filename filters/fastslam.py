@@ -73,7 +73,7 @@ observations in order, each linearised at the mean the previous ones refined::
 from ``(xv, Pv) = (x̄_t, Pv_t)``. The two are the same arithmetic for one observation (bit for
 bit) and agree to first order for several: the difference is second order in the prior's
 spread, which is small against the landmark ranges. On Bailey's scenario (``webmap``: 0-2
-mapped landmarks per observation) the two proposal means differ by at most ~2e-4 standard
+mapped landmarks per observation) the two proposal means differ by at most ~5e-4 standard
 deviations (``docs/results/sparse/README.md``).
 
 *Weight over the interval.* The target density of the pose at ``t`` given ``x_s`` is the
