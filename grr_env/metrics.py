@@ -126,10 +126,19 @@ def run_rms(errors: ArrayLike) -> float:
     e = _as_float(errors, "errors")
     if e.ndim != 1:
         raise ValueError(f"errors must be a (T,) series, got shape {e.shape}")
-    ok = np.isfinite(e)
-    if not ok.any():
+    return finite_rms(e)
+
+
+def finite_rms(values: ArrayLike) -> float:
+    """RMS of the finite entries of ``values`` (NaN when none is finite). Errors so large that
+    their squares overflow (a diverged run) give ``inf`` without a warning: the caller flags
+    such runs, the number itself is not a result."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    if v.size == 0:
         return float("nan")
-    return float(np.sqrt(np.mean(e[ok] ** 2)))
+    with np.errstate(over="ignore"):
+        return float(np.sqrt(np.mean(v**2)))
 
 
 def table_rms(per_run_rms: ArrayLike) -> tuple[float, float]:
@@ -195,11 +204,7 @@ def feature_errors(
 
 def feature_rms(landmark_means: ArrayLike, true_landmarks: ArrayLike, seen: ArrayLike) -> float:
     """RMS landmark error [m] over the landmarks seen so far (NaN if none): ``f_t``."""
-    d = feature_errors(landmark_means, true_landmarks, seen)
-    ok = np.isfinite(d)
-    if not ok.any():
-        return float("nan")
-    return float(np.sqrt(np.mean(d[ok] ** 2)))
+    return finite_rms(feature_errors(landmark_means, true_landmarks, seen))
 
 
 def labelled_landmark_means(

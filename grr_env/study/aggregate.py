@@ -105,9 +105,7 @@ def _rms_feature(r: Record, a: Analysis) -> float:
 
 
 def _final_feature(r: Record, a: Analysis) -> float:
-    d = np.asarray(r["final_feature_errors"], dtype=np.float64)
-    d = d[np.isfinite(d)]
-    return float(np.sqrt(np.mean(d**2))) if d.size else float("nan")
+    return metrics.finite_rms(r["final_feature_errors"])
 
 
 def _rms_heading(r: Record, a: Analysis) -> float:
