@@ -242,28 +242,6 @@ def _seg_dist2(px: float, py: float, w: FloatArray) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
-def _blocked(ax0: float, ay0: float, ax1: float, ay1: float, walls: FloatArray, n: int) -> bool:
-    """Does the segment ``(ax0, ay0) -> (ax1, ay1)`` meet one of ``walls[:n]`` (closed test,
-    as :func:`grr_env.geometry.rays_blocked`)."""
-    rx, ry = ax1 - ax0, ay1 - ay0
-    for w in range(n):
-        bx0, by0, bx1, by1 = walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3]
-        qx, qy = bx1 - bx0, by1 - by0
-        o1 = rx * (by0 - ay0) - ry * (bx0 - ax0)
-        o2 = rx * (by1 - ay0) - ry * (bx1 - ax0)
-        o3 = qx * (ay0 - by0) - qy * (ax0 - bx0)
-        o4 = qx * (ay1 - by0) - qy * (ax1 - bx0)
-        if o1 * o2 > 0 or o3 * o4 > 0:
-            continue
-        if max(min(ax0, ax1), min(bx0, bx1)) > min(max(ax0, ax1), max(bx0, bx1)):
-            continue
-        if max(min(ay0, ay1), min(by0, by1)) > min(max(ay0, ay1), max(by0, by1)):
-            continue
-        return True
-    return False
-
-
-@numba.njit(cache=True, nogil=True)
 def free_cells(
     free: BoolArray, walls: FloatArray, n_walls: IntArray, origin: FloatArray,
     dims: IntArray, cell: float, clearance: float,
