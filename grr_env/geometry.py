@@ -126,22 +126,11 @@ def rays_blocked(origin: FloatArray, targets: FloatArray, segments: FloatArray) 
     ax0, ay0 = origin[0], origin[1]
     for a in range(n_a):
         ax1, ay1 = targets[a, 0], targets[a, 1]
-        rx, ry = ax1 - ax0, ay1 - ay0
         for w in range(segments.shape[0]):
-            bx0, by0, bx1, by1 = segments[w, 0], segments[w, 1], segments[w, 2], segments[w, 3]
-            qx, qy = bx1 - bx0, by1 - by0
-            o1 = rx * (by0 - ay0) - ry * (bx0 - ax0)
-            o2 = rx * (by1 - ay0) - ry * (bx1 - ax0)
-            o3 = qx * (ay0 - by0) - qy * (ax0 - bx0)
-            o4 = qx * (ay1 - by0) - qy * (ax1 - bx0)
-            if o1 * o2 > 0 or o3 * o4 > 0:
-                continue
-            if max(min(ax0, ax1), min(bx0, bx1)) > min(max(ax0, ax1), max(bx0, bx1)):
-                continue
-            if max(min(ay0, ay1), min(by0, by1)) > min(max(ay0, ay1), max(by0, by1)):
-                continue
-            out[a] = True
-            break
+            if _meets(ax0, ay0, ax1, ay1, segments[w, 0], segments[w, 1], segments[w, 2],
+                      segments[w, 3]):  # fmt: skip
+                out[a] = True
+                break
     return out
 
 
