@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/bench_vector_env.py                 # K = 1, 8, 32, 128
     .venv/bin/python benchmarks/bench_vector_env.py --quick         # fewer rounds
     .venv/bin/python benchmarks/bench_vector_env.py --ppo           # + PPO timesteps/s
+    .venv/bin/python benchmarks/bench_vector_env.py --observation egocentric --k 32
 
 Scenario: the paper world, FastSLAM 2.0 (or ``--filter``) with GRR (or ``--resampler``), 50
 particles; the actions are the truth-driven waypoint autopilot's over the first ``--steps`` steps
@@ -12,10 +13,10 @@ policy's cost is not timed. Sub-envs that end are autoreset (next-step mode).
 Timing: ``rounds`` rounds; in each, the single env and every ``K`` are timed over the same
 action block (interleaved, so load changes on a shared machine hit all cases alike). Printed per
 case: the median and the interquartile range of the aggregate rate [env-steps/s] over rounds
-(wall clock), the median ratio to the single env's rate *in the same round*, and the median
-rate per CPU-second of this process (``time.process_time``: what one thread does when it
-has the core to itself; on a shared machine the wall-clock rate is lower). Goal (issue 12):
->= 20,000 env-steps/s at K = 32, >= 10x the single env, 128 envs within 2 GB.
+(wall clock) and its median ratio to the single env's rate *in the same round*, and the same
+three for the rate per CPU-second of this process (``time.process_time``: what one thread
+does when it has the core to itself; on a shared machine the wall-clock rate is lower).
+Goal (issue 12): >= 20,000 env-steps/s at K = 32, >= 10x the single env, 128 envs within 2 GB.
 
 Memory per env: the batch's state arrays (``GRRSlamVectorEnv.memory_bytes() / K``) and the
 process's resident-set growth when a K = 128 vector env is built, reset and stepped, / 128.
@@ -79,14 +80,19 @@ def time_vector(venv: GRRSlamVectorEnv, actions: np.ndarray) -> tuple[float, flo
     return time.perf_counter() - t0, time.process_time() - c0
 
 
+def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The env's keyword arguments of the benchmark (filter, resampler, N, observation)."""
+    return {"filter": args.filter, "resampler": args.resampler, "n_particles": args.n_particles,
+            "config": {"observation": args.observation}}
+
+
 def rss_mb() -> float:
     """Peak resident set size of this process [MB] (Linux: ru_maxrss is in kB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def bench_steps(args: argparse.Namespace) -> None:
-    kw: dict[str, Any] = {"filter": args.filter, "resampler": args.resampler,
-                          "n_particles": args.n_particles}
+    kw = env_kwargs(args)
     actions = record_actions(args.warmup + args.steps, seed=0)
     warm, block = actions[: args.warmup], actions[args.warmup :]
     single = GRRSlamEnv(**kw)
@@ -115,25 +121,30 @@ def bench_steps(args: argparse.Namespace) -> None:
             cpu_rates[f"K={k}"].append(k * len(block) / cpu)
             ratios[k].append(r / s)
     print(f"{args.filter} + {args.resampler}, N = {args.n_particles}, paper world, "
+          f"{args.observation} observation, "
           f"{len(block)} steps x {args.rounds} rounds (one thread)")
-    print(f"  {'case':<8s} {'env-steps/s median':>19s} {'IQR':>20s} {'x single (median)':>18s}"
-          f" {'per CPU-s':>10s} {'state MB/env':>13s}")
+    print(f"  {'case':<8s} {'wall env-steps/s':>17s} {'IQR':>18s} {'x single':>9s}"
+          f" {'per CPU-s':>10s} {'IQR':>18s} {'x single':>9s} {'state MB/env':>13s}")
+    single_cpu = np.asarray(cpu_rates["single"])
     for name, rs in rates.items():
         a = np.asarray(rs)
+        c = np.asarray(cpu_rates[name])
         q1, q3 = np.percentile(a, [25, 75])
-        cpu_rate = float(np.median(cpu_rates[name]))
+        c1, c3 = np.percentile(c, [25, 75])
         if name == "single":
-            extra = f"{'1.0':>18s} {cpu_rate:10,.0f} {'':>13s}"
+            ratio, cpu_ratio, mem = "1.0", "1.0", ""
         else:
             k = int(name[2:])
-            mem = venvs[k].memory_bytes() / k / 2**20
-            extra = f"{np.median(ratios[k]):18.1f} {cpu_rate:10,.0f} {mem:13.2f}"
-        print(f"  {name:<8s} {np.median(a):19,.0f} {f'[{q1:,.0f}, {q3:,.0f}]':>20s} {extra}")
+            ratio = f"{np.median(ratios[k]):.1f}"
+            cpu_ratio = f"{np.median(c / single_cpu):.1f}"
+            mem = f"{venvs[k].memory_bytes() / k / 2**20:.2f}"
+        print(f"  {name:<8s} {np.median(a):17,.0f} {f'[{q1:,.0f}, {q3:,.0f}]':>18s} {ratio:>9s}"
+              f" {np.median(c):10,.0f} {f'[{c1:,.0f}, {c3:,.0f}]':>18s} {cpu_ratio:>9s}"
+              f" {mem:>13s}")
 
 
 def bench_memory(args: argparse.Namespace) -> None:
-    kw: dict[str, Any] = {"filter": args.filter, "resampler": args.resampler,
-                          "n_particles": args.n_particles}
+    kw = env_kwargs(args)
     before = rss_mb()
     v = GRRSlamVectorEnv(num_envs=128, **kw)
     v.reset(seed=0)
@@ -155,8 +166,7 @@ def bench_ppo(args: argparse.Namespace) -> None:
     from agents.native_vec import make_native_vec_env
 
     torch.set_num_threads(1)
-    kw: dict[str, Any] = {"filter": args.filter, "resampler": args.resampler,
-                          "n_particles": args.n_particles}
+    kw = env_kwargs(args)
     n = args.ppo_envs
     cases = {
         "native": lambda: make_native_vec_env(n, seed=0, **kw),
@@ -183,6 +193,7 @@ def main() -> None:
     p.add_argument("--filter", default="fastslam2")
     p.add_argument("--resampler", default="grr")
     p.add_argument("--n-particles", type=int, default=50)
+    p.add_argument("--observation", default="belief", help="belief | egocentric")
     p.add_argument("--k", default="1,8,32,128", help="comma-separated K values")
     p.add_argument("--steps", type=int, default=200, help="steps per timed block")
     p.add_argument("--warmup", type=int, default=50)

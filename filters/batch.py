@@ -34,6 +34,7 @@ from filters.batch_kernels import (
     FS1,
     FS2,
     belief_moments_batch,
+    distinct_batch,
     draws_pose_noise,
     fs1_move,
     gather,
@@ -58,15 +59,6 @@ from filters.validation import MAX_COORDINATE
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
-
-def _distinct(idx: IntArray, n: int) -> IntArray:
-    """``(K,)`` distinct values per row of ``idx (K, N)`` (values in ``0 .. n-1``)."""
-    k = idx.shape[0]
-    marks = np.zeros((k, n), dtype=bool)
-    marks[np.arange(k)[:, None], idx] = True
-    out: IntArray = marks.sum(axis=1).astype(np.intp)
-    return out
-
 
 class FilterBatch:
     """``K`` FastSLAM filters (one filter class, resampler and parameter set) with stacked state.
@@ -100,6 +92,8 @@ class FilterBatch:
             raise ValueError(f"n_envs: expected an int >= 1, got {n_envs!r}")
         self.kind = FS2 if isinstance(template, FastSLAM2) else FS1
         self.carry = bool(getattr(template, "_carry", False))
+        # FastSLAM 2.0 refine="sequential" (filters.fastslam.FastSLAM2): passed to the kernels
+        self.sequential = bool(getattr(template, "_sequential", False))
         self.n_envs = k = int(n_envs)
         self.n_particles = n = template.n_particles
         self.n_landmarks = f = template.n_landmarks
@@ -164,6 +158,12 @@ class FilterBatch:
         self._scratch_m = np.empty((n, 2 * f))
         self._scratch_c = np.empty((n, 4 * f))
         self._eps = np.zeros((k, n, 3 if self.kind == FS2 else 2))
+        self._eps_views = list(self._eps)  # per-env views (no indexing per step)
+        #: flat views of the landmark means, covariances and carried priors (for gather)
+        self._flat = (
+            self.lm_mean.reshape(k, n, 2 * f), self.lm_cov.reshape(k, n, 4 * f),
+            self.pv.reshape(k, n, 9),
+        )
         self._uniform_logw = float(-np.log(n))
         #: envs per chunk of :meth:`step` (default all: smaller chunks, to keep a chunk's
         #: particle sets in cache, measured slower at K = 32, N = 50, F = 50)
@@ -217,9 +217,14 @@ class FilterBatch:
         act = np.flatnonzero(active)
         eps = self._eps
         rngs = self.rngs
-        for k in act:
-            if draws_pose_noise(self.kind, self.carry, int(counts[k])):
-                rngs[k].standard_normal(out=eps[k])  # the stream of standard_normal((n, d))
+        views = self._eps_views
+        if self.kind == FS1 or not self.carry:
+            for k in act.tolist():
+                rngs[k].standard_normal(out=views[k])  # the stream of standard_normal((n, d))
+        else:
+            for k in act.tolist():
+                if draws_pose_noise(self.kind, self.carry, int(counts[k])):
+                    rngs[k].standard_normal(out=views[k])
         if self.kind == FS1 and act.size:
             with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected below
                 moved = fs1_move(
@@ -235,7 +240,7 @@ class FilterBatch:
                 self.kind, mask, self.poses, controls, dt, self.wheelbase, self._model_code,
                 self.control_cov, self._floor_cov, self.lm_mean, self.lm_cov, obs, counts,
                 self.seen, self.obs_cov, eps, self.logw, self.n_bad, self.carry, self.pv,
-                self.pending,
+                self.pending, self.sequential,
             )
             if np.any(self.n_bad[part] == n):
                 bad_env = int(part[np.flatnonzero(self.n_bad[part] == n)[0]])
@@ -280,9 +285,9 @@ class FilterBatch:
         self.ancestors[act[~due[act]]] = self._ident
         due_idx = act[due[act]]
         if self._fast is not None:
-            v = self._v
-            for k in due_idx:
-                v[k] = 1.0 - self.rngs[k].random()  # the one uniform RSR / GRR draw
+            rngs = self.rngs
+            # the one uniform RSR / GRR draw per env (1 - U in float64, as the resamplers)
+            self._v[due_idx] = [1.0 - rngs[k].random() for k in due_idx.tolist()]
         if self._fast == "rsr":
             rsr_batch(due, self.pre_w, self._v, self.ancestors)
         elif self._fast == "grr":
@@ -322,39 +327,36 @@ class FilterBatch:
                     self._grr_obj[k] = result.grr
                     self._grr_kind[k] = 2
                     self.grr_selected[k] = result.grr.n_selected
-        anc = self.ancestors[act]
-        if anc.size and (anc.min() < 0 or anc.max() >= n):
-            bad = int(act[np.flatnonzero((anc < 0).any(axis=1) | (anc >= n).any(axis=1))[0]])
-            raise ValueError(
-                f"resampler {self.resamplers[bad].name!r} returned invalid indices "
-                f"(expected values in [0, {n}))"
-            )
-        k, f = self.n_envs, self.n_landmarks
+        if self._fast is None:  # compiled RSR / GRR give valid indices by construction
+            anc = self.ancestors[act]
+            if anc.size and (anc.min() < 0 or anc.max() >= n):
+                bad = int(act[np.flatnonzero((anc < 0).any(axis=1) | (anc >= n).any(axis=1))[0]])
+                raise ValueError(
+                    f"resampler {self.resamplers[bad].name!r} returned invalid indices "
+                    f"(expected values in [0, {n}))"
+                )
+        m, c, pv = self._flat
         gather(
-            due, self.ancestors, self.poses, self.lm_mean.reshape(k, n, 2 * f),
-            self.lm_cov.reshape(k, n, 4 * f), self.logw, self._uniform_logw,
-            self._scratch_m, self._scratch_c, self.pv.reshape(k, n, 9),
+            due, self.ancestors, self.poses, m, c, self.logw, self._uniform_logw,
+            self._scratch_m, self._scratch_c, pv, self.seen,
         )
-        self.distinct[act] = _distinct(anc, n)
+        distinct_batch(mask, self.ancestors, self.distinct)
 
     def moments(self, active: BoolArray) -> None:
         """The belief moments of every active env (``weights``, ``pose_mean``, ``pose_cov``,
         ``mu``, ``cov``; :meth:`filters.fastslam.FastSLAMBase.belief`'s arithmetic)."""
-        act = np.flatnonzero(active)
-        self.weights[act] = np.exp(self.logw[act])
+        if active.all():
+            np.exp(self.logw, out=self.weights)
+        else:
+            act = np.flatnonzero(active)
+            self.weights[act] = np.exp(self.logw[act])
+        finite = np.ones(self.n_envs, dtype=bool)
         belief_moments_batch(
             active, self.weights, self.poses, self.lm_mean, self.lm_cov, self.seen,
-            self.pose_mean, self.pose_cov, self.mu, self.cov,
-        )
-        seen = self.seen[act]
-        finite = (
-            np.isfinite(self.pose_cov[act]).all(axis=(1, 2))
-            & np.isfinite(self.pose_mean[act]).all(axis=1)
-            & (np.isfinite(self.mu[act]).all(axis=2) | ~seen).all(axis=1)
-            & (np.isfinite(self.cov[act]).all(axis=(2, 3)) | ~seen).all(axis=1)
+            self.pose_mean, self.pose_cov, self.mu, self.cov, finite,
         )
         if not finite.all():
-            k = int(act[np.flatnonzero(~finite)[0]])
+            k = int(np.flatnonzero(~finite)[0])
             # FastSLAMBase._checked_moments
             raise FilterDivergedError(
                 f"env {k}, step {int(self.steps[k])}: the belief's moments overflowed "

@@ -75,6 +75,7 @@ def propose_and_fuse(
     model: int, q: FloatArray, floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
     obs: FloatArray, counts: IntArray, seen: BoolArray, r: FloatArray, eps: FloatArray,
     logw: FloatArray, n_bad: IntArray, carry: bool, pv: FloatArray, pending: BoolArray,
+    sequential: bool = False,
 ) -> None:
     """Pose sampling (FastSLAM 2.0 proposal; FastSLAM 1.0 poses are already moved), weighting
     and map update of every active env, in place: the known-association FastSLAM step before
@@ -88,7 +89,9 @@ def propose_and_fuse(
     prior covariances and ``pending[k]`` whether env ``k`` carries one (the poses are then the
     predicted means); a step without an observation of a mapped landmark carries the prior
     (:func:`filters.kernels.fs2_carry`), and one with observations samples once from ``eps[k]``
-    (drawn by the caller iff the env has observations or ``carry`` is off)."""
+    (drawn by the caller iff the env has observations or ``carry`` is off). ``sequential``:
+    FastSLAM 2.0's ``refine="sequential"`` (the proposal refined one observation at a time,
+    :func:`filters.kernels._refine`); the default is ``refine="batch"``."""
     n_env = poses.shape[0]
     n = poses.shape[1]
     for k in range(n_env):
@@ -126,12 +129,12 @@ def propose_and_fuse(
                 if pending[k]:
                     x_pred, pv0, xv, pvp = kernels.fs2_carry_proposal(
                         poses[k], pv[k], u[k], dt, wb, model, q, floor, lm_mean[k],
-                        lm_cov[k], kid, kz, r,
+                        lm_cov[k], kid, kz, r, sequential,
                     )
                 else:
                     x_pred, pv0, xv, pvp = kernels.fs2_proposal(
                         poses[k], u[k], dt, wb, model, q, floor, lm_mean[k], lm_cov[k], kid,
-                        kz, r,
+                        kz, r, sequential,
                     )
                 xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pvp, eps[k], n_known > 0)
                 poses[k] = xs
@@ -222,22 +225,29 @@ def normalise(
 def gather(
     resampled: BoolArray, idx: IntArray, poses: FloatArray, lm_mean: FloatArray,
     lm_cov: FloatArray, logw: FloatArray, uniform_logw: float, scratch_m: FloatArray,
-    scratch_c: FloatArray, pv: FloatArray,
+    scratch_c: FloatArray, pv: FloatArray, seen: BoolArray,
 ) -> None:
     """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform.
 
     ``lm_mean (K, N, 2F)``, ``lm_cov (K, N, 4F)`` and ``pv (K, N, 9)`` are flat views of the
     landmark arrays and the carried prior covariances; ``scratch_m (N, 2F)``, ``scratch_c
     (N, 4F)`` are work buffers. Rows that keep their own particle (``idx[k, p] == p``) are not
-    copied (all sources are read before any row is written)."""
+    copied (all sources are read before any row is written), and only the slots of landmarks
+    with ``seen[k, q]`` are: an unseen slot holds the reset value (0) in every particle — only
+    the map update writes a slot, and it marks it seen — so copying it changes nothing."""
     n = poses.shape[1]
+    f = seen.shape[1]
     p3 = np.empty((n, 3))
     p9 = np.empty((n, 9))
-    dm = lm_mean.shape[2]
-    dc = lm_cov.shape[2]
+    slots = np.empty(f, dtype=np.intp)
     for k in range(poses.shape[0]):
         if not resampled[k]:
             continue
+        ns = 0
+        for q in range(f):
+            if seen[k, q]:
+                slots[ns] = q
+                ns += 1
         for p in range(n):
             s = idx[k, p]
             if s == p:
@@ -246,10 +256,12 @@ def gather(
                 p3[p, i] = poses[k, s, i]
             for i in range(9):
                 p9[p, i] = pv[k, s, i]
-            for i in range(dm):
-                scratch_m[p, i] = lm_mean[k, s, i]
-            for i in range(dc):
-                scratch_c[p, i] = lm_cov[k, s, i]
+            for j in range(ns):
+                q = slots[j]
+                scratch_m[p, 2 * q] = lm_mean[k, s, 2 * q]
+                scratch_m[p, 2 * q + 1] = lm_mean[k, s, 2 * q + 1]
+                for i in range(4 * q, 4 * q + 4):
+                    scratch_c[p, i] = lm_cov[k, s, i]
         for p in range(n):
             logw[k, p] = uniform_logw
             if idx[k, p] == p:
@@ -258,20 +270,24 @@ def gather(
                 poses[k, p, i] = p3[p, i]
             for i in range(9):
                 pv[k, p, i] = p9[p, i]
-            for i in range(dm):
-                lm_mean[k, p, i] = scratch_m[p, i]
-            for i in range(dc):
-                lm_cov[k, p, i] = scratch_c[p, i]
+            for j in range(ns):
+                q = slots[j]
+                lm_mean[k, p, 2 * q] = scratch_m[p, 2 * q]
+                lm_mean[k, p, 2 * q + 1] = scratch_m[p, 2 * q + 1]
+                for i in range(4 * q, 4 * q + 4):
+                    lm_cov[k, p, i] = scratch_c[p, i]
 
 
 @_jit
 def belief_moments_batch(
     active: BoolArray, w: FloatArray, poses: FloatArray, lm_mean: FloatArray,
     lm_cov: FloatArray, seen: BoolArray, pose_mean: FloatArray, pose_cov: FloatArray,
-    mu: FloatArray, cov: FloatArray,
+    mu: FloatArray, cov: FloatArray, finite: BoolArray,
 ) -> None:
     """:func:`filters.kernels.belief_moments` of every active env into ``pose_mean (K, 3)``,
-    ``pose_cov (K, 3, 3)``, ``mu (K, F, 2)`` and ``cov (K, F, 2, 2)``."""
+    ``pose_cov (K, 3, 3)``, ``mu (K, F, 2)`` and ``cov (K, F, 2, 2)``; ``finite[k]``: every
+    pose moment and every seen landmark's moments are finite (the single filter's check)."""
+    f = seen.shape[1]
     for k in range(poses.shape[0]):
         if not active[k]:
             continue
@@ -280,12 +296,25 @@ def belief_moments_batch(
         pose_cov[k] = pc
         mu[k] = m
         cov[k] = c
+        ok = True
+        for i in range(3):
+            ok = ok and math.isfinite(pm[i])
+            for j in range(3):
+                ok = ok and math.isfinite(pc[i, j])
+        for q in range(f):
+            if seen[k, q]:
+                ok = ok and math.isfinite(m[q, 0]) and math.isfinite(m[q, 1])
+                for i in range(2):
+                    for j in range(2):
+                        ok = ok and math.isfinite(c[q, i, j])
+        finite[k] = ok
 
 
 __all__ = [
     "FS1",
     "FS2",
     "belief_moments_batch",
+    "distinct_batch",
     "draws_pose_noise",
     "fs1_move",
     "gather",
@@ -294,6 +323,25 @@ __all__ = [
     "propose_and_fuse",
     "rsr_batch",
 ]
+
+
+@_jit
+def distinct_batch(active: BoolArray, idx: IntArray, out: IntArray) -> None:
+    """``out[k]``: distinct values in ``idx[k] (N,)`` (values in ``0 .. N-1``) of every active
+    env."""
+    n = idx.shape[1]
+    marks = np.zeros(n, dtype=np.bool_)
+    for k in range(idx.shape[0]):
+        if not active[k]:
+            continue
+        marks[:] = False
+        c = 0
+        for p in range(n):
+            s = idx[k, p]
+            if not marks[s]:
+                marks[s] = True
+                c += 1
+        out[k] = c
 
 
 @_jit
