@@ -21,7 +21,7 @@ import numpy as np
 
 from filters.grr import GrrResampler
 from filters.kdtree import kd_cells, kd_groups
-from filters.resampling import get_resampler
+from filters.registry import get_resampler
 
 
 def _cloud(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

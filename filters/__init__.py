@@ -19,16 +19,19 @@ from __future__ import annotations
 
 from typing import Any
 
+from filters import association as _association  # noqa: F401  (installs association="ml")
 from filters.belief import Belief, GrrSelection
 from filters.fastslam import FastSLAM1, FastSLAM2, FastSLAMBase, FilterDivergedError
 from filters.registry import (
     available_filters,
     available_resamplers,
     get_filter_factory,
+    get_resampler,
     register_filter,
     register_resampler,
+    resample,
 )
-from filters.resampling import Resampler, ResampleResult, get_resampler, resample
+from filters.resampling import Resampler, ResampleResult
 from filters.weights import ess, normalize_log_weights
 
 __all__ = [

@@ -77,7 +77,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from filters import kernels, kernels_ml
 from filters.belief import Belief
-from filters.fastslam import FastSLAM1, FastSLAM2, FastSLAMBase
+from filters.fastslam import FastSLAM1, FastSLAM2, FastSLAMBase, set_association_resolver
 from filters.validation import check_control, check_dt
 
 FloatArray = NDArray[np.float64]
@@ -541,6 +541,9 @@ def association_class(cls: type[FastSLAMBase], association: object) -> type[Fast
     raise ValueError(
         f"association='ml' is implemented for FastSLAM1 and FastSLAM2, not {cls.__name__}"
     )
+
+
+set_association_resolver(association_class)
 
 
 def _readonly(a: NDArray[Any]) -> NDArray[Any]:

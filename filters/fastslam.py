@@ -121,7 +121,7 @@ estimate the first produced); the proposal uses every sighting of a landmark map
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Self, cast
 
@@ -132,8 +132,8 @@ from filters import batch_kernels, kernels
 from filters.belief import Belief, GrrSelection
 from filters.landmarks import symmetrize
 from filters.motion import MOTION_MODELS, wrap_angle
-from filters.registry import register_filter
-from filters.resampling import Resampler, get_resampler
+from filters.registry import get_resampler, register_filter
+from filters.resampling import Resampler
 from filters.validation import (
     MAX_COORDINATE,
     check_control,
@@ -190,6 +190,20 @@ class _Moments:
         """Whether ``flt`` still holds the state these moments describe."""
         now = (flt._poses, flt._lm_mean, flt._lm_cov, flt._logw, flt._seen)
         return self.step == flt._step and all(a is b for a, b in zip(now, self.state, strict=True))
+
+
+#: Maps ``(filter class, association name)`` to the class implementing that association;
+#: installed by :mod:`filters.association` (:func:`set_association_resolver`).
+_association_resolver: Callable[[type[FastSLAMBase], object], type[FastSLAMBase]] | None = None
+
+
+def set_association_resolver(
+    resolver: Callable[[type[FastSLAMBase], object], type[FastSLAMBase]],
+) -> None:
+    """Install the function that :meth:`FastSLAMBase.__new__` asks for the class implementing
+    an ``association`` other than ``"known"`` (:func:`filters.association.association_class`)."""
+    global _association_resolver
+    _association_resolver = resolver
 
 
 def mark_far_poses(poses: FloatArray) -> FloatArray:
@@ -252,12 +266,15 @@ class FastSLAMBase:
 
     def __new__(cls, *args: Any, association: str = "known", **kwargs: Any) -> Self:
         """Dispatch ``association="ml"`` to the matching subclass in :mod:`filters.association`
-        (``association="known"`` constructs ``cls`` itself)."""
+        (``association="known"`` constructs ``cls`` itself). The dispatch is installed by that
+        module, imported with the package, so this module imports nothing above it."""
         target: type[FastSLAMBase] = cls
         if association != "known" and not cls._handles_association:
-            from filters.association import association_class
-
-            target = association_class(cls, association)
+            if _association_resolver is None:  # pragma: no cover - the package installs it
+                raise ValueError(
+                    f"association={association!r} needs filters.association (import filters)"
+                )
+            target = _association_resolver(cls, association)
         return cast(Self, object.__new__(target))
 
     def __init__(

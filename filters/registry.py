@@ -58,6 +58,7 @@ from numpy.typing import ArrayLike
 from filters.grr import GrrResampler
 from filters.resampling import (
     FloatArray,
+    IntArray,
     MultinomialResampler,
     Resampler,
     ResampleResult,
@@ -394,6 +395,17 @@ def get_resampler(name: str, **params: Any) -> Resampler:
         )
     # (a cheap structural check: isinstance against the runtime Protocol costs ~30 us)
     return resampler
+
+
+def resample(
+    name: str,
+    weights: FloatArray,
+    rng: np.random.Generator,
+    poses: FloatArray | None = None,
+    **params: Any,
+) -> IntArray:
+    """One-call form: ``(N,)`` ancestor indices from the scheme ``name`` built with ``params``."""
+    return get_resampler(name, **params).resample(weights, rng, poses).indices
 
 
 def available_resamplers() -> tuple[str, ...]:

@@ -86,9 +86,10 @@ Every scheme keeps one contract (:class:`Resampler`)::
 ``weights`` is ``(N,)`` float, non-negative, finite, summing to 1 within ``WEIGHT_SUM_TOL``
 (they are renormalised by their sum); ``rng`` a ``numpy.random.Generator``, the only randomness
 a scheme may use; ``poses`` ``(N, 3)`` particle poses, needed only by geometric schemes
-(``grr``). Schemes are looked up by name in :mod:`filters.registry`:
-``get_resampler(name, **params)``; ``resample(name, weights, rng, poses=None, **params)`` is the
-one-call form returning only the indices.
+(``grr``). Schemes are looked up by name in :mod:`filters.registry` (which sits above this
+module: this module imports nothing from it): ``get_resampler(name, **params)``;
+``resample(name, weights, rng, poses=None, **params)`` is the one-call form returning only the
+indices (both also ``filters.get_resampler`` / ``filters.resample``).
 
 References
 ----------
@@ -107,7 +108,7 @@ import math
 import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numba
 import numpy as np
@@ -495,30 +496,3 @@ class ResidualResampler(_ClassicResampler):
 
     def _draw(self, w: FloatArray, n_out: int, rng: np.random.Generator) -> IntArray:
         return _residual_draw(w, n_out, rng)
-
-
-# ---------------------------------------------------------------------------------------------
-# Lookup by name (the registry lives in filters.registry; imported lazily to avoid a cycle)
-
-
-def get_resampler(name: str, **params: Any) -> Resampler:
-    """Build the scheme registered as ``name`` with ``params``; unknown names list valid ones.
-
-    Built-in names: ``rsr``, ``grr``, ``systematic``, ``stratified``, ``multinomial``,
-    ``residual``; plugins add more (:mod:`filters.registry`). Bad ``params`` raise
-    ``ValueError``.
-    """
-    from filters.registry import get_resampler as _get
-
-    return _get(name, **params)
-
-
-def resample(
-    name: str,
-    weights: FloatArray,
-    rng: np.random.Generator,
-    poses: FloatArray | None = None,
-    **params: Any,
-) -> IntArray:
-    """One-call form: ``(N,)`` ancestor indices from the scheme ``name``."""
-    return get_resampler(name, **params).resample(weights, rng, poses).indices

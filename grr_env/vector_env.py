@@ -57,7 +57,7 @@ from filters.batch import FilterBatch
 from filters.belief import Belief
 from filters.motion import step as motion_step
 from filters.motion import wrap_angle
-from filters.resampling import get_resampler
+from filters.registry import get_resampler
 from grr_env import observation as ego
 from grr_env.env import (
     RESET_OPTIONS,

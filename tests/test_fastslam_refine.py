@@ -9,7 +9,7 @@ import pytest
 from filters import kernels
 from filters.batch import FilterBatch
 from filters.fastslam import FastSLAM2
-from filters.resampling import get_resampler
+from filters.registry import get_resampler
 from tests import reference_fastslam as ref
 
 Q = np.diag([0.1**2, np.deg2rad(3.0) ** 2])

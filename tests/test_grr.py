@@ -11,7 +11,8 @@ import filters.resampling as rs
 from filters.belief import GrrSelection
 from filters.grr import GrrResampler
 from filters.kdtree import kd_cells
-from filters.resampling import copy_counts, get_resampler, resample
+from filters.registry import get_resampler, resample
+from filters.resampling import copy_counts
 
 N = 50
 # cluster sizes matching the KD cells of 50 particles at depth 2: cells 0..3 hold 13, 12, 13, 12

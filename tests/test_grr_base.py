@@ -7,7 +7,8 @@ import pytest
 
 from filters.grr import GROUP_STATUS, GrrResampler
 from filters.kdtree import kd_cells
-from filters.resampling import CLASSIC_SCHEMES, copy_counts, get_resampler
+from filters.registry import get_resampler
+from filters.resampling import CLASSIC_SCHEMES, copy_counts
 
 N = 50
 _CENTRES = np.array([[-10.0, -10.0], [-10.0, 10.0], [10.0, -10.0], [10.0, 10.0]])

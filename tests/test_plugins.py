@@ -13,7 +13,8 @@ import pytest
 
 import filters
 from filters import registry
-from filters.resampling import Resampler, get_resampler, resample
+from filters.registry import get_resampler, resample
+from filters.resampling import Resampler
 
 # the test distribution also declares a clashing "rsr"; only the test about it checks the warning
 pytestmark = pytest.mark.filterwarnings("ignore::filters.registry.PluginWarning")
