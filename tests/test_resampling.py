@@ -17,13 +17,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import filters.resampling as rs
+from filters.registry import get_resampler, resample
 from filters.resampling import (
     CLASSIC_SCHEMES,
     Resampler,
     ResampleResult,
     copy_counts,
-    get_resampler,
-    resample,
     rsr_counts,
 )
 from filters.weights import normalize_log_weights
