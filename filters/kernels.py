@@ -331,20 +331,9 @@ def fs2_proposal(
     """FastSLAM 2.0 per-step proposal of every particle: ``(x_pred (N,3), Pv0 (N,3,3),
     xv (N,3), Pv (N,3,3))`` with the one-step prior ``Pv0 = Gu Q Gu^T + floor``, Jacobians at
     the predicted pose, observations ``ids`` of mapped landmarks."""
-    n = poses.shape[0]
-    x_pred = np.empty((n, 3))
-    pv0 = np.empty((n, 3, 3))
-    xv = np.empty((n, 3))
-    pv = np.empty((n, 3, 3))
-    gu = np.empty((3, 2))
-    tmp = np.empty((3, 3))
-    info = np.empty((3, 3))
-    eta = np.empty(3)
-    for p in range(n):
-        _prior(poses[p], pv0[p], False, u, dt, wb, model, q, floor, x_pred[p], pv0[p], gu, tmp)
-        _refine(x_pred[p], pv0[p], lm_mean[p], lm_cov[p], ids, z, r, info, eta, xv[p], pv[p],
-                sequential)
-    return x_pred, pv0, xv, pv
+    unused = np.empty((0, 3, 3))
+    return _proposal(poses, unused, False, u, dt, wb, model, q, floor, lm_mean, lm_cov, ids, z, r,
+                     sequential)  # fmt: skip
 
 
 @_jit
@@ -410,6 +399,19 @@ def fs2_carry_proposal(
     step's control as in :func:`fs2_carry`, then refined by the observations as in
     :func:`fs2_proposal`. Returns ``(x_pred, Pv0, xv, Pv)`` like :func:`fs2_proposal`; with
     ``pv_acc = 0`` the result is bit-identical to it. The inputs are not modified."""
+    return _proposal(poses, pv_acc, True, u, dt, wb, model, q, floor, lm_mean, lm_cov, ids, z, r,
+                     sequential)  # fmt: skip
+
+
+@_jit
+def _proposal(
+    poses: FloatArray, pv_acc: FloatArray, carry: bool, u: FloatArray, dt: float, wb: float,
+    model: int, q: FloatArray, floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
+    ids: IntArray, z: FloatArray, r: FloatArray, sequential: bool,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The body of :func:`fs2_proposal` (``carry`` False: ``pv_acc`` unused) and
+    :func:`fs2_carry_proposal` (``carry`` True): per particle the prior (:func:`_prior`), then
+    its refinement by the observations (:func:`_refine`)."""
     n = poses.shape[0]
     x_pred = np.empty((n, 3))
     pv0 = np.empty((n, 3, 3))
@@ -420,7 +422,8 @@ def fs2_carry_proposal(
     info = np.empty((3, 3))
     eta = np.empty(3)
     for p in range(n):
-        _prior(poses[p], pv_acc[p], True, u, dt, wb, model, q, floor, x_pred[p], pv0[p], gu, tmp)
+        prev = pv_acc[p] if carry else pv0[p]
+        _prior(poses[p], prev, carry, u, dt, wb, model, q, floor, x_pred[p], pv0[p], gu, tmp)
         _refine(x_pred[p], pv0[p], lm_mean[p], lm_cov[p], ids, z, r, info, eta, xv[p], pv[p],
                 sequential)
     return x_pred, pv0, xv, pv
