@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from grr_env.cli_types import non_negative_int, positive_int
+from grr_env.cli_types import non_negative_int, positive_float, positive_int
 
 
 def _json_object(text: str) -> dict[str, Any]:
@@ -33,10 +33,6 @@ def _json_object(text: str) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise argparse.ArgumentTypeError("expected a JSON object")
     return value
-
-
-
-
 
 
 def _add_env_args(p: argparse.ArgumentParser, resampler_help: str) -> None:
@@ -95,6 +91,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
         progress_bar=args.progress,
         torch_threads=args.torch_threads,
         verbose=args.verbose,
+        base_policy=None if args.base_policy == "none" else args.base_policy,
+        residual_scale=args.residual_scale,
+        max_minutes=args.max_minutes,
     )
     res = train(cfg, args.out)
     print(f"saved {res.model_path} and {res.config_path}")
@@ -136,6 +135,13 @@ def register_train(subparsers: Any) -> None:
         default=0,
         help="checkpoint every N timesteps (0: none)",
     )
+    p.add_argument(
+        "--max-minutes",
+        type=positive_float,
+        default=None,
+        help="stop after this many minutes of wall clock (config.json records the timesteps "
+        "done)",
+    )
     p.add_argument("--tensorboard", action="store_true", help="log to OUT/tb")
     p.add_argument(
         "--progress",
@@ -160,6 +166,19 @@ def register_train(subparsers: Any) -> None:
         type=non_negative_int,
         default=16,
         help="rays of the wall-range observation added to the belief (0: belief only)",
+    )
+    p.add_argument(
+        "--base-policy",
+        default="none",
+        choices=("none", "greedy"),
+        help="none: the policy drives; greedy: it learns a residual on the greedy frontier "
+        "explorer (agents.residual)",
+    )
+    p.add_argument(
+        "--residual-scale",
+        type=positive_float,
+        default=1.0,
+        help="with --base-policy: applied action = clip(base + scale * policy action, -1, 1)",
     )
     p.add_argument(
         "--torch-threads",

@@ -28,6 +28,13 @@ Choices:
   ``map_error`` and ``collided``), in sub-processes (``SubprocVecEnv``, start method
   ``forkserver`` or ``spawn`` — never ``fork`` once torch is loaded) or in-process
   (``DummyVecEnv``). Env ``k`` is seeded with ``seed + k``; the model with ``seed``.
+* **Residual policies** (``base_policy="greedy"``): the policy's action is added to the greedy
+  frontier explorer's (:mod:`agents.residual`), so learning starts from the scripted explorer
+  and only has to correct it; the wrapper is part of the run (:meth:`TrainConfig.wrapper`), so
+  evaluation and loading apply it too.
+* **Wall-clock budget** (``max_minutes``): :class:`WallClockLimit` stops ``learn`` at the first
+  env step after the limit (the partial rollout is not trained on); ``config.json`` records
+  ``timesteps_done``, ``train_seconds`` and ``stopped_by_time_limit``.
 * **One torch thread** by default (``torch_threads=1``): the env is the bottleneck and torch's
   thread pool slows down badly on two busy cores.
 * **Default hyper-parameters** (:data:`DEFAULT_ALGO_KWARGS`): SB3's, except PPO's rollout
@@ -46,6 +53,7 @@ import json
 import math
 import multiprocessing
 import platform
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -65,6 +73,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 import grr_env  # noqa: F401  (registers GRRSlam-v0 in this process)
 from agents.curve import LearningCurveCallback
 from agents.observations import WallRanges
+from agents.residual import BASE_POLICIES, residual_wrapper
 from agents.rewards import ClearanceShaping, reward_preset, shaping_weights, with_reward
 from grr_env.registration import ENV_ID
 
@@ -176,6 +185,14 @@ class TrainConfig:
         progress_bar: show SB3's progress bar (tqdm + rich).
         torch_threads: ``torch.set_num_threads`` value.
         verbose: SB3 verbosity (0, 1, 2).
+        base_policy: ``None`` (the policy drives), or a scripted controller the policy learns a
+            residual on (:data:`agents.residual.BASE_POLICIES`: ``"greedy"``); the wrapper
+            :class:`agents.residual.GreedyResidual` is applied in training and evaluation.
+        residual_scale: the residual's scale (applied action ``clip(base + scale * action)``).
+        max_minutes: stop training at the first rollout step after this many minutes of wall
+            clock (``None``: run all ``timesteps``); ``config.json`` records the timesteps done,
+            and rerunning with ``timesteps`` set to that count (and no limit) reproduces the
+            model.
     """
 
     algo: str = "ppo"
@@ -194,6 +211,9 @@ class TrainConfig:
     progress_bar: bool = False
     torch_threads: int = 1
     verbose: int = 0
+    base_policy: str | None = None
+    residual_scale: float = 1.0
+    max_minutes: float | None = None
 
     def validate(self) -> None:
         """``ValueError``/``TypeError`` naming the bad field."""
@@ -246,6 +266,31 @@ class TrainConfig:
                     f"reward: preset {self.reward!r} has a shaping term (a wrapper), which the "
                     "native vector env does not support; use vec_env 'subproc' or 'auto'"
                 )
+        if self.base_policy is not None:
+            if self.base_policy not in BASE_POLICIES:
+                raise ValueError(
+                    f"base_policy: unknown {self.base_policy!r}; valid: None, "
+                    f"{', '.join(BASE_POLICIES)}"
+                )
+            if self.vec_env == "native":
+                raise ValueError(
+                    "base_policy: a residual policy runs its base controller in a wrapper, which "
+                    "the native vector env does not support; use vec_env 'subproc' or 'auto'"
+                )
+        mm = self.max_minutes
+        if mm is not None and (
+            isinstance(mm, bool) or not isinstance(mm, int | float) or not (
+                math.isfinite(mm) and mm > 0
+            )
+        ):
+            raise ValueError(f"max_minutes: expected None or a finite number > 0, got {mm!r}")
+        rs = self.residual_scale
+        if (
+            isinstance(rs, bool)
+            or not isinstance(rs, int | float)
+            or not (math.isfinite(rs) and rs > 0)
+        ):
+            raise ValueError(f"residual_scale: expected a finite number > 0, got {rs!r}")
         wr = self.wall_rays
         if isinstance(wr, bool) or not isinstance(wr, int) or wr < 0:
             raise ValueError(f"wall_rays: expected an int >= 0, got {wr!r}")
@@ -278,16 +323,18 @@ class TrainConfig:
         return kw
 
     def wrapper(self) -> Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None:
-        """The observation wrapper of the run (``None`` without ``wall_rays``)."""
-        if self.wall_rays == 0:
-            return None
-        return functools.partial(WallRanges, n_rays=self.wall_rays)
+        """The wrapper of the run outside training: :class:`~agents.observations.WallRanges`
+        with ``wall_rays``, then the residual base controller with ``base_policy`` (``None``
+        when neither applies)."""
+        return training_wrapper(self.wall_rays, None, self.base_policy, self.residual_scale)
 
     def train_wrapper(self) -> Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None:
         """The wrapper of the training envs: :meth:`wrapper` and then the reward preset's
         shaping terms (:func:`agents.rewards.shaping_weights`; evaluation uses :meth:`wrapper`
         only, so its return is the env's)."""
-        return training_wrapper(self.wall_rays, shaping_weights(self.reward))
+        return training_wrapper(
+            self.wall_rays, shaping_weights(self.reward), self.base_policy, self.residual_scale
+        )
 
     def make_single_env(self, **overrides: Any) -> gym.Env[Any, Any]:
         """One env as the run trained on (reward preset and observation wrapper applied);
@@ -325,6 +372,26 @@ class TrainResult:
     config: TrainConfig
 
 
+class WallClockLimit(BaseCallback):
+    """Stops ``learn`` at the first env step after ``seconds`` of wall clock since training
+    started (``time.monotonic``)."""
+
+    def __init__(self, seconds: float) -> None:
+        super().__init__()
+        self.seconds = float(seconds)
+        self.start = time.monotonic()
+        self.stopped = False
+
+    def _on_training_start(self) -> None:
+        self.start = time.monotonic()
+
+    def _on_step(self) -> bool:
+        if time.monotonic() - self.start > self.seconds:
+            self.stopped = True
+            return False
+        return True
+
+
 class EpisodeMetricsCallback(BaseCallback):
     """Logs the SLAM metrics of finished episodes (``slam/landmarks``, ``slam/pose_error``,
     ``slam/map_error``, ``slam/collision_rate``) as running means in SB3's logger (shown with
@@ -347,28 +414,44 @@ def tensorboard_available() -> bool:
 
 
 def _wrap(
-    env: gym.Env[Any, Any], wall_rays: int, shaping: dict[str, float]
+    env: gym.Env[Any, Any],
+    wall_rays: int,
+    shaping: dict[str, float],
+    base_policy: str | None = None,
+    residual_scale: float = 1.0,
 ) -> gym.Env[Any, Any]:
     if wall_rays > 0:
         env = WallRanges(env, n_rays=wall_rays)
+    if base_policy is not None:
+        env = residual_wrapper(base_policy, residual_scale)(env)
     if shaping.get("clearance", 0.0) > 0:
         env = ClearanceShaping(env, weight=shaping["clearance"])
     return env
 
 
 def training_wrapper(
-    wall_rays: int, shaping: dict[str, float] | None = None
+    wall_rays: int,
+    shaping: dict[str, float] | None = None,
+    base_policy: str | None = None,
+    residual_scale: float = 1.0,
 ) -> Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None:
     """The training env wrapper: :class:`~agents.observations.WallRanges` with
-    ``wall_rays > 0``, then :class:`~agents.rewards.ClearanceShaping` with a ``clearance``
-    weight in ``shaping``; ``None`` when neither applies."""
+    ``wall_rays > 0``, then the residual base controller (:mod:`agents.residual`) with a
+    ``base_policy``, then :class:`~agents.rewards.ClearanceShaping` with a ``clearance`` weight
+    in ``shaping``; ``None`` when none applies."""
     shaping = dict(shaping or {})
     unknown = sorted(set(shaping) - {"clearance"})
     if unknown:
         raise ValueError(f"shaping: unknown term(s) {unknown}; valid: clearance")
-    if wall_rays == 0 and not shaping:
+    if wall_rays == 0 and not shaping and base_policy is None:
         return None
-    return functools.partial(_wrap, wall_rays=wall_rays, shaping=shaping)
+    return functools.partial(
+        _wrap,
+        wall_rays=wall_rays,
+        shaping=shaping,
+        base_policy=base_policy,
+        residual_scale=residual_scale,
+    )
 
 
 def make_env(
@@ -379,15 +462,19 @@ def make_env(
     start_method: str | None = None,
     wall_rays: int = 0,
     shaping: dict[str, float] | None = None,
+    base_policy: str | None = None,
+    residual_scale: float = 1.0,
 ) -> VecEnv:
     """``n_envs`` ``GRRSlam-v0`` envs in a ``Monitor`` each (and a
-    :class:`~agents.observations.WallRanges` wrapper with ``wall_rays > 0``, then the shaping
-    wrapper of :func:`training_wrapper`), vectorised (see the module docstring); env ``k`` is
-    seeded with ``seed + k`` at its first reset."""
+    :class:`~agents.observations.WallRanges` wrapper with ``wall_rays > 0``, then the residual
+    and shaping wrappers of :func:`training_wrapper`), vectorised (see the module docstring);
+    env ``k`` is seeded with ``seed + k`` at its first reset."""
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env: unknown {vec_env!r}; valid: {', '.join(VEC_ENVS)}")
     if vec_env == "native" and shaping:
         raise ValueError("shaping: the native vector env does not support shaping wrappers")
+    if vec_env == "native" and base_policy is not None:
+        raise ValueError("base_policy: the native vector env does not support residual wrappers")
     if vec_env == "native":
         from agents.native_vec import make_native_vec_env
 
@@ -411,7 +498,7 @@ def make_env(
         vec_env_cls=SubprocVecEnv if use_subproc else DummyVecEnv,
         vec_env_kwargs={"start_method": start_method} if use_subproc else None,
         monitor_kwargs={"info_keywords": MONITOR_KEYS},
-        wrapper_class=training_wrapper(wall_rays, shaping),
+        wrapper_class=training_wrapper(wall_rays, shaping, base_policy, residual_scale),
     )
 
 
@@ -490,6 +577,7 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
     config_path = out / CONFIG_FILE
     model_path = out / MODEL_FILE
     _write_config(config_path, config, extra={"status": "training"})
+    started = time.monotonic()
 
     env = make_env(
         config.resolved_env_kwargs(),
@@ -499,6 +587,8 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
         config.start_method,
         config.wall_rays,
         shaping_weights(config.reward),
+        config.base_policy,
+        config.residual_scale,
     )
     try:
         tb = str(out / "tb") if config.tensorboard else None
@@ -511,6 +601,9 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
             EpisodeMetricsCallback(),
             LearningCurveCallback(out, title=title),
         ]
+        limit = WallClockLimit(60.0 * config.max_minutes) if config.max_minutes else None
+        if limit is not None:
+            callbacks.append(limit)
         if config.checkpoint_every is not None:
             callbacks.append(
                 CheckpointCallback(
@@ -531,7 +624,12 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
     _write_config(
         config_path,
         config,
-        extra={"status": "done", "timesteps_done": int(model.num_timesteps)},
+        extra={
+            "status": "done",
+            "timesteps_done": int(model.num_timesteps),
+            "train_seconds": round(time.monotonic() - started, 1),
+            "stopped_by_time_limit": bool(limit is not None and limit.stopped),
+        },
     )
     return TrainResult(model=model, model_path=model_path, config_path=config_path, config=config)
 

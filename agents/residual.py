@@ -1,0 +1,160 @@
+"""A residual policy on the greedy explorer: the learned policy corrects a scripted one.
+
+Residual policy learning (Silver, Allen, Tenenbaum & Kaelbling, "Residual policy learning",
+arXiv:1812.06298, 2018; Johannink et al., "Residual reinforcement learning for robot control",
+ICRA 2019) trains a policy ``pi`` whose action is *added* to a hand-written controller's:
+
+    applied = clip(base(obs) + scale * pi(obs, base(obs)), -1, 1)
+
+With ``pi = 0`` the agent is the base controller, so learning starts from its behaviour rather
+than from a random walk, and the policy only has to learn where the controller is wrong. Here
+the base is :class:`agents.greedy.GreedyExplorer` (frontier targets and pure pursuit on the
+known floor plan, from the belief): strong where its routes are right (the paper world), weak
+where it drives into walls (it hits a wall in about half of the random-world episodes). The
+residual sees the same belief the explorer does (the egocentric observation of
+:mod:`grr_env.observation` by default) plus the explorer's proposed action, and learns, for
+instance, to slow down or steer away when the wall ranges say a crash is coming.
+
+:class:`GreedyResidual` is a Gymnasium wrapper that does the composition inside the env, so an
+SB3 model trained on it is an ordinary policy over a ``Box(-1, 1, (2,))`` action space and
+``model.predict`` on the wrapped env's observation gives the residual:
+
+* **Observation**: the wrapped env's observation dict plus ``base_action`` ``(2,)`` float32 in
+  ``[-1, 1]``: the explorer's normalised action ``(speed, steering)`` for this observation.
+* **Action**: the residual ``(2,)`` in ``[-1, 1]``; the env receives ``clip(base_action + scale
+  * action, -1, 1)``. ``info["base_action"]`` and ``info["applied_action"]`` report both.
+* **Explorer**: rebuilt from the env at every reset (the world changes at every reset with
+  ``world="random"``; a fixed world's grid is reused), with its memory (coverage, target)
+  cleared. It reads the belief observation (``env.unwrapped.belief_observation``), never the
+  ground truth, whatever observation the policy sees.
+
+The wrapper is the run's (``TrainConfig.base_policy = "greedy"``): training and evaluation
+apply the same one, so a saved model is never run without its base.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from agents.greedy import GreedyExplorer
+
+#: Base controllers a residual policy can sit on.
+BASE_POLICIES: tuple[str, ...] = ("greedy",)
+
+#: Observation key of the base controller's action.
+BASE_KEY = "base_action"
+
+
+class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, Any], Any]):
+    """Residual policy wrapper on :class:`~agents.greedy.GreedyExplorer` (module docstring).
+
+    Args:
+        env: a (wrapped) ``GRRSlam-v0`` env with a dict observation and the ``Box(-1, 1, (2,))``
+            action space.
+        scale: residual scale; the applied action is ``clip(base + scale * action, -1, 1)``
+            (``scale = 2`` lets the residual reach any action from any base action).
+        explorer_kwargs: keyword arguments of :class:`~agents.greedy.GreedyExplorer`.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        scale: float = 1.0,
+        explorer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(env)
+        if not (isinstance(scale, int | float) and math.isfinite(scale) and scale > 0):
+            raise ValueError(f"scale: expected a finite number > 0, got {scale!r}")
+        space = env.observation_space
+        if not isinstance(space, spaces.Dict):
+            raise TypeError(f"env: expected a Dict observation space, got {type(space).__name__}")
+        if BASE_KEY in space.spaces:
+            raise ValueError(f"env: the observation already has a {BASE_KEY!r} key")
+        act = env.action_space
+        if not (isinstance(act, spaces.Box) and act.shape == (2,)):
+            raise TypeError(f"env: expected a Box action space of shape (2,), got {act!r}")
+        self.scale = float(scale)
+        self.explorer_kwargs = dict(explorer_kwargs or {})
+        self._low = np.asarray(act.low, dtype=np.float32)
+        self._high = np.asarray(act.high, dtype=np.float32)
+        self.observation_space = spaces.Dict(
+            {**space.spaces, BASE_KEY: spaces.Box(self._low, self._high, dtype=np.float32)}
+        )
+        self._explorer: GreedyExplorer | None = None
+        self._explorer_world: Any = None
+        self._base = np.zeros(2, dtype=np.float32)
+
+    @property
+    def base_action(self) -> NDArray[np.float32]:
+        """``(2,)`` the explorer's action for the current observation (a copy)."""
+        return self._base.copy()
+
+    def _belief_obs(self) -> dict[str, Any]:
+        u: Any = self.env.unwrapped
+        return dict(u.belief_observation(u.belief))
+
+    def _plan(self, episode_start: bool) -> None:
+        assert self._explorer is not None
+        a, _ = self._explorer.predict(
+            self._belief_obs(), episode_start=np.array([episode_start]), deterministic=True
+        )
+        self._base = np.clip(np.asarray(a, dtype=np.float32), self._low, self._high)
+
+    def _with_base(self, obs: dict[str, Any]) -> dict[str, Any]:
+        return {**obs, BASE_KEY: self._base.copy()}
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Reset the env, rebuild the explorer on a new world, and plan its first action."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        world = getattr(self.env.unwrapped, "world", None)
+        if self._explorer is None or world is not self._explorer_world:
+            self._explorer = GreedyExplorer.from_env(self.env, **self.explorer_kwargs)
+            self._explorer_world = world
+        self._plan(episode_start=True)
+        return self._with_base(obs), info
+
+    def applied(self, action: Any) -> NDArray[np.float32]:
+        """``(2,)`` the action the env receives for the residual ``action``."""
+        a = np.asarray(action, dtype=np.float32).reshape(-1)
+        if a.shape != (2,):
+            raise ValueError(f"action: expected shape (2,), got {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action: expected finite values, got {a.tolist()}")
+        a = np.clip(a, self._low, self._high)
+        return np.clip(self._base + np.float32(self.scale) * a, self._low, self._high)
+
+    def step(self, action: Any) -> tuple[dict[str, Any], SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step with ``clip(base + scale * action)``; plan the next base action."""
+        if self._explorer is None:
+            raise RuntimeError("step() before reset()")
+        base = self._base.copy()
+        applied = self.applied(action)
+        obs, reward, terminated, truncated, info = self.env.step(applied)
+        info = {**info, "base_action": base, "applied_action": applied}
+        if not (terminated or truncated):
+            self._plan(episode_start=False)
+        return self._with_base(obs), reward, terminated, truncated, info
+
+
+def residual_wrapper(
+    base: str, scale: float = 1.0
+) -> type[GreedyResidual] | Any:  # a callable env -> env
+    """The wrapper of base controller ``base`` (:data:`BASE_POLICIES`), ``ValueError`` else."""
+    if base not in BASE_POLICIES:
+        raise ValueError(f"base_policy: unknown {base!r}; valid: {', '.join(BASE_POLICIES)}")
+
+    def wrap(env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:
+        return GreedyResidual(env, scale=scale)
+
+    return wrap
+
+
+__all__ = ["BASE_KEY", "BASE_POLICIES", "GreedyResidual", "residual_wrapper"]

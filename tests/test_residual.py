@@ -1,0 +1,117 @@
+"""The residual policy on the greedy explorer (agents.residual) and the training time limit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import grr_env  # noqa: F401
+from agents.greedy import GreedyExplorer
+from agents.residual import BASE_KEY, GreedyResidual
+from agents.safe_load import safe_load
+from agents.train import TrainConfig, check_spaces, resolve_model_path, train
+
+torch.set_num_threads(1)
+
+SHORT = {"observation": "egocentric", "max_steps": 150}
+
+
+def _greedy_episode(world: str, seed: int) -> tuple[list[np.ndarray], list[float]]:
+    env = gym.make("GRRSlam-v0", world=world, n_particles=10, config={"max_steps": 150})
+    obs, _ = env.reset(seed=seed)
+    explorer = GreedyExplorer.from_env(env)
+    actions, rewards = [], []
+    start, done = True, False
+    while not done:
+        a, _ = explorer.predict(obs, episode_start=np.array([start]))
+        start = False
+        actions.append(np.asarray(a, dtype=np.float32))
+        obs, r, term, trunc, _ = env.step(a)
+        rewards.append(float(r))
+        done = term or trunc
+    return actions, rewards
+
+
+@pytest.mark.parametrize("world", ["paper", "random"])
+def test_zero_residual_is_the_greedy_explorer(world: str) -> None:
+    """With a zero residual the wrapped env drives exactly as the greedy explorer (same actions
+    and rewards, step for step), and the observation carries the explorer's next action."""
+    want_actions, want_rewards = _greedy_episode(world, seed=7)
+    env = GreedyResidual(
+        gym.make("GRRSlam-v0", world=world, n_particles=10, config=SHORT)
+    )
+    obs, _ = env.reset(seed=7)
+    assert env.observation_space.contains(obs)
+    got_rewards = []
+    for want in want_actions:
+        np.testing.assert_array_equal(obs[BASE_KEY], want)
+        obs, r, term, trunc, info = env.step(np.zeros(2, dtype=np.float32))
+        np.testing.assert_array_equal(info["applied_action"], want)
+        got_rewards.append(float(r))
+        if term or trunc:
+            break
+    assert got_rewards == want_rewards
+
+
+def test_residual_is_added_and_clipped() -> None:
+    env = GreedyResidual(gym.make("GRRSlam-v0", n_particles=5, config=SHORT), scale=0.5)
+    obs, _ = env.reset(seed=0)
+    base = obs[BASE_KEY]
+    np.testing.assert_allclose(
+        env.applied([0.2, -0.4]), np.clip(base + 0.5 * np.array([0.2, -0.4]), -1, 1), atol=1e-7
+    )
+    # the residual itself is clipped to the action space before scaling
+    want = np.clip(base + np.array([0.5, 0.0]), -1, 1)
+    np.testing.assert_allclose(env.applied([10.0, 0.0]), want)
+    assert np.all(np.abs(env.applied([2.0, -2.0])) <= 1.0)
+    with pytest.raises(ValueError, match="finite"):
+        env.applied([np.nan, 0.0])
+    with pytest.raises(ValueError, match="shape"):
+        env.applied([0.0, 0.0, 0.0])
+
+
+def test_residual_wrapper_refuses_bad_arguments() -> None:
+    env = gym.make("GRRSlam-v0", n_particles=5)
+    with pytest.raises(ValueError, match="scale"):
+        GreedyResidual(env, scale=0.0)
+    with pytest.raises(RuntimeError, match="reset"):
+        GreedyResidual(env).step(np.zeros(2))
+    with pytest.raises(ValueError, match="base_policy"):
+        TrainConfig(base_policy="oracle").validate()
+    with pytest.raises(ValueError, match="native"):
+        TrainConfig(base_policy="greedy", vec_env="native").validate()
+    with pytest.raises(ValueError, match="residual_scale"):
+        TrainConfig(base_policy="greedy", residual_scale=-1.0).validate()
+    with pytest.raises(ValueError, match="max_minutes"):
+        TrainConfig(max_minutes=0).validate()
+
+
+def test_residual_run_saves_loads_safely_and_stops_on_its_time_limit(tmp_path: Path) -> None:
+    """A residual run with a wall-clock limit far below its budget stops early, records the
+    timesteps it did, and its model loads through the safe loader on an env with the base."""
+    cfg = TrainConfig(
+        timesteps=1_000_000,
+        n_envs=1,
+        vec_env="dummy",
+        env_kwargs={"world": "random", "n_particles": 5, "config": SHORT},
+        reward="explorer",
+        wall_rays=0,
+        base_policy="greedy",
+        max_minutes=0.05,  # 3 s
+        algo_kwargs={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
+    )
+    res = train(cfg, tmp_path)
+    assert res.model.num_timesteps < cfg.timesteps
+    doc = (tmp_path / "config.json").read_text()
+    assert '"stopped_by_time_limit": true' in doc
+    model = safe_load(resolve_model_path(tmp_path), cfg)
+    env = cfg.make_single_env()
+    assert isinstance(env, GreedyResidual)
+    check_spaces(model, env)
+    obs, _ = env.reset(seed=3)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(np.asarray(action, dtype=np.float32))
