@@ -94,6 +94,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
         base_policy=None if args.base_policy == "none" else args.base_policy,
         residual_scale=args.residual_scale,
         max_minutes=args.max_minutes,
+        validate_every=args.validate_every or None,
+        validation_episodes=args.validation_episodes,
+        validation_seed=args.validation_seed,
     )
     res = train(cfg, args.out)
     print(f"saved {res.model_path} and {res.config_path}")
@@ -141,6 +144,25 @@ def register_train(subparsers: Any) -> None:
         default=None,
         help="stop after this many minutes of wall clock (config.json records the timesteps "
         "done)",
+    )
+    p.add_argument(
+        "--validate-every",
+        type=non_negative_int,
+        default=0,
+        help="validate the deterministic policy every N timesteps and ship the best model "
+        "(0: ship the final one; agents.validation)",
+    )
+    p.add_argument(
+        "--validation-episodes",
+        type=positive_int,
+        default=20,
+        help="episodes per validation",
+    )
+    p.add_argument(
+        "--validation-seed",
+        type=non_negative_int,
+        default=100_000,
+        help="first validation episode seed (keep it apart from evaluation seeds)",
     )
     p.add_argument("--tensorboard", action="store_true", help="log to OUT/tb")
     p.add_argument(

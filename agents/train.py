@@ -53,6 +53,7 @@ import json
 import math
 import multiprocessing
 import platform
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
@@ -75,6 +76,7 @@ from agents.curve import LearningCurveCallback
 from agents.observations import WallRanges
 from agents.residual import BASE_POLICIES, residual_wrapper
 from agents.rewards import ClearanceShaping, reward_preset, shaping_weights, with_reward
+from agents.validation import ValidationCallback
 from grr_env.registration import ENV_ID
 
 #: Algorithms by name.
@@ -193,6 +195,11 @@ class TrainConfig:
             clock (``None``: run all ``timesteps``); ``config.json`` records the timesteps done,
             and rerunning with ``timesteps`` set to that count (and no limit) reproduces the
             model.
+        validate_every: evaluate the deterministic policy every this many timesteps on
+            validation episodes and ship the best (:mod:`agents.validation`; ``None``: ship the
+            final model).
+        validation_episodes: episodes per validation.
+        validation_seed: first validation episode seed (disjoint from the evaluation seeds).
     """
 
     algo: str = "ppo"
@@ -214,6 +221,9 @@ class TrainConfig:
     base_policy: str | None = None
     residual_scale: float = 1.0
     max_minutes: float | None = None
+    validate_every: int | None = None
+    validation_episodes: int = 20
+    validation_seed: int = 100_000
 
     def validate(self) -> None:
         """``ValueError``/``TypeError`` naming the bad field."""
@@ -284,6 +294,14 @@ class TrainConfig:
             )
         ):
             raise ValueError(f"max_minutes: expected None or a finite number > 0, got {mm!r}")
+        for name in ("validation_episodes", "validation_seed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if "ep" in name else 0):
+                bound = 1 if "ep" in name else 0
+                raise ValueError(f"{name}: expected an int >= {bound}, got {v!r}")
+        ve = self.validate_every
+        if ve is not None and (isinstance(ve, bool) or not isinstance(ve, int) or ve < 1):
+            raise ValueError(f"validate_every: expected None or an int >= 1, got {ve!r}")
         rs = self.residual_scale
         if (
             isinstance(rs, bool)
@@ -604,6 +622,16 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
         limit = WallClockLimit(60.0 * config.max_minutes) if config.max_minutes else None
         if limit is not None:
             callbacks.append(limit)
+        check = (
+            ValidationCallback(
+                config, out, config.validate_every, config.validation_episodes,
+                config.validation_seed,
+            )
+            if config.validate_every is not None
+            else None
+        )
+        if check is not None:
+            callbacks.append(check)
         if config.checkpoint_every is not None:
             callbacks.append(
                 CheckpointCallback(
@@ -619,6 +647,7 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
             tb_log_name=config.algo,
         )
         model.save(model_path)
+        selected = _select_best(check, model, out) if check is not None else None
     finally:
         env.close()
     _write_config(
@@ -629,9 +658,32 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
             "timesteps_done": int(model.num_timesteps),
             "train_seconds": round(time.monotonic() - started, 1),
             "stopped_by_time_limit": bool(limit is not None and limit.stopped),
+            **({"selected": selected} if selected is not None else {}),
         },
     )
     return TrainResult(model=model, model_path=model_path, config_path=config_path, config=config)
+
+
+def _select_best(check: ValidationCallback, model: BaseAlgorithm, out: Path) -> dict[str, Any]:
+    """Validate the final model too; ship the best validated one as ``model.zip`` (the final
+    one stays in ``final/model.zip``). Returns what was selected, for ``config.json``."""
+    final = check.validate_now()
+    best = check.best
+    assert best is not None
+    (out / "final").mkdir(exist_ok=True)
+    shutil.copyfile(out / MODEL_FILE, out / "final" / MODEL_FILE)
+    if best is not final:
+        shutil.copyfile(check.best_path, out / MODEL_FILE)
+    return {
+        "timesteps": best.timesteps,
+        "validation_return": best.ret,
+        "validation_landmarks": best.landmarks,
+        "validation_collisions": best.collisions,
+        "validation_episodes": check.episodes,
+        "validation_seed": check.seed,
+        "final_timesteps": final.timesteps,
+        "final_validation_return": final.ret,
+    }
 
 
 def _write_config(path: Path, config: TrainConfig, extra: dict[str, Any]) -> None:

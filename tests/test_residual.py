@@ -115,3 +115,44 @@ def test_residual_run_saves_loads_safely_and_stops_on_its_time_limit(tmp_path: P
     obs, _ = env.reset(seed=3)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(np.asarray(action, dtype=np.float32))
+
+
+def test_validation_ships_the_best_validated_model(tmp_path: Path) -> None:
+    """With ``validate_every`` the run validates during training and at the end, writes every
+    score to validation.csv, and ships as model.zip the model with the best validation return
+    (the final one is kept in final/model.zip)."""
+    import csv
+    import json
+    import zipfile
+
+    cfg = TrainConfig(
+        timesteps=384,
+        n_envs=1,
+        vec_env="dummy",
+        env_kwargs={"world": "random", "n_particles": 5, "config": {**SHORT, "max_steps": 40}},
+        reward="explorer",
+        wall_rays=0,
+        base_policy="greedy",
+        validate_every=128,
+        validation_episodes=2,
+        validation_seed=7,
+        algo_kwargs={"n_steps": 128, "batch_size": 64, "n_epochs": 2, "learning_rate": 3e-3},
+    )
+    train(cfg, tmp_path)
+    with (tmp_path / "validation.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) >= 3  # at 128, 256, 384 timesteps and the final model
+    returns = [float(r["return"]) for r in rows]
+    best = int(np.argmax(returns))  # first maximum: ties go to the earlier model
+    selected = json.loads((tmp_path / "config.json").read_text())["selected"]
+    assert selected["validation_return"] == pytest.approx(returns[best])
+    assert selected["timesteps"] == int(rows[best]["timesteps"])
+
+    def weights(path: Path) -> bytes:
+        with zipfile.ZipFile(path) as z:
+            return z.read("policy.pth")
+
+    assert weights(tmp_path / "model.zip") == weights(tmp_path / "best" / "model.zip")
+    assert (tmp_path / "final" / "model.zip").is_file()
+    if best != len(rows) - 1:
+        assert weights(tmp_path / "model.zip") != weights(tmp_path / "final" / "model.zip")
