@@ -229,33 +229,38 @@ def _sample_line(a: FloatArray, b: FloatArray, spacing: float) -> FloatArray:
 
 # ---------------------------------------------------------------------- batched over envs
 @numba.njit(cache=True, nogil=True)
+def wall_distance_1(px: float, py: float, walls: FloatArray, n_walls: int) -> float:
+    """Distance [m] of the point ``(px, py)`` to the nearest of the first ``n_walls`` walls of
+    ``walls (W, 4)`` (``inf`` without walls): one env's :func:`min_wall_distance` (the same
+    arithmetic, so the same result bit for bit)."""
+    best = np.inf
+    for w in range(n_walls):
+        ax, ay = walls[w, 0], walls[w, 1]
+        abx, aby = walls[w, 2] - ax, walls[w, 3] - ay
+        apx, apy = px - ax, py - ay
+        ab2 = abx**2 + aby**2
+        t = (apx * abx + apy * aby) / (ab2 if ab2 > 0 else 1.0)
+        t = min(max(t, 0.0), 1.0)
+        cx, cy = ax + t * abx, ay + t * aby
+        d = np.sqrt((px - cx) ** 2 + (py - cy) ** 2)
+        if d < best:
+            best = d
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
 def min_wall_distance_batch(
     points: FloatArray, walls: FloatArray, n_walls: NDArray[np.int64], which: BoolArray
 ) -> FloatArray:
     """``(K,)`` distance [m] of ``points[k] (2,)`` to the nearest of the first ``n_walls[k]``
     walls of ``walls (K, W, 4)`` for every ``which[k]`` (``inf`` elsewhere or without walls).
 
-    The compiled form of :func:`min_wall_distance` for many envs (the same arithmetic, so the
-    same result bit for bit).
+    The compiled form of :func:`min_wall_distance` for many envs (:func:`wall_distance_1`).
     """
     out = np.full(points.shape[0], np.inf)
     for k in range(points.shape[0]):
-        if not which[k]:
-            continue
-        px, py = points[k, 0], points[k, 1]
-        best = np.inf
-        for w in range(n_walls[k]):
-            ax, ay = walls[k, w, 0], walls[k, w, 1]
-            abx, aby = walls[k, w, 2] - ax, walls[k, w, 3] - ay
-            apx, apy = px - ax, py - ay
-            ab2 = abx**2 + aby**2
-            t = (apx * abx + apy * aby) / (ab2 if ab2 > 0 else 1.0)
-            t = min(max(t, 0.0), 1.0)
-            cx, cy = ax + t * abx, ay + t * aby
-            d = np.sqrt((px - cx) ** 2 + (py - cy) ** 2)
-            if d < best:
-                best = d
-        out[k] = best
+        if which[k]:
+            out[k] = wall_distance_1(points[k, 0], points[k, 1], walls[k], n_walls[k])
     return out
 
 
@@ -279,6 +284,18 @@ def _meets(
 
 
 @numba.njit(cache=True, nogil=True)
+def segment_meets_walls(
+    x0: float, y0: float, x1: float, y1: float, walls: FloatArray, n_walls: int
+) -> bool:
+    """Whether the segment ``(x0, y0) -> (x1, y1)`` meets one of the first ``n_walls`` walls of
+    ``walls (W, 4)`` (:func:`_meets`, closed): one env's path-crossing / occlusion test."""
+    for w in range(n_walls):
+        if _meets(x0, y0, x1, y1, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3]):
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
 def path_crosses_walls_batch(
     p_from: FloatArray, p_to: FloatArray, walls: FloatArray, n_walls: NDArray[np.int64],
     which: BoolArray,
@@ -287,15 +304,10 @@ def path_crosses_walls_batch(
     every ``which[k]`` (False elsewhere); :func:`path_crosses_walls` for many envs."""
     out = np.zeros(p_from.shape[0], dtype=np.bool_)
     for k in range(p_from.shape[0]):
-        if not which[k]:
-            continue
-        for w in range(n_walls[k]):
-            if _meets(
-                p_from[k, 0], p_from[k, 1], p_to[k, 0], p_to[k, 1], walls[k, w, 0],
-                walls[k, w, 1], walls[k, w, 2], walls[k, w, 3],
-            ):
-                out[k] = True
-                break
+        if which[k]:
+            out[k] = segment_meets_walls(
+                p_from[k, 0], p_from[k, 1], p_to[k, 0], p_to[k, 1], walls[k], n_walls[k]
+            )
     return out
 
 
@@ -312,11 +324,7 @@ def occlude_batch(
         for j in range(targets.shape[1]):
             if not mask[k, j]:
                 continue
-            tx, ty = targets[k, j, 0], targets[k, j, 1]
-            for w in range(n_walls[k]):
-                if _meets(
-                    ox, oy, tx, ty, walls[k, w, 0], walls[k, w, 1], walls[k, w, 2],
-                    walls[k, w, 3],
-                ):
-                    mask[k, j] = False
-                    break
+            if segment_meets_walls(
+                ox, oy, targets[k, j, 0], targets[k, j, 1], walls[k], n_walls[k]
+            ):
+                mask[k, j] = False

@@ -55,31 +55,28 @@ from numpy.typing import ArrayLike, NDArray
 
 from filters.batch import FilterBatch
 from filters.belief import Belief
-from filters.motion import step as motion_step
 from filters.motion import wrap_angle
 from filters.registry import get_resampler
 from grr_env import observation as ego
+from grr_env import vector_kernels as vk
 from grr_env.env import (
     RESET_OPTIONS,
     REWARD_TERMS,
     GRRSlamEnv,
     _fill_observation,
-    _logdet2,
     _Path,
     check_start_pose,
 )
-from grr_env.geometry import (
-    min_wall_distance,
-    min_wall_distance_batch,
-    occlude_batch,
-    path_crosses_walls_batch,
-)
+from grr_env.geometry import min_wall_distance
 from grr_env.simulate import SimStep
 from grr_env.world import World, random_world
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 ObsDict = dict[str, NDArray[np.float32]]
+
+if vk.TERM_ROWS != REWARD_TERMS:  # pragma: no cover - a guard for whoever edits either
+    raise ImportError("grr_env.vector_kernels.TERM_ROWS must list env.REWARD_TERMS in order")
 
 #: ``options`` accepted by :meth:`GRRSlamVectorEnv.reset` (besides the single env's).
 VECTOR_RESET_OPTIONS: Final[tuple[str, ...]] = ("reset_mask",)
@@ -223,7 +220,15 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         self._prev_seen = np.zeros((k, f), dtype=bool)
         self._prev_h_lm = np.zeros((k, f))
         self._prev_h_pose = np.zeros(k)
-        self._terms = {t: np.zeros(k) for t in REWARD_TERMS}
+        self._terms_arr = np.zeros((len(REWARD_TERMS), k))
+        self._weight_rows = np.array([float(self._weights[t]) for t in REWARD_TERMS])
+        # each step's standard normal draws per env (control, then observations) and the
+        # detection draws (p_detect < 1); the per-env views avoid indexing in the draw loop
+        self._draws = np.zeros((k, 2 + 2 * f))
+        self._draw_views = list(self._draws)
+        self._keep = np.ones((k, f), dtype=bool)
+        self._applied_noisy = np.zeros((k, 2))
+        self._motion_code = vk.BICYCLE if sim.motion == "bicycle" else vk.UNICYCLE
 
         # observation layout (the single env's): the belief or the egocentric observation
         self._egocentric = bool(proto._egocentric)
@@ -257,6 +262,9 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
             )
         self._views: list[GRRSlamEnv | None] = [None] * k
         self._last_obs_rows: list[FloatArray] = [np.zeros((0, 3))] * k
+        #: per sub-env: (world, start pose, wrapped true pose, wall distance) of the route's
+        #: start on that world (reused by every reset on the same world object)
+        self._start_cache: list[tuple[World, FloatArray, FloatArray, float] | None] = [None] * k
 
     # ------------------------------------------------------------------ helpers
     def _set_world(self, j: int, world: World) -> None:
@@ -345,19 +353,26 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
             self._drives[j] = proto._make_drive_spec()
             self._views[j] = None
         world = self.worlds[j]
-        if start_opt is None:
-            start = world.start_pose(self.route)
+        cached = self._start_cache[j]
+        if start_opt is None and cached is not None and cached[0] is world:
+            start, pose, wall_dist = cached[1], cached[2], cached[3]
         else:
-            check_start_pose(world, start_opt, self.sim_config.robot_radius)
-            start = start_opt
-        start = start.copy()
-        start[2] = float(wrap_angle(start[2]))
-        pose = start.copy()
-        pose[2] = float(wrap_angle(pose[2]))  # RobotSim wraps again
+            if start_opt is None:
+                start = world.start_pose(self.route)
+            else:
+                check_start_pose(world, start_opt, self.sim_config.robot_radius)
+                start = start_opt
+            start = start.copy()
+            start[2] = float(wrap_angle(start[2]))
+            pose = start.copy()
+            pose[2] = float(wrap_angle(pose[2]))  # RobotSim wraps again
+            wall_dist = float(min_wall_distance(pose[:2], world.walls)[0])
+            if start_opt is None:  # the route's start: the same every reset on this world
+                self._start_cache[j] = (world, start, pose, wall_dist)
         self._pose[j] = pose
         self._steer[j] = 0.0
         self._t[j] = 0
-        self._wall_dist[j] = float(min_wall_distance(pose[:2], world.walls)[0])
+        self._wall_dist[j] = wall_dist
         self._fb.reset_env(j, filter_seed, start)
         self._command[j] = 0.0
         self._applied[j] = 0.0
@@ -415,12 +430,11 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         """Belief moments and reward state of the freshly reset sub-envs."""
         fb = self._fb
         fb.moments(mask)
-        h_lm, h_pose = self._logdets()
+        vk.belief_logdets(
+            mask, fb.seen, fb.cov, fb.pose_cov, self._eps2, self._prev_h_lm, self._prev_h_pose
+        )
         self._prev_seen[mask] = fb.seen[mask]
-        self._prev_h_lm[mask] = h_lm[mask]
-        self._prev_h_pose[mask] = h_pose[mask]
-        for t in REWARD_TERMS:
-            self._terms[t][mask] = 0.0
+        self._terms_arr[:, mask] = 0.0
         if self._paths is not None:
             for j in np.flatnonzero(mask):
                 self._paths[1][j].append(fb.pose_mean[j, :2])
@@ -537,181 +551,71 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         return obs, reward, terminated, truncated, info
 
     def _simulate(self, a: FloatArray, active: BoolArray) -> None:
-        """The true robot (RobotSim.step) and the sensor (sensor.observe) of every active env."""
+        """The true robot (RobotSim.step) and the sensor (sensor.observe) of every active env:
+        two compiled calls around the per-env random draws."""
         c = self.sim_config
-        k = self.num_envs
         drive = self._drives[0]
-        command = drive.action_to_command(a)
-        self._command[active] = command[active]
-        # clip to the vehicle limits (RobotSim.clip)
-        v = np.minimum(np.maximum(command[:, 0], -c.max_speed), c.max_speed)
-        if c.motion == "bicycle":
-            g = np.minimum(np.maximum(command[:, 1], -c.max_steer), c.max_steer)
-            dg = c.max_steer_rate * c.dt
-            g = np.minimum(np.maximum(g, self._steer - dg), self._steer + dg)
-        else:
-            g = np.minimum(np.maximum(command[:, 1], -c.max_turn_rate), c.max_turn_rate)
-        applied = np.stack([v, g], axis=1)
-        old = self._pose
-        new = motion_step(c.motion, old, applied, c.dt, c.wheelbase)
-        # collision: the single sim's lower-bound shortcut, exact tests where it may fail
-        ds = np.hypot(new[:, 0] - old[:, 0], new[:, 1] - old[:, 1])
-        bound = self._wall_dist - ds
-        has_walls = self._n_walls > 0
-        check = active & has_walls & (bound < c.robot_radius)
-        collided = np.zeros(k, dtype=bool)
-        if check.any():
-            d_new = min_wall_distance_batch(new[:, :2], self._walls, self._n_walls, check)
-            collided = check & (d_new < c.robot_radius)
-            cross = check & ~collided & (ds >= self._wall_dist)
-            if cross.any():
-                collided |= path_crosses_walls_batch(
-                    old[:, :2], new[:, :2], self._walls, self._n_walls, cross
-                )
-            bound = np.where(check, d_new, bound)
-        upd = active & has_walls
-        self._wall_dist[upd] = bound[upd]
-        self._collided = collided
-        self._pose[active] = new[active]
-        if c.motion == "bicycle":
-            self._steer[active] = applied[active, 1]
-        self._applied[active] = applied[active]
+        counts = self._counts
+        vk.move_and_sense(
+            a, active, self._motion_code, bool(drive.reverse), c.max_speed, drive.turn_limit,
+            c.max_steer, c.max_steer_rate, c.max_turn_rate, c.dt, c.wheelbase, c.robot_radius,
+            int(c.observe_every), c.max_range, c.min_range, c.fov, self._walls, self._n_walls,
+            self._lm, self._pose, self._steer, self._wall_dist, self._t, self._command,
+            self._applied, self._collided, self._obs_rows, counts,
+        )
         if self._egocentric:
-            self._motion[active] = applied[active] / self._motion_scale
-        self._t[active] += 1
-        observing = active & (self._t % c.observe_every == 0)
-        # sensor: true range/bearing of every landmark slot, visibility, occlusion
-        counts = np.zeros(k, dtype=np.int64)
-        rows_k = np.zeros(0, dtype=np.intp)
-        rows_l = np.zeros(0, dtype=np.intp)
-        r_sel = b_sel = np.zeros(0)
-        if observing.any():
-            p = self._pose
-            dx = self._lm[:, :, 0] - p[:, 0:1]
-            dy = self._lm[:, :, 1] - p[:, 1:2]
-            r_all = np.hypot(dx, dy)
-            b_all = wrap_angle(np.arctan2(dy, dx) - p[:, 2:3])
-            mask = (r_all <= c.max_range) & (r_all >= c.min_range)
-            if c.fov < 2 * np.pi:
-                mask &= np.abs(b_all) <= 0.5 * c.fov
-            mask &= observing[:, None]
-            occlude_batch(p[:, :2].copy(), self._lm, mask, self._walls, self._n_walls)
-            counts = mask.sum(axis=1)
-            rows_k, rows_l = np.nonzero(mask)
-            r_sel = r_all[rows_k, rows_l]
-            b_sel = b_all[rows_k, rows_l]
-        # random draws, per sub-env in the single env's order
+            self._motion[active] = self._applied[active] / self._motion_scale
+        # random draws, per sub-env in the single env's order (its generator's stream)
         rngs = self._np_randoms
-        noisy = applied.copy()
-        sensor_noise = c.sensor_noise
+        views = self._draw_views
+        sensor_noise = bool(c.sensor_noise)
         p_detect = float(c.p_detect)
-        e_ctrl = np.zeros((k, 2))
-        off = np.zeros(k + 1, dtype=np.intp)
-        np.cumsum(counts, out=off[1:])
-        keep = np.ones(rows_k.shape[0], dtype=bool) if p_detect < 1.0 else None
-        e_obs = np.zeros((rows_k.shape[0], 2))
-        combined = c.control_noise and sensor_noise and keep is None
-        act = np.flatnonzero(active)
-        if combined and act.size:
-            # each env draws its control noise and its observation noise in one call (the
-            # stream of standard_normal(2) then standard_normal((n, 2))); the draws are
-            # concatenated once and scattered by index (the same doubles, no arithmetic)
-            sizes = 2 + 2 * counts[act]
-            flat = np.concatenate(
-                [rngs[j].standard_normal(sz)  # type: ignore[union-attr]
-                 for j, sz in zip(act.tolist(), sizes.tolist(), strict=True)]
-            )
-            base = np.zeros(k, dtype=np.intp)
-            base[act] = np.cumsum(sizes) - sizes
-            e_ctrl[act] = flat[base[act, None] + np.arange(2)]
-            if rows_k.shape[0]:
-                pos = np.arange(rows_k.shape[0]) - off[rows_k]
-                e_obs = flat[(base[rows_k] + 2 + 2 * pos)[:, None] + np.arange(2)]
-            act = act[:0]
-        for j in act:
-            rng = rngs[j]
-            assert rng is not None
-            nj = int(counts[j])
-            obs_draw = sensor_noise and bool(observing[j])
-            if combined and obs_draw and nj:
-                e = rng.standard_normal(2 + 2 * nj)
-                e_ctrl[j] = e[:2]
-                e_obs[off[j] : off[j + 1]] = e[2:].reshape(nj, 2)
-                continue
-            if c.control_noise:
-                e_ctrl[j] = rng.standard_normal(2)
-            if obs_draw and nj:
-                if keep is not None:
-                    kj = rng.random(nj) < p_detect
-                    keep[off[j] : off[j + 1]] = kj
-                    nk = int(np.count_nonzero(kj))
-                    if nk:
-                        sub = e_obs[off[j] : off[j + 1]]
-                        sub[kj] = rng.standard_normal((nk, 2))
-                else:
-                    e_obs[off[j] : off[j + 1]] = rng.standard_normal((nj, 2))
-        if c.control_noise:
-            noisy = applied + self._noise_std * e_ctrl
-        self._applied_noisy = noisy
-        if keep is not None and rows_k.shape[0]:
-            rows_k, rows_l = rows_k[keep], rows_l[keep]
-            r_sel, b_sel, e_obs = r_sel[keep], b_sel[keep], e_obs[keep]
-            counts = np.bincount(rows_k, minlength=k).astype(np.int64)
-            off[1:] = np.cumsum(counts)
-        if sensor_noise and rows_k.shape[0]:
-            r_sel = r_sel + c.sigma_r * e_obs[:, 0]
-            b_sel = wrap_angle(b_sel + c.sigma_b * e_obs[:, 1])
-        self._counts[active] = counts[active]
-        if rows_k.shape[0]:
-            pos = np.arange(rows_k.shape[0]) - off[rows_k]
-            rows = self._obs_rows
-            rows[rows_k, pos, 0] = rows_l
-            rows[rows_k, pos, 1] = r_sel
-            rows[rows_k, pos, 2] = b_sel
+        use_keep = sensor_noise and p_detect < 1.0
+        act = np.flatnonzero(active).tolist()
+        if c.control_noise and sensor_noise and not use_keep:
+            # the stream of standard_normal(2) then standard_normal((n, 2)), in one call
+            n_obs = counts.tolist()
+            for j in act:
+                rngs[j].standard_normal(out=views[j][: 2 + 2 * n_obs[j]])  # type: ignore[union-attr]
+        else:
+            keep = self._keep
+            n_obs = counts.tolist()
+            for j in act:
+                rng = rngs[j]
+                assert rng is not None
+                if c.control_noise:
+                    rng.standard_normal(out=views[j][:2])
+                nj = n_obs[j]
+                if sensor_noise and nj:
+                    if use_keep:
+                        kj = rng.random(nj) < p_detect
+                        keep[j, :nj] = kj
+                        nk = int(np.count_nonzero(kj))
+                        if nk:
+                            rng.standard_normal(out=views[j][2 : 2 + 2 * nk])
+                    else:
+                        rng.standard_normal(out=views[j][2 : 2 + 2 * nj])
+        vk.add_noise(
+            active, self._applied, self._draws, self._keep, use_keep, bool(c.control_noise),
+            sensor_noise, self._noise_std, c.sigma_r, c.sigma_b, self._obs_rows, counts,
+            self._applied_noisy,
+        )
         if self._paths is not None or self.render_mode is not None:
-            for j in np.flatnonzero(active):
+            for j in act:
                 self._last_obs_rows[j] = self._obs_rows[j, : counts[j]].copy()
                 if self._paths is not None:
                     self._paths[0][j].append(self._pose[j, :2])
 
     # ------------------------------------------------------------------ reward, obs, info
-    def _logdets(self) -> tuple[FloatArray, FloatArray]:
-        """``(H_lm (K, F), H_pose (K,))`` of the current beliefs (0 for unseen landmarks)."""
-        fb = self._fb
-        P = fb.cov
-        with np.errstate(invalid="ignore"):
-            h = _logdet2(P[..., 0, 0], 0.5 * (P[..., 0, 1] + P[..., 1, 0]), P[..., 1, 1],
-                         self._eps2)
-        h_lm = np.where(fb.seen, h, 0.0)
-        Q = fb.pose_cov
-        h_pose = _logdet2(Q[:, 0, 0], 0.5 * (Q[:, 0, 1] + Q[:, 1, 0]), Q[:, 1, 1], self._eps2)
-        return h_lm, h_pose
-
     def _rewards(self, active: BoolArray) -> FloatArray:
         fb = self._fb
-        seen = fb.seen
-        old = self._prev_seen
-        h_lm, h_pose = self._logdets()
-        tp = self._pose
-        err = np.hypot(fb.pose_mean[:, 0] - tp[:, 0], fb.pose_mean[:, 1] - tp[:, 1])
-        terms = self._terms
-        terms["discovery"] = np.count_nonzero(seen & ~old, axis=1).astype(np.float64)
-        terms["map_information"] = np.where(old, self._prev_h_lm - h_lm, 0.0).sum(axis=1)
-        terms["pose_information"] = self._prev_h_pose - h_pose
-        terms["accuracy"] = (
-            np.exp(-err / float(self.config["accuracy_scale"]))
-            * np.abs(self._applied[:, 0])
-            / self.sim_config.max_speed
+        reward = np.empty(self.num_envs)
+        vk.rewards(
+            active, fb.seen, fb.cov, fb.pose_mean, fb.pose_cov, self._pose, self._applied,
+            self._collided, self._eps2, float(self.config["accuracy_scale"]),
+            self.sim_config.max_speed, self._weight_rows, self._prev_seen, self._prev_h_lm,
+            self._prev_h_pose, self._terms_arr, reward,
         )
-        terms["collision"] = self._collided.astype(np.float64)
-        terms["step"] = np.ones(self.num_envs)
-        reward = np.zeros(self.num_envs)
-        for t in REWARD_TERMS:
-            terms[t][~active] = 0.0
-            reward = reward + self._weights[t] * terms[t]
-        self._prev_seen = seen.copy()
-        self._prev_h_lm = h_lm
-        self._prev_h_pose = h_pose
         if self._paths is not None:
             for j in np.flatnonzero(active):
                 self._paths[1][j].append(fb.pose_mean[j, :2])
@@ -757,51 +661,46 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
     def _info(self, reset: BoolArray) -> dict[str, Any]:
         fb = self._fb
         k = self.num_envs
-        n = self.n_particles
         tp = self._pose.copy()
-        pm = fb.pose_mean
-        # map error: RMS over mapped landmarks with known truth (metrics.feature_rms)
-        d2 = (fb.mu[..., 0] - self._lm[..., 0]) ** 2 + (fb.mu[..., 1] - self._lm[..., 1]) ** 2
-        ok = fb.seen & np.isfinite(d2)
-        n_ok = ok.sum(axis=1)
-        d = np.sqrt(np.where(ok, d2, 0.0))
-        map_error = np.where(
-            n_ok > 0, np.sqrt((d**2).sum(axis=1) / np.maximum(n_ok, 1)), 0.0
+        vals = np.empty((len(vk.INFO_ROWS), k))
+        n_seen = np.empty(k, dtype=np.int64)
+        vk.info_values(
+            tp, fb.pose_mean, fb.mu, self._lm, fb.seen, fb.pre_w, fb.pre_poses, fb.ancestors,
+            vals, n_seen,
         )
-        # EEP (metrics.eep): sum_n w_n d_n N_n over the resampler's view
-        dn = np.hypot(fb.pre_poses[..., 0] - tp[:, 0:1], fb.pre_poses[..., 1] - tp[:, 1:2])
-        flat = (fb.ancestors + (np.arange(k) * n)[:, None]).ravel()
-        copies = np.bincount(flat, minlength=k * n).reshape(k, n)
-        eep = (fb.pre_w * dn * copies).sum(axis=1)
-        grr_sel = fb.grr_selected.copy()
         command = self._command.copy()
-        command[reset] = 0.0
-        n_obs = np.where(reset, 0, self._counts)
+        n_obs = self._counts.copy()
+        collided = self._collided.copy()
+        if reset.any():
+            command[reset] = 0.0
+            n_obs[reset] = 0
+            collided[reset] = False
         info: dict[str, Any] = {
             "true_pose": tp,
-            "pose_error": np.hypot(pm[:, 0] - tp[:, 0], pm[:, 1] - tp[:, 1]),
-            "heading_error": np.abs(wrap_angle(pm[:, 2] - tp[:, 2])),
-            "map_error": map_error,
-            "n_seen": np.count_nonzero(fb.seen, axis=1).astype(np.int64),
-            "n_observed": n_obs.astype(np.int64),
+            "pose_error": vals[0],
+            "heading_error": vals[1],
+            "map_error": vals[2],
+            "n_seen": n_seen,
+            "n_observed": n_obs,
             "ess": fb.ess.copy(),
             "distinct": fb.distinct.astype(np.int64),
             "resampled": fb.resampled.copy(),
-            "grr_selected": grr_sel,
-            "eep": eep,
+            "grr_selected": fb.grr_selected.copy(),
+            "eep": vals[3],
             "weights_reset": fb.weights_reset.copy(),
-            "collided": self._collided & ~reset,
+            "collided": collided,
             "command": command,
             "step": self._t.copy(),
         }
-        terms: dict[str, Any] = {t: self._terms[t].copy() for t in REWARD_TERMS}
-        keys = list(info)
+        rows = self._terms_arr.copy()
+        terms: dict[str, Any] = {t: rows[i] for i, t in enumerate(REWARD_TERMS)}
         # every mask True: rows of one array (one allocation; each key its own row)
-        masks = np.ones((len(REWARD_TERMS) + len(keys) + 1, k), dtype=bool)
+        masks = np.ones((len(REWARD_TERMS) + len(info) + 1, k), dtype=bool)
         for i, t in enumerate(REWARD_TERMS):
             terms["_" + t] = masks[i]
+        keys = (*info, "reward_terms")
         info["reward_terms"] = terms
-        for i, key in enumerate((*keys, "reward_terms")):
+        for i, key in enumerate(keys):
             info["_" + key] = masks[len(REWARD_TERMS) + i]
         return info
 
