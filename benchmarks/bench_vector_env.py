@@ -157,6 +157,85 @@ def bench_memory(args: argparse.Namespace) -> None:
           f"state arrays {v.memory_bytes() / 2**20:.1f} MB")
 
 
+class PhaseTimer:
+    """Exclusive CPU time (``time.process_time``) per labelled function: each wrapped call's
+    time minus the time of the wrapped calls inside it, so the labels' times add up to the
+    outermost call's."""
+
+    def __init__(self) -> None:
+        self.excl: dict[str, float] = {}
+        self._stack: list[float] = []
+
+    def wrap(self, obj: Any, name: str, label: str) -> None:
+        f = getattr(obj, name)
+
+        def timed(*a: Any, **kw: Any) -> Any:
+            self._stack.append(0.0)
+            t0 = time.process_time()
+            try:
+                return f(*a, **kw)
+            finally:
+                dt = time.process_time() - t0
+                child = self._stack.pop()
+                self.excl[label] = self.excl.get(label, 0.0) + dt - child
+                if self._stack:
+                    self._stack[-1] += dt
+
+        setattr(obj, name, timed)
+
+
+def bench_breakdown(args: argparse.Namespace) -> None:
+    """Per env-step CPU time of every part of ``GRRSlamVectorEnv.step`` at ``K = --breakdown``
+    (medians over rounds, microseconds): the env's kernels and Python, the filter's kernels
+    and Python. The wrappers add a little time of their own (a few calls per step)."""
+    import filters.batch as fbm
+    from grr_env import vector_kernels as vk
+
+    k = args.breakdown
+    kw = env_kwargs(args)
+    actions = record_actions(args.warmup + args.steps, seed=0)
+    warm, block = actions[: args.warmup], actions[args.warmup :]
+    v = GRRSlamVectorEnv(num_envs=k, **kw)
+    v.reset(seed=0)
+    time_vector(v, warm)
+    pt = PhaseTimer()
+    for name in ("move_and_sense", "add_noise", "rewards", "info_values", "belief_logdets"):
+        pt.wrap(vk, name, f"env kernel: {name}")
+    pt.wrap(v, "_simulate", "env Python: per-env noise draws (_simulate)")
+    pt.wrap(v, "_rewards", "env Python: _rewards")
+    pt.wrap(v, "_observe", "env: observation (_observe, builder kernel + float32 dict)")
+    pt.wrap(v, "_info", "env Python: _info (copies, dict, masks)")
+    pt.wrap(v, "_reset_env", "env Python: autoreset (_reset_env)")
+    pt.wrap(v, "_after_reset", "env Python: autoreset (_after_reset)")
+    for name in ("propose_and_fuse", "normalise", "grr_batch", "rsr_batch", "gather",
+                 "distinct_batch", "belief_moments_batch"):
+        if hasattr(fbm, name):
+            pt.wrap(fbm, name, f"filter kernel: {name}")
+    fb = v.filter_batch
+    pt.wrap(fb, "step", "filter Python: step (pose-noise draws per env, bookkeeping)")
+    pt.wrap(fb, "_resample", "filter Python: _resample (uniform draws per env, bookkeeping)")
+    pt.wrap(fb, "moments", "filter Python: moments")
+    pt.wrap(fb, "reset_env", "filter Python: reset_env (generator, resampler)")
+    pt.wrap(v, "step", "env Python: step (checks, flags, autoreset bookkeeping)")
+    per_round: list[dict[str, float]] = []
+    for _ in range(args.rounds):
+        pt.excl = {}
+        time_vector(v, block)
+        n = k * len(block)
+        per_round.append({key: val / n * 1e6 for key, val in pt.excl.items()})
+    keys = {key for r in per_round for key in r}
+    med = {key: float(np.median([r.get(key, 0.0) for r in per_round])) for key in keys}
+    labels = sorted(med, key=lambda key: -med[key])
+    totals = [sum(r.values()) for r in per_round]
+    print(f"breakdown at K = {k}: CPU microseconds per env-step, median over {args.rounds} "
+          f"rounds of {len(block)} steps (total {np.median(totals):.1f} us = "
+          f"{1e6 / np.median(totals):,.0f} env-steps per CPU-s)")
+    for key in labels:
+        print(f"  {med[key]:7.2f}  {key}")
+    env = sum(med[key] for key in labels if key.startswith("env"))
+    print(f"  env side {env:.1f} us, filter side {np.median(totals) - env:.1f} us")
+
+
 def bench_ppo(args: argparse.Namespace) -> None:
     import torch
     from stable_baselines3 import PPO
@@ -203,9 +282,14 @@ def main() -> None:
     p.add_argument("--ppo-envs", type=int, default=8)
     p.add_argument("--ppo-steps", type=int, default=4096)
     p.add_argument("--ppo-only", action="store_true", help="only the PPO comparison")
+    p.add_argument("--breakdown", type=int, default=0, metavar="K",
+                   help="only the per env-step CPU time of every part of a step at this K")
     args = p.parse_args()
     if args.quick:
         args.rounds, args.steps = 3, 100
+    if args.breakdown:
+        bench_breakdown(args)
+        return
     if not args.ppo_only:
         bench_memory(args)
         bench_steps(args)
