@@ -227,7 +227,7 @@ def _sample_line(a: FloatArray, b: FloatArray, spacing: float) -> FloatArray:
     return np.asarray(a + s[:, None] * (b - a), dtype=np.float64)
 
 
-# ---------------------------------------------------------------------- batched over envs
+# ------------------------------------------------------------ one env, compiled (vector env)
 @numba.njit(cache=True, nogil=True)
 def wall_distance_1(px: float, py: float, walls: FloatArray, n_walls: int) -> float:
     """Distance [m] of the point ``(px, py)`` to the nearest of the first ``n_walls`` walls of
@@ -246,22 +246,6 @@ def wall_distance_1(px: float, py: float, walls: FloatArray, n_walls: int) -> fl
         if d < best:
             best = d
     return best
-
-
-@numba.njit(cache=True, nogil=True)
-def min_wall_distance_batch(
-    points: FloatArray, walls: FloatArray, n_walls: NDArray[np.int64], which: BoolArray
-) -> FloatArray:
-    """``(K,)`` distance [m] of ``points[k] (2,)`` to the nearest of the first ``n_walls[k]``
-    walls of ``walls (K, W, 4)`` for every ``which[k]`` (``inf`` elsewhere or without walls).
-
-    The compiled form of :func:`min_wall_distance` for many envs (:func:`wall_distance_1`).
-    """
-    out = np.full(points.shape[0], np.inf)
-    for k in range(points.shape[0]):
-        if which[k]:
-            out[k] = wall_distance_1(points[k, 0], points[k, 1], walls[k], n_walls[k])
-    return out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -293,38 +277,3 @@ def segment_meets_walls(
         if _meets(x0, y0, x1, y1, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3]):
             return True
     return False
-
-
-@numba.njit(cache=True, nogil=True)
-def path_crosses_walls_batch(
-    p_from: FloatArray, p_to: FloatArray, walls: FloatArray, n_walls: NDArray[np.int64],
-    which: BoolArray,
-) -> BoolArray:
-    """``(K,)`` whether the motion ``p_from[k] -> p_to[k]`` meets one of env ``k``'s walls, for
-    every ``which[k]`` (False elsewhere); :func:`path_crosses_walls` for many envs."""
-    out = np.zeros(p_from.shape[0], dtype=np.bool_)
-    for k in range(p_from.shape[0]):
-        if which[k]:
-            out[k] = segment_meets_walls(
-                p_from[k, 0], p_from[k, 1], p_to[k, 0], p_to[k, 1], walls[k], n_walls[k]
-            )
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def occlude_batch(
-    origins: FloatArray, targets: FloatArray, mask: BoolArray, walls: FloatArray,
-    n_walls: NDArray[np.int64],
-) -> None:
-    """Clear ``mask[k, j]`` where the ray ``origins[k] (2,) -> targets[k, j] (2,)`` meets one of
-    env ``k``'s first ``n_walls[k]`` walls ``walls (K, W, 4)``; in place. :func:`rays_blocked`
-    for many envs (only rays still in ``mask`` are tested)."""
-    for k in range(origins.shape[0]):
-        ox, oy = origins[k, 0], origins[k, 1]
-        for j in range(targets.shape[1]):
-            if not mask[k, j]:
-                continue
-            if segment_meets_walls(
-                ox, oy, targets[k, j, 0], targets[k, j, 1], walls[k], n_walls[k]
-            ):
-                mask[k, j] = False

@@ -17,13 +17,13 @@ How the batch is laid out (``K`` envs, ``N`` particles, ``F`` landmark slots, ``
   origin and shape ``(K, 2)``, the applied motion ``(K, 2)``; built every step by the single
   env's compiled builder :func:`grr_env.observation.observe` over all ``K`` envs at once.
 
-One step is a fixed number of numpy expressions over the env axis plus compiled kernels
-(collision and occlusion: :mod:`grr_env.geometry`'s ``*_batch`` kernels; the filter: the single
-filter's kernels in a compiled loop over envs; the observation: the single env's compiled
+One step is a few compiled calls over the env axis (:mod:`grr_env.vector_kernels`: the true
+robot, the sensor with occlusion, the noise, the rewards, the info values; the filter: the
+single filter's kernels in a compiled loop over envs; the observation: the single env's compiled
 observation builder in a compiled loop). The only Python loops over envs are the random draws
 (each sub-env has its own ``numpy.random.Generator``, drawn in the single env's order: control
 noise, then detection and observation noise; the filter's pose noise and resampler draws from
-the filter's generator) and the per-env resampler call.
+the filter's generator) and the per-env resets.
 
 Randomness, per sub-env exactly as :class:`grr_env.env.GRRSlamEnv`: at reset one integer from
 ``np_random`` seeds the filter's generator, then (``world="random"``) the world is drawn, then

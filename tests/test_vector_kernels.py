@@ -172,3 +172,27 @@ def test_rewards_and_info_equal_single_env() -> None:
         if term or trunc:
             break
     assert checked > 10
+
+
+def test_wall_helpers_equal_numpy_geometry() -> None:
+    from grr_env.geometry import (
+        min_wall_distance,
+        path_crosses_walls,
+        segment_meets_walls,
+        wall_distance_1,
+    )
+
+    world = load_world("paper")
+    walls = world.walls
+    lo, hi = np.array(world.bounds[::2]), np.array(world.bounds[1::2])
+    rng = np.random.default_rng(0)
+    pts = lo + (hi - lo) * rng.random((400, 2))
+    ends = pts + rng.normal(0.0, 1.5, (400, 2))
+    d_ref = min_wall_distance(pts, walls)
+    c_ref = path_crosses_walls(pts, ends, walls)
+    for i in range(pts.shape[0]):
+        x, y = pts[i]
+        assert wall_distance_1(x, y, walls, walls.shape[0]) == d_ref[i]
+        assert segment_meets_walls(x, y, ends[i, 0], ends[i, 1], walls, walls.shape[0]) == c_ref[i]
+    assert 0 < c_ref.sum() < c_ref.size
+    assert wall_distance_1(0.0, 0.0, walls, 0) == np.inf
