@@ -158,24 +158,27 @@ def bench_memory(args: argparse.Namespace) -> None:
 
 
 class PhaseTimer:
-    """Exclusive CPU time (``time.process_time``) per labelled function: each wrapped call's
-    time minus the time of the wrapped calls inside it, so the labels' times add up to the
-    outermost call's."""
+    """Exclusive time (``time.perf_counter``: cheap to read, unlike the process CPU clock) per
+    labelled function: each wrapped call's time minus the time of the wrapped calls inside it,
+    so the labels' times add up to the outermost call's. :meth:`unwrap` restores the
+    functions."""
 
     def __init__(self) -> None:
         self.excl: dict[str, float] = {}
         self._stack: list[float] = []
+        self._orig: list[tuple[Any, str, Any]] = []
 
     def wrap(self, obj: Any, name: str, label: str) -> None:
         f = getattr(obj, name)
+        self._orig.append((obj, name, vars(obj).get(name)))
 
         def timed(*a: Any, **kw: Any) -> Any:
             self._stack.append(0.0)
-            t0 = time.process_time()
+            t0 = time.perf_counter()
             try:
                 return f(*a, **kw)
             finally:
-                dt = time.process_time() - t0
+                dt = time.perf_counter() - t0
                 child = self._stack.pop()
                 self.excl[label] = self.excl.get(label, 0.0) + dt - child
                 if self._stack:
@@ -183,14 +186,20 @@ class PhaseTimer:
 
         setattr(obj, name, timed)
 
+    def unwrap(self) -> None:
+        for obj, name, orig in reversed(self._orig):
+            if orig is None:  # a method found on the class: drop the instance attribute
+                delattr(obj, name)
+            else:
+                setattr(obj, name, orig)
+        self._orig = []
+
 
 def bench_breakdown(args: argparse.Namespace) -> None:
-    """Per env-step CPU time of every part of ``GRRSlamVectorEnv.step`` at ``K = --breakdown``
-    (medians over rounds, microseconds): the env's kernels and Python, the filter's kernels
-    and Python. The wrappers add a little time of their own (a few calls per step)."""
-    import filters.batch as fbm
-    from grr_env import vector_kernels as vk
-
+    """Per env-step time of every part of ``GRRSlamVectorEnv.step`` at ``K = --breakdown``
+    (medians over rounds, wall microseconds): the env's kernels and Python, the filter's
+    kernels and Python. Each round also times the same block unwrapped (the wrappers' own cost
+    is the difference of the totals)."""
     k = args.breakdown
     kw = env_kwargs(args)
     actions = record_actions(args.warmup + args.steps, seed=0)
@@ -198,7 +207,35 @@ def bench_breakdown(args: argparse.Namespace) -> None:
     v = GRRSlamVectorEnv(num_envs=k, **kw)
     v.reset(seed=0)
     time_vector(v, warm)
-    pt = PhaseTimer()
+    per_round: list[dict[str, float]] = []
+    plain: list[float] = []
+    for _ in range(args.rounds):
+        wall, _cpu = time_vector(v, block)  # unwrapped, the same block: the wrappers' cost
+        plain.append(wall / (k * len(block)) * 1e6)
+        pt = PhaseTimer()
+        _wrap_phases(pt, v)
+        time_vector(v, block)
+        pt.unwrap()
+        n = k * len(block)
+        per_round.append({key: val / n * 1e6 for key, val in pt.excl.items()})
+    keys = {key for r in per_round for key in r}
+    med = {key: float(np.median([r.get(key, 0.0) for r in per_round])) for key in keys}
+    labels = sorted(med, key=lambda key: -med[key])
+    totals = [sum(r.values()) for r in per_round]
+    print(f"breakdown at K = {k}: wall microseconds per env-step, median over {args.rounds} "
+          f"rounds of {len(block)} steps: wrapped total {np.median(totals):.1f} us, unwrapped "
+          f"{np.median(plain):.1f} us ({1e6 / np.median(plain):,.0f} env-steps/s wall)")
+    for key in labels:
+        print(f"  {med[key]:7.2f}  {key}")
+    env = sum(med[key] for key in labels if key.startswith("env"))
+    print(f"  env side {env:.1f} us, filter side {np.median(totals) - env:.1f} us (wrapped)")
+
+
+def _wrap_phases(pt: PhaseTimer, v: GRRSlamVectorEnv) -> None:
+    """Wrap every part of ``v.step`` (env kernels and Python, filter kernels and Python)."""
+    import filters.batch as fbm
+    from grr_env import vector_kernels as vk
+
     for name in ("move_and_sense", "add_noise", "rewards", "info_values", "belief_logdets"):
         pt.wrap(vk, name, f"env kernel: {name}")
     pt.wrap(v, "_simulate", "env Python: per-env noise draws (_simulate)")
@@ -217,23 +254,6 @@ def bench_breakdown(args: argparse.Namespace) -> None:
     pt.wrap(fb, "moments", "filter Python: moments")
     pt.wrap(fb, "reset_env", "filter Python: reset_env (generator, resampler)")
     pt.wrap(v, "step", "env Python: step (checks, flags, autoreset bookkeeping)")
-    per_round: list[dict[str, float]] = []
-    for _ in range(args.rounds):
-        pt.excl = {}
-        time_vector(v, block)
-        n = k * len(block)
-        per_round.append({key: val / n * 1e6 for key, val in pt.excl.items()})
-    keys = {key for r in per_round for key in r}
-    med = {key: float(np.median([r.get(key, 0.0) for r in per_round])) for key in keys}
-    labels = sorted(med, key=lambda key: -med[key])
-    totals = [sum(r.values()) for r in per_round]
-    print(f"breakdown at K = {k}: CPU microseconds per env-step, median over {args.rounds} "
-          f"rounds of {len(block)} steps (total {np.median(totals):.1f} us = "
-          f"{1e6 / np.median(totals):,.0f} env-steps per CPU-s)")
-    for key in labels:
-        print(f"  {med[key]:7.2f}  {key}")
-    env = sum(med[key] for key in labels if key.startswith("env"))
-    print(f"  env side {env:.1f} us, filter side {np.median(totals) - env:.1f} us")
 
 
 def bench_ppo(args: argparse.Namespace) -> None:
