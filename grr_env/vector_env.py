@@ -335,7 +335,7 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         own = sum(
             a.nbytes
             for a in (self._lm, self._walls, self._obs_rows, self._obs_buf, self._prev_h_lm,
-                      self._prev_seen)
+                      self._prev_seen, self._draws, self._keep, self._terms_arr)
         )
         return int(own + self._fb.memory_bytes())
 
