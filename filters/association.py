@@ -294,6 +294,43 @@ class _MLFastSLAM(FastSLAMBase):
         self._n_obs = 0
         self._zero_pose_cov = np.zeros((n, 3, 3))
 
+    # ------------------------------------------------------------------ maps
+    # Per-particle maps of different sizes, renumbered when landmarks are pruned: held densely
+    # as ``(N, C, ...)`` arrays (not the known-association filter's shared block store).
+    def _init_maps(self) -> None:
+        n, f = self.n_particles, self.n_landmarks
+        self._dense_mean = np.zeros((n, f, 2))
+        self._dense_cov = np.zeros((n, f, 2, 2))
+
+    @property
+    def _lm_mean(self) -> FloatArray:
+        """``(N, C, 2)`` per-particle landmark means (the array itself, written in place)."""
+        return self._dense_mean
+
+    @_lm_mean.setter
+    def _lm_mean(self, value: FloatArray) -> None:
+        self._dense_mean = value
+
+    @property
+    def _lm_cov(self) -> FloatArray:
+        """``(N, C, 2, 2)`` per-particle landmark covariances (the array itself)."""
+        return self._dense_cov
+
+    @_lm_cov.setter
+    def _lm_cov(self, value: FloatArray) -> None:
+        self._dense_cov = value
+
+    def _resample_maps(self, idx: NDArray[np.intp]) -> None:
+        self._dense_mean = self._dense_mean[idx]
+        self._dense_cov = self._dense_cov[idx]
+
+    def _landmark_moments(self, w: FloatArray, landmarks: NDArray[np.intp]) -> bool:
+        return True  # the belief's map is the best particle's (belief), not a mixture
+
+    def _belief_landmarks(self, m: Any) -> tuple[FloatArray, FloatArray]:
+        c = self.capacity
+        return np.full((c, 2), np.nan), np.full((c, 2, 2), np.nan)
+
     @property
     def capacity(self) -> int:
         """Landmark slots per particle ``C`` (grows by doubling as maps grow)."""

@@ -1,8 +1,9 @@
 """K FastSLAM filters of one configuration stepped together: state arrays with an env axis.
 
 :class:`FilterBatch` holds ``K`` independent particle sets (``K`` filters × ``N`` particles) in
-stacked arrays — poses ``(K, N, 3)``, landmark means ``(K, N, F, 2)`` and covariances
-``(K, N, F, 2, 2)``, log-weights ``(K, N)``, seen flags ``(K, F)`` — and steps all of them in
+stacked arrays — poses ``(K, N, 3)``, the maps in one copy-on-write landmark store
+(:class:`filters.landmark_store.LandmarkStore`: ``K × N`` block-table rows into a shared pool
+of landmark blocks), log-weights ``(K, N)``, seen flags ``(K, F)`` — and steps all of them in
 one call with the observations of every env padded to ``(K, M, 3)`` plus counts ``(K,)``.
 
 One implementation: the compiled per-env work is the single filter's own kernels
@@ -37,7 +38,7 @@ from filters.batch_kernels import (
     distinct_batch,
     draws_pose_noise,
     fs1_move,
-    gather,
+    gather_particles,
     grr_batch,
     normalise,
     propose_and_fuse,
@@ -53,6 +54,7 @@ from filters.fastslam import (
 )
 from filters.grr import _ABOVE_MEAN, GrrResampler
 from filters.kdtree import _leaf_level
+from filters.landmark_store import LandmarkStore
 from filters.resampling import Resampler, RsrResampler, _counts_to_indices, _rsr_counts
 from filters.validation import MAX_COORDINATE
 
@@ -133,8 +135,9 @@ class FilterBatch:
         #: ``(K,)`` particles GRR selected in the last step (0 for other schemes)
         self.grr_selected = np.zeros(k, dtype=np.int64)
         self.poses = np.zeros((k, n, 3))
-        self.lm_mean = np.zeros((k, n, f, 2))
-        self.lm_cov = np.zeros((k, n, f, 2, 2))
+        #: the maps of every env's particles (copy-on-write blocks; :attr:`lm_mean` and
+        #: :attr:`lm_cov` materialise them densely)
+        self.store = LandmarkStore(k, n, f, template.landmark_block)
         self.logw = np.full((k, n), -np.log(n))
         self.seen = np.zeros((k, f), dtype=bool)
         self.pv = np.zeros((k, n, 3, 3))
@@ -155,15 +158,10 @@ class FilterBatch:
         self.pose_cov = np.zeros((k, 3, 3))
         self.mu = np.full((k, f, 2), np.nan)
         self.cov = np.full((k, f, 2, 2), np.nan)
-        self._scratch_m = np.empty((n, 2 * f))
-        self._scratch_c = np.empty((n, 4 * f))
         self._eps = np.zeros((k, n, 3 if self.kind == FS2 else 2))
         self._eps_views = list(self._eps)  # per-env views (no indexing per step)
-        #: flat views of the landmark means, covariances and carried priors (for gather)
-        self._flat = (
-            self.lm_mean.reshape(k, n, 2 * f), self.lm_cov.reshape(k, n, 4 * f),
-            self.pv.reshape(k, n, 9),
-        )
+        #: flat view of the carried priors (for gather_particles)
+        self._pv_flat = self.pv.reshape(k, n, 9)
         self._uniform_logw = float(-np.log(n))
         #: envs per chunk of :meth:`step` (default all: smaller chunks, to keep a chunk's
         #: particle sets in cache, measured slower at K = 32, N = 50, F = 50)
@@ -179,8 +177,7 @@ class FilterBatch:
         # built-in schemes skip re-validating what the filter guarantees (as the single filter)
         self._resample_fns[k] = getattr(rs, "resample_unchecked", rs.resample)
         self.poses[k] = pose
-        self.lm_mean[k] = 0.0
-        self.lm_cov[k] = 0.0
+        self.store.reset_env(k)
         self.seen[k] = False
         self.pv[k] = 0.0
         self.pending[k] = False
@@ -236,11 +233,14 @@ class FilterBatch:
             part = act[start : start + self.chunk]
             mask = np.zeros(self.n_envs, dtype=bool)
             mask[part] = True
+            st = self.store
+            st.reserve(part.size * n * int(counts[part].max(initial=0)))
             propose_and_fuse(
                 self.kind, mask, self.poses, controls, dt, self.wheelbase, self._model_code,
-                self.control_cov, self._floor_cov, self.lm_mean, self.lm_cov, obs, counts,
-                self.seen, self.obs_cov, eps, self.logw, self.n_bad, self.carry, self.pv,
-                self.pending, self.sequential,
+                self.control_cov, self._floor_cov, st.table, st.lineage, st.next_lineage,
+                st.owner, st.pool_mean, st.pool_cov, st.free, st.n_free, st.block, obs,
+                counts, self.seen, self.obs_cov, eps, self.logw, self.n_bad, self.carry,
+                self.pv, self.pending, self.sequential,
             )
             if np.any(self.n_bad[part] == n):
                 bad_env = int(part[np.flatnonzero(self.n_bad[part] == n)[0]])
@@ -335,10 +335,10 @@ class FilterBatch:
                     f"resampler {self.resamplers[bad].name!r} returned invalid indices "
                     f"(expected values in [0, {n}))"
                 )
-        m, c, pv = self._flat
-        gather(
-            due, self.ancestors, self.poses, m, c, self.logw, self._uniform_logw,
-            self._scratch_m, self._scratch_c, pv, self.seen,
+        st = self.store
+        gather_particles(
+            due, self.ancestors, self.poses, self.logw, self._uniform_logw, self._pv_flat,
+            st.table, st.lineage, st.next_lineage, st._scratch, st._children,
         )
         distinct_batch(mask, self.ancestors, self.distinct)
 
@@ -351,9 +351,10 @@ class FilterBatch:
             act = np.flatnonzero(active)
             self.weights[act] = np.exp(self.logw[act])
         finite = np.ones(self.n_envs, dtype=bool)
+        st = self.store
         belief_moments_batch(
-            active, self.weights, self.poses, self.lm_mean, self.lm_cov, self.seen,
-            self.pose_mean, self.pose_cov, self.mu, self.cov, finite,
+            active, self.weights, self.poses, st.table, st.pool_mean, st.pool_cov, st.block,
+            self.seen, self.pose_mean, self.pose_cov, self.mu, self.cov, finite,
         )
         if not finite.all():
             k = int(np.flatnonzero(~finite)[0])
@@ -370,15 +371,26 @@ class FilterBatch:
                     "n,nij->ij", self.weights[j], self.pv[j]
                 )
 
+    @property
+    def lm_mean(self) -> FloatArray:
+        """``(K, N, F, 2)`` every env's per-particle landmark means: a dense copy materialised
+        from the store on every access (``O(K N F)``; for inspection, not the hot path)."""
+        return np.stack([self.store.dense(k)[0] for k in range(self.n_envs)])
+
+    @property
+    def lm_cov(self) -> FloatArray:
+        """``(K, N, F, 2, 2)`` every env's per-particle landmark covariances (a dense copy,
+        as :attr:`lm_mean`)."""
+        return np.stack([self.store.dense(k)[1] for k in range(self.n_envs)])
+
     def memory_bytes(self) -> int:
-        """Bytes held by the stacked state arrays."""
-        return int(
+        """Bytes held by the stacked state arrays and the landmark store."""
+        return self.store.memory_bytes() + int(
             sum(
                 a.nbytes
                 for a in (
-                    self.poses, self.lm_mean, self.lm_cov, self.pv, self.logw, self.pre_w,
-                    self.pre_poses, self.ancestors, self.mu, self.cov, self.weights,
-                    self._scratch_m, self._scratch_c, self._eps,
+                    self.poses, self.pv, self.logw, self.pre_w, self.pre_poses,
+                    self.ancestors, self.mu, self.cov, self.weights, self._eps,
                 )
             )
         )

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from filters import kernels
 from filters.grr import _grr_kernel
+from filters.landmark_store import copy_row, gather, landmark_moments, resample_rows, scatter
 from filters.motion import step as motion_step
 from filters.resampling import _rsr_counts
 from filters.validation import MAX_COORDINATE
@@ -30,6 +31,8 @@ from filters.validation import MAX_COORDINATE
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
+Int32Array = NDArray[np.int32]
+Int64Array = NDArray[np.int64]
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
@@ -72,7 +75,9 @@ def _mark_far(poses: FloatArray) -> None:
 @_jit
 def propose_and_fuse(
     kind: int, active: BoolArray, poses: FloatArray, u: FloatArray, dt: float, wb: float,
-    model: int, q: FloatArray, floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
+    model: int, q: FloatArray, floor: FloatArray, table: Int32Array, lineage: Int64Array,
+    next_lineage: Int64Array, owner: Int64Array, pool_mean: FloatArray, pool_cov: FloatArray,
+    free: Int32Array, n_free: Int64Array, block: int,
     obs: FloatArray, counts: IntArray, seen: BoolArray, r: FloatArray, eps: FloatArray,
     logw: FloatArray, n_bad: IntArray, carry: bool, pv: FloatArray, pending: BoolArray,
     sequential: bool = False,
@@ -91,25 +96,47 @@ def propose_and_fuse(
     (:func:`filters.kernels.fs2_carry`), and one with observations samples once from ``eps[k]``
     (drawn by the caller iff the env has observations or ``carry`` is off). ``sequential``:
     FastSLAM 2.0's ``refine="sequential"`` (the proposal refined one observation at a time,
-    :func:`filters.kernels._refine`); the default is ``refine="batch"``."""
+    :func:`filters.kernels._refine`); the default is ``refine="batch"``.
+
+    The maps are a :class:`filters.landmark_store.LandmarkStore`'s arrays (``table (K, N,
+    F/B)``, ``lineage (K, N)``, the pool, its owners and free list, ``block`` = B): each env's
+    observed landmarks are gathered into a dense working set ``(N, u, ...)`` of the ``u``
+    distinct ids of its scan, the per-filter kernels run on it (the dense arithmetic, bit for
+    bit) and it is written back copy-on-write. The free list must hold ``N * counts[k]``
+    blocks per active env (:meth:`~filters.landmark_store.LandmarkStore.reserve`)."""
     n_env = poses.shape[0]
     n = poses.shape[1]
     for k in range(n_env):
         if not active[k]:
             continue
         m = counts[k]
+        # ids[o]: the local index (into uid, the scan's distinct landmark ids) of row o
         ids = np.empty(m, dtype=np.intp)
+        uid = np.empty(m, dtype=np.intp)
+        nu = 0
         z = np.empty((m, 2))
         known = np.empty(m, dtype=np.bool_)
         n_known = 0
         for o in range(m):
             lid = np.intp(obs[k, o, 0])
-            ids[o] = lid
+            loc = -1
+            for j in range(nu):
+                if uid[j] == lid:
+                    loc = j
+            if loc < 0:
+                loc = nu
+                uid[nu] = lid
+                nu += 1
+            ids[o] = loc
             z[o, 0] = obs[k, o, 1]
             z[o, 1] = obs[k, o, 2]
             known[o] = seen[k, lid]
             if known[o]:
                 n_known += 1
+        uid = uid[:nu]
+        wm = np.empty((n, nu, 2))
+        wc = np.empty((n, nu, 2, 2))
+        gather(table[k], pool_mean, pool_cov, uid, block, wm, wc)
         lw = logw[k]
         corr = np.zeros(n)
         if kind == FS2:
@@ -128,13 +155,13 @@ def propose_and_fuse(
                         j += 1
                 if pending[k]:
                     x_pred, pv0, xv, pvp = kernels.fs2_carry_proposal(
-                        poses[k], pv[k], u[k], dt, wb, model, q, floor, lm_mean[k],
-                        lm_cov[k], kid, kz, r, sequential,
+                        poses[k], pv[k], u[k], dt, wb, model, q, floor, wm, wc, kid, kz,
+                        r, sequential,
                     )
                 else:
                     x_pred, pv0, xv, pvp = kernels.fs2_proposal(
-                        poses[k], u[k], dt, wb, model, q, floor, lm_mean[k], lm_cov[k], kid,
-                        kz, r, sequential,
+                        poses[k], u[k], dt, wb, model, q, floor, wm, wc, kid, kz, r,
+                        sequential,
                     )
                 xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pvp, eps[k], n_known > 0)
                 poses[k] = xs
@@ -175,14 +202,14 @@ def propose_and_fuse(
                     rid[j] = ids[o]
                     rz[j, 0] = z[o, 0]
                     rz[j, 1] = z[o, 1]
-                    rknown[j] = seen[k, ids[o]]
+                    rknown[j] = seen[k, uid[ids[o]]]
                     j += 1
-            loglik = kernels.fuse(poses[k], lm_mean[k], lm_cov[k], rid, rz, rknown, r)
+            loglik = kernels.fuse(poses[k], wm, wc, rid, rz, rknown, r)
             for p in range(n):
                 lw[p] += loglik[p]
             for o in range(mr):
-                seen[k, rid[o]] = True
-        bad = kernels.nonfinite_particles(poses[k], lm_mean[k], lm_cov[k], ids, lw)
+                seen[k, uid[rid[o]]] = True
+        bad = kernels.nonfinite_particles(poses[k], wm, wc, ids, lw)
         nb = 0
         good = -1
         for p in range(n):
@@ -192,14 +219,19 @@ def propose_and_fuse(
                 good = p
         n_bad[k] = nb
         if nb == 0 or nb == n:
+            bad[:] = False
+        scatter(
+            table[k], lineage[k], owner, pool_mean, pool_cov, free, n_free, uid, block, wm, wc,
+            bad,
+        )
+        if nb == 0 or nb == n:
             continue
-        # the single filter's _drop_nonfinite: zero weight, a healthy particle's state
+        # zero weight and a healthy particle's state (its whole map: the table row)
         for p in range(n):
             if bad[p]:
                 lw[p] = -np.inf
                 poses[k, p] = poses[k, good]
-                lm_mean[k, p] = lm_mean[k, good]
-                lm_cov[k, p] = lm_cov[k, good]
+                copy_row(table[k], lineage[k], next_lineage, p, good)
                 if kind == FS2:
                     pv[k, p] = pv[k, good]
 
@@ -222,32 +254,24 @@ def normalise(
 
 
 @_jit
-def gather(
-    resampled: BoolArray, idx: IntArray, poses: FloatArray, lm_mean: FloatArray,
-    lm_cov: FloatArray, logw: FloatArray, uniform_logw: float, scratch_m: FloatArray,
-    scratch_c: FloatArray, pv: FloatArray, seen: BoolArray,
+def gather_particles(
+    resampled: BoolArray, idx: IntArray, poses: FloatArray, logw: FloatArray,
+    uniform_logw: float, pv: FloatArray, table: Int32Array, lineage: Int64Array,
+    next_lineage: Int64Array, scratch: Int32Array, children: IntArray,
 ) -> None:
     """``state[k] = state[k][idx[k]]`` for every resampled env, log-weights set uniform.
 
-    ``lm_mean (K, N, 2F)``, ``lm_cov (K, N, 4F)`` and ``pv (K, N, 9)`` are flat views of the
-    landmark arrays and the carried prior covariances; ``scratch_m (N, 2F)``, ``scratch_c
-    (N, 4F)`` are work buffers. Rows that keep their own particle (``idx[k, p] == p``) are not
-    copied (all sources are read before any row is written), and only the slots of landmarks
-    with ``seen[k, q]`` are: an unseen slot holds the reset value (0) in every particle — only
-    the map update writes a slot, and it marks it seen — so copying it changes nothing."""
+    Poses ``(K, N, 3)`` and the carried prior covariances (flat view ``pv (K, N, 9)``) are
+    copied; the maps are not: each particle takes its ancestor's block-table row
+    (:func:`filters.landmark_store.resample_rows`, ``O(N * F / B)`` ints). Rows that keep their
+    own particle (``idx[k, p] == p``) are not copied (all sources are read before any row is
+    written). ``scratch (N, F/B)`` and ``children (N,)`` are work buffers."""
     n = poses.shape[1]
-    f = seen.shape[1]
     p3 = np.empty((n, 3))
     p9 = np.empty((n, 9))
-    slots = np.empty(f, dtype=np.intp)
     for k in range(poses.shape[0]):
         if not resampled[k]:
             continue
-        ns = 0
-        for q in range(f):
-            if seen[k, q]:
-                slots[ns] = q
-                ns += 1
         for p in range(n):
             s = idx[k, p]
             if s == p:
@@ -256,12 +280,6 @@ def gather(
                 p3[p, i] = poses[k, s, i]
             for i in range(9):
                 p9[p, i] = pv[k, s, i]
-            for j in range(ns):
-                q = slots[j]
-                scratch_m[p, 2 * q] = lm_mean[k, s, 2 * q]
-                scratch_m[p, 2 * q + 1] = lm_mean[k, s, 2 * q + 1]
-                for i in range(4 * q, 4 * q + 4):
-                    scratch_c[p, i] = lm_cov[k, s, i]
         for p in range(n):
             logw[k, p] = uniform_logw
             if idx[k, p] == p:
@@ -270,43 +288,41 @@ def gather(
                 poses[k, p, i] = p3[p, i]
             for i in range(9):
                 pv[k, p, i] = p9[p, i]
-            for j in range(ns):
-                q = slots[j]
-                lm_mean[k, p, 2 * q] = scratch_m[p, 2 * q]
-                lm_mean[k, p, 2 * q + 1] = scratch_m[p, 2 * q + 1]
-                for i in range(4 * q, 4 * q + 4):
-                    lm_cov[k, p, i] = scratch_c[p, i]
+        resample_rows(table[k], lineage[k], next_lineage, idx[k], scratch, children)
 
 
 @_jit
 def belief_moments_batch(
-    active: BoolArray, w: FloatArray, poses: FloatArray, lm_mean: FloatArray,
-    lm_cov: FloatArray, seen: BoolArray, pose_mean: FloatArray, pose_cov: FloatArray,
-    mu: FloatArray, cov: FloatArray, finite: BoolArray,
+    active: BoolArray, w: FloatArray, poses: FloatArray, table: Int32Array,
+    pool_mean: FloatArray, pool_cov: FloatArray, block: int, seen: BoolArray,
+    pose_mean: FloatArray, pose_cov: FloatArray, mu: FloatArray, cov: FloatArray,
+    finite: BoolArray,
 ) -> None:
     """:func:`filters.kernels.belief_moments` of every active env into ``pose_mean (K, 3)``,
-    ``pose_cov (K, 3, 3)``, ``mu (K, F, 2)`` and ``cov (K, F, 2, 2)``; ``finite[k]``: every
-    pose moment and every seen landmark's moments are finite (the single filter's check)."""
+    ``pose_cov (K, 3, 3)``, ``mu (K, F, 2)`` and ``cov (K, F, 2, 2)`` (NaN where unseen), the
+    maps read through the landmark store; ``finite[k]``: every pose moment and every seen
+    landmark's moments are finite (the single filter's check)."""
     f = seen.shape[1]
+    qs = np.empty(f, dtype=np.intp)
     for k in range(poses.shape[0]):
         if not active[k]:
             continue
-        pm, pc, m, c = kernels.belief_moments(w[k], poses[k], lm_mean[k], lm_cov[k], seen[k])
+        pm, pc = kernels.pose_moments(w[k], poses[k])
         pose_mean[k] = pm
         pose_cov[k] = pc
-        mu[k] = m
-        cov[k] = c
-        ok = True
+        ns = 0
+        for q in range(f):
+            if seen[k, q]:
+                qs[ns] = q
+                ns += 1
+            else:
+                mu[k, q] = np.nan
+                cov[k, q] = np.nan
+        ok = landmark_moments(w[k], table[k], pool_mean, pool_cov, block, qs[:ns], mu[k], cov[k])
         for i in range(3):
             ok = ok and math.isfinite(pm[i])
             for j in range(3):
                 ok = ok and math.isfinite(pc[i, j])
-        for q in range(f):
-            if seen[k, q]:
-                ok = ok and math.isfinite(m[q, 0]) and math.isfinite(m[q, 1])
-                for i in range(2):
-                    for j in range(2):
-                        ok = ok and math.isfinite(c[q, i, j])
         finite[k] = ok
 
 
@@ -317,10 +333,11 @@ __all__ = [
     "distinct_batch",
     "draws_pose_noise",
     "fs1_move",
-    "gather",
+    "gather_particles",
     "grr_batch",
     "normalise",
     "propose_and_fuse",
+    "resample_batch",
     "rsr_batch",
 ]
 
@@ -385,3 +402,22 @@ def grr_batch(
         reserved[k] = rk
         if not cap:
             idx[k] = ik
+
+
+@_jit
+def resample_batch(
+    grr: bool, due: BoolArray, poses: FloatArray, w: FloatArray, v: FloatArray, levels: int,
+    shift: int, w_floor: float, evenness: float, min_size: int, k_extra: int, idx: IntArray,
+    cells: IntArray, selected: BoolArray, qualifying: IntArray, n_qual: IntArray,
+    reserved: IntArray, capped: BoolArray,
+) -> None:
+    """The compiled resamplers behind one call: GRR with the RSR base (:func:`grr_batch`)
+    when ``grr``, else RSR (:func:`rsr_batch`; the GRR arguments are unused). RSR and GRR go
+    through the same call, so their cost differs only by the grouping and selection."""
+    if grr:
+        grr_batch(
+            due, poses, w, v, levels, shift, w_floor, evenness, min_size, k_extra, idx, cells,
+            selected, qualifying, n_qual, reserved, capped,
+        )
+    else:
+        rsr_batch(due, w, v, idx)

@@ -130,10 +130,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from filters import batch_kernels, kernels
 from filters.belief import Belief, GrrSelection
+from filters.grr import _ABOVE_MEAN, GrrResampler
+from filters.kdtree import _leaf_level
+from filters.landmark_store import DEFAULT_BLOCK, LandmarkStore, landmark_moments
 from filters.landmarks import symmetrize
 from filters.motion import MOTION_MODELS, wrap_angle
 from filters.registry import get_resampler, register_filter
-from filters.resampling import Resampler
+from filters.resampling import Resampler, RsrResampler, _counts_to_indices, _rsr_counts
 from filters.validation import (
     MAX_COORDINATE,
     check_control,
@@ -175,21 +178,21 @@ class FilterDivergedError(FloatingPointError):
 
 @dataclass(frozen=True)
 class _Moments:
-    """:meth:`FastSLAMBase.belief`'s moments of one state (``state``: the arrays they came
-    from, compared by identity together with ``step``)."""
+    """:meth:`FastSLAMBase.belief`'s pose moments of one state (``state``: the arrays they came
+    from, compared by identity, and the filter's state ``version``)."""
 
     state: tuple[NDArray[Any], ...]
-    step: int
+    version: int
     weights: FloatArray
     pose_mean: FloatArray
     pose_cov: FloatArray
-    landmark_means: FloatArray
-    landmark_covs: FloatArray
 
     def is_current(self, flt: FastSLAMBase) -> bool:
         """Whether ``flt`` still holds the state these moments describe."""
-        now = (flt._poses, flt._lm_mean, flt._lm_cov, flt._logw, flt._seen)
-        return self.step == flt._step and all(a is b for a, b in zip(now, self.state, strict=True))
+        now = (flt._poses, flt._logw, flt._seen)
+        return self.version == flt._version and all(
+            a is b for a, b in zip(now, self.state, strict=True)
+        )
 
 
 #: Maps ``(filter class, association name)`` to the class implementing that association;
@@ -256,6 +259,9 @@ class FastSLAMBase:
         association_params: parameters of ``"ml"`` association
             (:class:`filters.association.AssociationParams` fields, e.g. ``gate``,
             ``new_landmark_likelihood``, ``prune``, ``max_range``, ``fov``).
+        landmark_block: landmarks per copy-on-write block of the shared map storage
+            (:class:`filters.landmark_store.LandmarkStore`; known association). Changes speed
+            and memory only, never a result.
     """
 
     name = "fastslam"
@@ -293,7 +299,9 @@ class FastSLAMBase:
         pose_floor: ArrayLike = 1e-4,
         association: str = "known",
         association_params: Mapping[str, Any] | None = None,
+        landmark_block: int = DEFAULT_BLOCK,
     ) -> None:
+        self.landmark_block = check_positive_int("landmark_block", landmark_block)
         if association != "known" and not self._handles_association:
             raise ValueError(
                 f"unknown association {association!r}; valid: 'known', 'ml' "
@@ -356,9 +364,12 @@ class FastSLAMBase:
             cov = check_cov("initial_cov", initial_cov, dim=3)
             self._poses += self.rng.standard_normal((n, 3)) @ _cholesky(cov + 1e-300).T
             self._poses[:, 2] = wrap_angle(self._poses[:, 2])
-        self._lm_mean = np.zeros((n, f, 2))
-        self._lm_cov = np.zeros((n, f, 2, 2))
+        self._version = getattr(self, "_version", 0) + 1
+        self._init_maps()
         self._seen = np.zeros(f, dtype=bool)
+        self._touched = _NO_IDS
+        self._mu = np.full((f, 2), np.nan)
+        self._cov = np.full((f, 2, 2), np.nan)
         self._logw = np.full(n, -np.log(n))
         self._step = 0
         self._ancestors = np.arange(n, dtype=np.intp)
@@ -366,10 +377,45 @@ class FastSLAMBase:
         self._pre_poses = self._poses.copy()
         self._ess = float(n)
         self._resampled = False
-        self._grr: GrrSelection | None = None
         self._weights_reset = False
         self._diag: dict[str, float] = {}
+        self._grr_state: tuple[Any, ...] | None = None
+        self._plan: tuple[Resampler, tuple[Any, ...] | None] | None = None
+        self._idx = np.empty((1, n), dtype=np.intp)
+        self._v1 = np.zeros(1)
         self._initialised = True
+
+    # ------------------------------------------------------------------ maps
+    def _init_maps(self) -> None:
+        """Empty maps: a :class:`~filters.landmark_store.LandmarkStore` of one filter."""
+        self._store = LandmarkStore(1, self.n_particles, self.n_landmarks, self.landmark_block)
+
+    @property
+    def _lm_mean(self) -> FloatArray:
+        """``(N, F, 2)`` per-particle landmark means: a dense copy materialised from the
+        store (``O(N F)``; for inspection and tests, no step reads it)."""
+        return self._store.dense(0)[0]
+
+    @_lm_mean.setter
+    def _lm_mean(self, value: FloatArray) -> None:
+        self._store.load(0, value, self._store.dense(0)[1])
+        self._version += 1
+
+    @property
+    def _lm_cov(self) -> FloatArray:
+        """``(N, F, 2, 2)`` per-particle landmark covariances (a dense copy, as
+        :attr:`_lm_mean`)."""
+        return self._store.dense(0)[1]
+
+    @_lm_cov.setter
+    def _lm_cov(self, value: FloatArray) -> None:
+        self._store.load(0, self._store.dense(0)[0], value)
+        self._version += 1
+
+    def _resample_maps(self, idx: IntArray) -> None:
+        """Particle ``p`` takes the map of particle ``idx[p]`` (table rows, no landmark
+        copied)."""
+        self._store.resample(0, idx)
 
     @property
     def poses(self) -> FloatArray:
@@ -378,12 +424,15 @@ class FastSLAMBase:
 
     @property
     def landmark_means(self) -> FloatArray:
-        """``(N, F, 2)`` per-particle landmark means (read-only view; zeros where unseen)."""
+        """``(N, F, 2)`` per-particle landmark means (zeros where unseen; read-only). With
+        known association the maps live in shared blocks and this is a dense copy made on
+        every access, ``O(N F)``."""
         return _readonly(self._lm_mean)
 
     @property
     def landmark_covs(self) -> FloatArray:
-        """``(N, F, 2, 2)`` per-particle landmark covariances (read-only view)."""
+        """``(N, F, 2, 2)`` per-particle landmark covariances (read-only; a dense copy, as
+        :attr:`landmark_means`)."""
         return _readonly(self._lm_cov)
 
     @property
@@ -430,13 +479,17 @@ class FastSLAMBase:
         pending = np.array([bool(getattr(self, "_pending", False))])
         logw = self._logw.copy()[None]
         n_bad = np.zeros(1, dtype=np.intp)
+        st = self._store
+        st.reserve(n * m)
         batch_kernels.propose_and_fuse(
             kind, _ONE_ACTIVE, self._poses[None], u[None], dt, self.wheelbase,
-            self._model_code, self.control_cov, self._floor_cov, self._lm_mean[None],
-            self._lm_cov[None], obs[None], np.array([m], dtype=np.intp), self._seen[None],
+            self._model_code, self.control_cov, self._floor_cov, st.table, st.lineage,
+            st.next_lineage, st.owner, st.pool_mean, st.pool_cov, st.free, st.n_free,
+            st.block, obs[None], np.array([m], dtype=np.intp), self._seen[None],
             self.obs_cov, eps[None], logw, n_bad, carry, pv[None], pending,
             bool(getattr(self, "_sequential", False)),
         )
+        self._touched = obs[:, 0].astype(np.intp)
         if hasattr(self, "_pending"):
             self._pending = bool(pending[0])
         if n_bad[0] == n:
@@ -485,38 +538,48 @@ class FastSLAMBase:
             **diagnostics,
         }
         self._resample(w)
-        self._moments = self._checked_moments()
+        self._version += 1
+        self._moments = self._checked_moments(self._touched)
 
-    def _checked_moments(self) -> _Moments:
-        """The belief's weighted moments of the current state; :class:`FilterDivergedError`
-        when any is non-finite although every particle is (a spread beyond ~1e154 m, e.g. from
-        a huge control or range, overflows the squared deviations). Kept for :meth:`belief`
-        until the state changes."""
+    def _diverged(self) -> FilterDivergedError:
+        return FilterDivergedError(
+            f"step {self._step}: the belief's moments overflowed (particles or landmarks "
+            "spread beyond float64's range; check controls, ranges and dt); reset the filter"
+        )
+
+    def _checked_moments(self, landmarks: IntArray) -> _Moments:
+        """The belief's pose moments of the current state, kept for :meth:`belief` until the
+        state changes, and the moments of ``landmarks`` (the ids the step updated: no other
+        landmark changed, so the step's check touches only these, never the whole map);
+        :class:`FilterDivergedError` when any is non-finite although every particle is (a
+        spread beyond ~1e154 m, e.g. from a huge control or range, overflows the squared
+        deviations)."""
         w = np.exp(self._logw)
-        mean, pose_cov, lm_mean, lm_cov = kernels.belief_moments(
-            w, self._poses, self._lm_mean, self._lm_cov, self._seen
-        )
-        k = min(self._seen.shape[0], lm_mean.shape[0])  # the ML filter's map has its own size
-        seen = self._seen[:k]
-        if not (
-            np.isfinite(pose_cov).all()
-            and np.isfinite(mean).all()
-            and np.isfinite(lm_mean[:k][seen]).all()
-            and np.isfinite(lm_cov[:k][seen]).all()
-        ):
-            raise FilterDivergedError(
-                f"step {self._step}: the belief's moments overflowed (particles or landmarks "
-                "spread beyond float64's range; check controls, ranges and dt); reset the filter"
+        mean, pose_cov = kernels.pose_moments(w, self._poses)
+        ok = self._landmark_moments(w, landmarks)
+        if not (ok and np.isfinite(pose_cov).all() and np.isfinite(mean).all()):
+            raise self._diverged()
+        return _Moments((self._poses, self._logw, self._seen), self._version, w, mean, pose_cov)
+
+    def _landmark_moments(self, w: FloatArray, landmarks: IntArray) -> bool:
+        """Mixture moments of ``landmarks`` into the ``(F, 2)``/``(F, 2, 2)`` buffers the
+        belief copies (:func:`filters.landmark_store.landmark_moments`); whether all are
+        finite."""
+        st = self._store
+        return bool(
+            landmark_moments(
+                w, st.table[0], st.pool_mean, st.pool_cov, st.block, landmarks, self._mu,
+                self._cov,
             )
-        return _Moments(
-            (self._poses, self._lm_mean, self._lm_cov, self._logw, self._seen),
-            self._step,
-            w,
-            mean,
-            pose_cov,
-            lm_mean,
-            lm_cov,
         )
+
+    def _belief_landmarks(self, m: _Moments) -> tuple[FloatArray, FloatArray]:
+        """``(landmark_means (F, 2), landmark_covs (F, 2, 2))`` of the belief (NaN where
+        unseen): every seen landmark's moments, computed here — ``O(N * seen)``, the one
+        place the whole map is read (:meth:`belief` is not the filter's hot path)."""
+        if not self._landmark_moments(m.weights, np.flatnonzero(self._seen)):
+            raise self._diverged()
+        return self._mu.copy(), self._cov.copy()
 
     def _sample_poses(
         self, u: FloatArray, dt: float, ids: IntArray, z: FloatArray
@@ -524,32 +587,113 @@ class FastSLAMBase:
         """Draw new poses in place; return the proposal's log-weight correction ``(N,)``."""
         raise NotImplementedError
 
+    def _draw_ancestors(self, w: FloatArray) -> IntArray:
+        """Ancestor indices ``(N,)`` of one resampling; sets :attr:`_grr_state`. RSR and GRR
+        (RSR base) run compiled into preallocated buffers (the batched filter's
+        :func:`~filters.batch_kernels.resample_batch`, the same uniform draw as the resampler
+        objects); GRR's :class:`~filters.belief.GrrSelection` is built only when
+        :attr:`_grr` is read. Other schemes go through the resampler object."""
+        n = self.n_particles
+        rs = self.resampler
+        plan = self._compiled_plan(rs)
+        if plan is not None:
+            is_grr, depth, levels, w_floor, evenness, min_size, k_extra = plan[:7]
+            cells, selected, qual, n_qual, reserved, capped = plan[7:]
+            self._v1[0] = 1.0 - self.rng.random()
+            batch_kernels.resample_batch(
+                is_grr, _ONE_ACTIVE, self._poses[None], w[None], self._v1, levels,
+                depth - levels, w_floor, evenness, min_size, k_extra, self._idx, cells,
+                selected, qual, n_qual, reserved, capped,
+            )
+            if not is_grr:
+                return self._idx[0].copy()
+            if not capped[0]:
+                self._grr_state = (depth, cells, selected, qual, n_qual, reserved)
+                return self._idx[0].copy()
+            # GrrResampler.resample_unchecked's capped path, with the same uniform
+            assert isinstance(rs, GrrResampler)
+            selection, extra = rs._select(w, self._poses)
+            counts = _rsr_counts(w, n - selection.reserved, float(self._v1[0]))
+            if extra is not None:
+                counts += extra
+            self._grr_state = (selection,)
+            return _counts_to_indices(counts)
+        # Built-in schemes skip re-validating what the filter guarantees (normalised finite
+        # weights, finite poses); plugins go through their validated ``resample``.
+        resample = getattr(rs, "resample_unchecked", rs.resample)
+        result = resample(w, self.rng, self._poses)
+        idx = np.asarray(result.indices, dtype=np.intp)
+        if idx.shape != (n,) or (n and (idx.min() < 0 or idx.max() >= n)):
+            raise ValueError(
+                f"resampler {rs.name!r} returned invalid indices "
+                f"(shape {idx.shape}, expected ({n},) in [0, {n}))"
+            )
+        self._grr_state = None if result.grr is None else (result.grr,)
+        return idx
+
+    def _compiled_plan(self, rs: Resampler) -> tuple[Any, ...] | None:
+        """The compiled path's parameters and buffers for ``rs`` (``None``: not RSR or GRR
+        with the RSR base): ``(is_grr, depth, levels, w_floor, evenness, min_size, k_extra,
+        cells, selected, qualifying, n_qual, reserved, capped)``, built once per resampler."""
+        cached: tuple[Resampler, tuple[Any, ...] | None] | None = getattr(self, "_plan", None)
+        if cached is not None and cached[0] is rs:
+            out: tuple[Any, ...] | None = cached[1]
+            return out
+        n = self.n_particles
+        kind = type(rs)
+        if kind is GrrResampler and rs.base == "rsr":  # type: ignore[attr-defined]
+            assert isinstance(rs, GrrResampler)
+            depth = rs.depth_for(n)
+            head: tuple[Any, ...] = (
+                True, depth, _leaf_level(n, depth), rs.weight_floor / n * _ABOVE_MEAN,
+                float(rs.evenness), int(rs.min_group_size), int(rs.extra_copies),
+            )
+        elif kind is RsrResampler:
+            head = (False, 0, 0, 0.0, 0.0, 0, 0)
+        else:
+            self._plan = (rs, None)
+            return None
+        plan: tuple[Any, ...] = (
+            *head, np.zeros((1, n), dtype=np.intp), np.zeros((1, n), dtype=bool),
+            np.zeros((1, max(n, 1)), dtype=np.intp), np.zeros(1, dtype=np.intp),
+            np.zeros(1, dtype=np.intp), np.zeros(1, dtype=bool),
+        )  # fmt: skip
+        self._plan = (rs, plan)
+        return plan
+
+    @property
+    def _grr(self) -> GrrSelection | None:
+        """What GRR selected at the last resampling (built from the compiled path's buffers
+        on first access, with copies), ``None`` for other schemes or no resampling."""
+        st = self._grr_state
+        if st is None:
+            return None
+        if len(st) == 1:
+            sel: GrrSelection = st[0]
+            return sel
+        depth, cells, selected, qual, n_qual, reserved = st
+        sel = GrrSelection(
+            selected=selected[0].copy(), cells=cells[0].copy(), depth=depth,
+            qualifying_cells=qual[0, : n_qual[0]].copy(), reserved=int(reserved[0]),
+        )
+        self._grr_state = (sel,)
+        return sel
+
     def _resample(self, w: FloatArray) -> None:
         n = self.n_particles
         self._pre_w = w
         self._pre_poses = self._poses.copy()
         due = self.resample_threshold is None or self._ess < self.resample_threshold * n
-        self._grr = None
+        self._grr_state = None
         if not due:
             self._resampled = False
             self._ancestors = np.arange(n, dtype=np.intp)
             return
-        # Built-in schemes skip re-validating what the filter guarantees (normalised finite
-        # weights, finite poses); plugins go through their validated ``resample``.
-        resample = getattr(self.resampler, "resample_unchecked", self.resampler.resample)
-        result = resample(w, self.rng, self._poses)
-        idx = np.asarray(result.indices, dtype=np.intp)
-        if idx.shape != (n,) or (n and (idx.min() < 0 or idx.max() >= n)):
-            raise ValueError(
-                f"resampler {self.resampler.name!r} returned invalid indices "
-                f"(shape {idx.shape}, expected ({n},) in [0, {n}))"
-            )
-        self._grr = result.grr
+        idx = self._draw_ancestors(w)
         self._ancestors = idx
         self._resampled = True
         self._poses = self._poses[idx]
-        self._lm_mean = self._lm_mean[idx]
-        self._lm_cov = self._lm_cov[idx]
+        self._resample_maps(idx)
         self._logw = np.full(n, -np.log(n))
 
     # ------------------------------------------------------------------ belief
@@ -558,17 +702,19 @@ class FastSLAMBase:
 
         Every float array is finite (landmark moments are NaN only where unseen): a step whose
         moments overflow raises :class:`FilterDivergedError` (so does this method on a filter
-        left in that state).
+        left in that state). The landmark moments are computed here, on demand, from the
+        shared map storage (``O(N * seen landmarks)``; the step itself only checks the
+        landmarks it updated).
         """
         m = getattr(self, "_moments", None)
         if m is None or not m.is_current(self):
-            m = self._checked_moments()
+            m = self._checked_moments(np.flatnonzero(self._seen))
             self._moments = m
         poses = self._poses
         seen = self._seen.copy()
         w = m.weights.copy()
         mean, pose_cov = m.pose_mean.copy(), m.pose_cov.copy()
-        lm_mean, lm_cov = m.landmark_means.copy(), m.landmark_covs.copy()
+        lm_mean, lm_cov = self._belief_landmarks(m)
         return Belief(
             step=self._step,
             pose_mean=mean,

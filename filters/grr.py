@@ -74,6 +74,66 @@ _cached_depth = functools.lru_cache(maxsize=256)(depth_for_fraction)
 _ABOVE_MEAN = 1.0 + 1e-9
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _before(key: FloatArray, a: int, b: int) -> bool:
+    """Particle ``a`` sorts before ``b`` by ``(key, particle index)``."""
+    return key[a] < key[b] or (key[a] == key[b] and a < b)
+
+
+@numba.njit(cache=True, nogil=True)
+def _select_left(order: NDArray[np.int64], s: int, m: int, left: int, key: FloatArray) -> None:
+    """Rearrange ``order[s : s + m]`` in place so its first ``left`` entries are the ``left``
+    smallest by ``(key, particle index)`` (Hoare's selection with a median-of-three pivot;
+    every comparison is a strict total order, so the split is the one a full sort gives)."""
+    lo = s
+    hi = s + m - 1
+    kth = s + left - 1
+    while hi > lo:
+        if hi - lo < 16:  # short range: insertion sort finishes it
+            for i in range(lo + 1, hi + 1):
+                cur = order[i]
+                j = i - 1
+                while j >= lo and _before(key, cur, order[j]):
+                    order[j + 1] = order[j]
+                    j -= 1
+                order[j + 1] = cur
+            return
+        mid = (lo + hi) // 2
+        a, b, c = order[lo], order[mid], order[hi]
+        if _before(key, a, b):
+            if _before(key, b, c):
+                piv = b
+            elif _before(key, a, c):
+                piv = c
+            else:
+                piv = a
+        elif _before(key, a, c):
+            piv = a
+        elif _before(key, b, c):
+            piv = c
+        else:
+            piv = b
+        i = lo
+        j = hi
+        while i <= j:
+            while _before(key, order[i], piv):
+                i += 1
+            while _before(key, piv, order[j]):
+                j -= 1
+            if i <= j:
+                t = order[i]
+                order[i] = order[j]
+                order[j] = t
+                i += 1
+                j -= 1
+        if kth <= j:
+            hi = j
+        elif kth >= i:
+            lo = i
+        else:
+            return
+
+
 @numba.njit(cache=True, nogil=True)
 def _kd_blocks(
     poses: FloatArray, levels: int
@@ -83,45 +143,33 @@ def _kd_blocks(
     Splits at the median, ``x`` at even levels, ``y`` at odd, ties by particle index, left
     child ``ceil(n/2)``, for ``levels`` levels. Along ``order (N,)`` the ``2**levels`` cells
     are contiguous blocks ``order[starts[b] : starts[b] + sizes[b]]`` (some empty beyond the
-    leaf level), in cell-id order.
+    leaf level), in cell-id order; within a block the order is unspecified (each split is a
+    selection of the ``ceil(m/2)`` smallest by ``(key, index)``, :func:`_select_left`, not a
+    sort: the cells' members are what a sort would give).
     """
     n = poses.shape[0]
     x = poses[:, 0]
     y = poses[:, 1]
     order = np.arange(n)
-    starts = np.zeros(1, dtype=np.int64)
-    sizes = np.full(1, n, dtype=np.int64)
+    n_cells = 1 << levels
+    starts = np.zeros(n_cells, dtype=np.int64)
+    sizes = np.zeros(n_cells, dtype=np.int64)
+    sizes[0] = n
+    nb = 1
     for level in range(levels):
         key = x if level % 2 == 0 else y
-        nb = starts.shape[0]
-        new_starts = np.empty(2 * nb, dtype=np.int64)
-        new_sizes = np.empty(2 * nb, dtype=np.int64)
-        for b in range(nb):
+        # children of block b go to 2b, 2b + 1: walk backwards so no parent is overwritten
+        for b in range(nb - 1, -1, -1):
             s = starts[b]
             m = sizes[b]
-            if m > 32:
-                members = np.sort(order[s : s + m])
-                perm = np.argsort(key[members], kind="mergesort")
-                order[s : s + m] = members[perm]
-            elif m > 1:  # small cells: in-place insertion sort by (key, particle index)
-                for i in range(s + 1, s + m):
-                    cur = order[i]
-                    kc = key[cur]
-                    j = i - 1
-                    while j >= s:
-                        kj = key[order[j]]
-                        if kj < kc or (kj == kc and order[j] < cur):
-                            break
-                        order[j + 1] = order[j]
-                        j -= 1
-                    order[j + 1] = cur
             left = (m + 1) // 2
-            new_starts[2 * b] = s
-            new_sizes[2 * b] = left
-            new_starts[2 * b + 1] = s + left
-            new_sizes[2 * b + 1] = m - left
-        starts = new_starts
-        sizes = new_sizes
+            if m > 1:
+                _select_left(order, s, m, left, key)
+            starts[2 * b] = s
+            sizes[2 * b] = left
+            starts[2 * b + 1] = s + left
+            sizes[2 * b + 1] = m - left
+        nb *= 2
     return order, starts, sizes
 
 

@@ -517,19 +517,10 @@ def nonfinite_particles(
 
 
 @_jit
-def belief_moments(
-    w: FloatArray, poses: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
-    seen: NDArray[np.bool_],
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Weighted moments of the particle set for :class:`filters.belief.Belief`.
-
-    Returns ``(pose_mean (3,), pose_cov (3,3), lm_mean (F,2), lm_cov (F,2,2))``: the weighted
-    mean pose (circular mean of the heading) and covariance (heading differences wrapped), and
-    per landmark the weighted mean of the particles' means and the mixture covariance
-    ``sum_n w_n (P_n + (mu_n - mu)(mu_n - mu)^T)``; NaN for unseen landmarks.
-    """
+def pose_moments(w: FloatArray, poses: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(pose_mean (3,), pose_cov (3, 3))``: the weighted mean pose (circular mean of the
+    heading) and covariance (heading differences wrapped) of ``poses (N, 3)``."""
     n = poses.shape[0]
-    f = lm_mean.shape[1]
     pm = np.zeros(3)
     sx = 0.0
     cx = 0.0
@@ -551,6 +542,24 @@ def belief_moments(
     for i in range(3):
         for j in range(i):
             pc[i, j] = pc[j, i]
+    return pm, pc
+
+
+@_jit
+def belief_moments(
+    w: FloatArray, poses: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
+    seen: NDArray[np.bool_],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Weighted moments of the particle set for :class:`filters.belief.Belief`.
+
+    Returns ``(pose_mean (3,), pose_cov (3,3), lm_mean (F,2), lm_cov (F,2,2))``: the weighted
+    mean pose (circular mean of the heading) and covariance (heading differences wrapped), and
+    per landmark the weighted mean of the particles' means and the mixture covariance
+    ``sum_n w_n (P_n + (mu_n - mu)(mu_n - mu)^T)``; NaN for unseen landmarks.
+    """
+    pm, pc = pose_moments(w, poses)
+    n = poses.shape[0]
+    f = lm_mean.shape[1]
     mu = np.full((f, 2), np.nan)
     cov = np.full((f, 2, 2), np.nan)
     for q in range(f):

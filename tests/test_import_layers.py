@@ -11,7 +11,8 @@ import filters
 
 PKG = Path(filters.__file__).parent
 LOWER = {
-    "batch_kernels", "belief", "grr", "kdtree", "kernels", "kernels_ml", "landmarks", "motion",
+    "batch_kernels", "belief", "grr", "kdtree", "kernels", "kernels_ml", "landmark_store",
+    "landmarks", "motion",
     "resampling", "validation", "weights",
 }  # fmt: skip
 UPPER = {"__init__", "association", "batch", "fastslam", "registry"}
