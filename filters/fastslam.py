@@ -480,7 +480,7 @@ class FastSLAMBase:
         logw = self._logw.copy()[None]
         n_bad = np.zeros(1, dtype=np.intp)
         st = self._store
-        st.reserve(n * m)
+        st.reserve(n * st.blocks_for(obs[:, 0].astype(np.intp)))
         batch_kernels.propose_and_fuse(
             kind, _ONE_ACTIVE, self._poses[None], u[None], dt, self.wheelbase,
             self._model_code, self.control_cov, self._floor_cov, st.table, st.lineage,

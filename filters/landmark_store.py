@@ -22,7 +22,8 @@ hold the reset value (zeros).
 * **Garbage** (blocks no table references any more) is found by a mark-and-sweep over the
   tables (:func:`sweep`) only when the free list cannot serve a step; the pool then grows so
   that at least half of it is free, which keeps sweeps rare (amortised ``O(N * observed)`` per
-  step).
+  step), or, when most of it is garbage (after a burst of new landmarks, say), is compacted
+  (:func:`compact`) to twice the live blocks.
 
 Per step the filter gathers the observed landmarks of every particle into a small dense
 working set (:func:`gather`, ``(N, u, 2)`` and ``(N, u, 2, 2)`` for the ``u`` distinct ids of
@@ -212,6 +213,44 @@ def sweep(table: Int32Array, owner: Int64Array, free: Int32Array, n_free: Int64A
 
 
 @_jit
+def compact(
+    table: Int32Array, owner: Int64Array, pool_mean: FloatArray, pool_cov: FloatArray,
+    size: int,
+) -> tuple[FloatArray, FloatArray, Int64Array, Int32Array, int]:
+    """Move every referenced block to the front of a new pool of ``size`` blocks (>= the
+    live count), renumbering the tables ``(K, N, F/B)`` in place. Returns ``(pool_mean,
+    pool_cov, owner, free, n_free)`` of the new pool."""
+    n_old = owner.shape[0]
+    new_id = np.full(n_old, -1, dtype=np.int64)
+    live = 0
+    for k in range(table.shape[0]):
+        for p in range(table.shape[1]):
+            for c in range(table.shape[2]):
+                b = table[k, p, c]
+                if b >= 0:
+                    if new_id[b] < 0:
+                        new_id[b] = live
+                        live += 1
+                    table[k, p, c] = new_id[b]
+    bs = pool_mean.shape[1]
+    mean = np.zeros((size, bs, 2))
+    cov = np.zeros((size, bs, 2, 2))
+    own = np.full(size, -1, dtype=np.int64)
+    for b in range(n_old):
+        nb = new_id[b]
+        if nb >= 0:
+            mean[nb] = pool_mean[b]
+            cov[nb] = pool_cov[b]
+            own[nb] = owner[b]
+    free = np.empty(size, dtype=np.int32)
+    nf = 0
+    for b in range(size - 1, live - 1, -1):
+        free[nf] = b
+        nf += 1
+    return mean, cov, own, free, nf
+
+
+@_jit
 def materialise(
     table: Int32Array, pool_mean: FloatArray, pool_cov: FloatArray, block: int,
     out_mean: FloatArray, out_cov: FloatArray,
@@ -312,7 +351,7 @@ class LandmarkStore:
         #: ``(K, N)`` lineage of every particle (module docstring)
         self.lineage = np.arange(k * n, dtype=np.int64).reshape(k, n)
         self.next_lineage = np.array([k * n], dtype=np.int64)
-        p0 = max(64, 4 * k * n)
+        p0 = self._p_min = max(64, 4 * k * n)
         self.pool_mean = np.zeros((p0, b, 2))
         self.pool_cov = np.zeros((p0, b, 2, 2))
         self.owner = np.full(p0, -1, dtype=np.int64)
@@ -323,6 +362,9 @@ class LandmarkStore:
         #: mark-and-sweep passes and pool growths so far (diagnostics)
         self.sweeps = 0
         self.growths = 0
+        self.compactions = 0
+        #: the largest :meth:`memory_bytes` so far (the pool grows and compacts)
+        self.peak_bytes = self.memory_bytes()
 
     @property
     def n_blocks(self) -> int:
@@ -339,17 +381,29 @@ class LandmarkStore:
 
     def reserve(self, needed: int) -> None:
         """Make sure the free list holds ``needed`` blocks (the most a step may take:
-        ``N`` × distinct observed landmarks per env): sweep the garbage, and grow the pool
-        until at least half of it (and ``needed``) is free."""
+        ``N`` × distinct observed blocks per env). When it does not: sweep the garbage;
+        then, if less than half of the pool (or fewer than ``needed``) is free, grow it to
+        twice the live blocks plus ``needed``, and if more than three quarters is garbage,
+        compact it to that size (live blocks moved to the front, tables renumbered) — so the
+        pool stays within a small factor of the live blocks and sweeps stay rare."""
         if self.n_free[0] >= needed:
             return
         live = int(sweep(self.table, self.owner, self.free, self.n_free))
         self.sweeps += 1
         p_old = self.n_blocks
-        want = max(needed, p_old // 2)
-        if self.n_free[0] >= want:
+        target = max(self._p_min, 2 * (live + needed))
+        if 4 * live < p_old and target < p_old:
+            mean, cov, owner, free, nf = compact(
+                self.table, self.owner, self.pool_mean, self.pool_cov, target
+            )
+            self.pool_mean, self.pool_cov, self.owner, self.free = mean, cov, owner, free
+            self.n_free[0] = nf
+            self.compactions += 1
+            self.peak_bytes = max(self.peak_bytes, self.memory_bytes())
             return
-        p_new = max(2 * p_old, 2 * (live + needed))
+        if self.n_free[0] >= max(needed, p_old // 2):
+            return
+        p_new = max(target, p_old + needed)
         b = self.block
         mean = np.zeros((p_new, b, 2))
         cov = np.zeros((p_new, b, 2, 2))
@@ -364,6 +418,15 @@ class LandmarkStore:
         self.n_free[0] = nf + p_new - p_old
         self.pool_mean, self.pool_cov, self.owner, self.free = mean, cov, owner, free
         self.growths += 1
+        self.peak_bytes = max(self.peak_bytes, self.memory_bytes())
+
+    def blocks_for(self, ids: IntArray) -> int:
+        """Distinct blocks the landmark ``ids`` fall in (what one particle's write of them
+        may take from the free list)."""
+        m = ids.shape[0]
+        if m <= 1:
+            return m
+        return min(int(np.unique(ids // self.block).size), self.n_cols)
 
     def resample(self, k: int, idx: IntArray) -> None:
         """Env ``k``'s particle ``p`` takes the map of particle ``idx[p]`` (``(N,)``)."""
@@ -416,6 +479,7 @@ class LandmarkStore:
 __all__ = [
     "DEFAULT_BLOCK",
     "LandmarkStore",
+    "compact",
     "copy_row",
     "gather",
     "landmark_moments",

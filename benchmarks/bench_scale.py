@@ -1,0 +1,250 @@
+"""Filters at scale (issue 15): step time and memory against map size and particle count.
+
+    .venv/bin/python benchmarks/bench_scale.py                 # grid + GRR/RSR, writes docs/
+    .venv/bin/python benchmarks/bench_scale.py --quick         # fewer steps (smoke run)
+    .venv/bin/python benchmarks/bench_scale.py --blocks        # only the block-size sweep
+
+FastSLAM 2.0 (RSR, resampling every step) on the steady-state scenario of
+``benchmarks/bench_filter.py``: ``F`` landmarks on a ring of 1-5 m around a robot driving a
+small circle; the whole map is mapped first (untimed: ``MAP_CHUNK`` new landmarks per step
+together with ``N_OBS`` already mapped ones, so the weights differ and resampling prunes
+lineages as in an exploring run), then every timed step observes the same number of
+landmarks (10, drawn at random from all ``F``). All cases live in one process and are stepped
+**interleaved** (one round = a few steps of every case, repeated), so they see the same machine
+load; each step is timed with ``perf_counter``; the tables give the median and the IQR over all
+timed steps.
+
+Memory: the landmark store's allocated bytes (pool, block tables, free list) and the bytes of
+the blocks some particle references (``live``), against the dense layout the filter had before
+(``N × F × 48`` bytes: ``(N, F, 2)`` means + ``(N, F, 2, 2)`` covariances).
+
+GRR vs RSR: FastSLAM 2.0, N = 50, F = 50, 10 observed, the two filters stepped alternately on
+the same observation sequence; the ratio of the median step times, over several rounds (the
+median ratio and its range over rounds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import filters
+from filters.motion import bicycle_step, wrap_angle
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_filter import Q, R
+
+MAP_CHUNK = 200
+N_OBS = 10
+DENSE_BYTES_PER_LANDMARK = 6 * 8
+
+
+class Scenario:
+    """Landmarks, the mapping scans and ``steps`` timed scans of ``N_OBS`` observations."""
+
+    def __init__(self, f: int, steps: int, seed: int = 0) -> None:
+        rng = np.random.default_rng(seed)
+        ang = rng.uniform(0, 2 * np.pi, f)
+        rad = rng.uniform(1.0, 5.0, f)
+        self.lms = np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
+        self.u = np.array([0.5, 0.1])
+        pose = np.zeros(3)
+        self.mapping = []
+        for i in range(0, f, MAP_CHUNK):
+            new = np.arange(i, min(i + MAP_CHUNK, f))
+            old = rng.choice(i, min(N_OBS, i), replace=False) if i else new[:0]
+            self.mapping.append(self._scan(np.concatenate([old, new]), pose, rng))
+            pose = bicycle_step(pose, self.u, 0.1, 0.5)
+        self.scans = []
+        for _ in range(steps):
+            pose = bicycle_step(pose, self.u, 0.1, 0.5)
+            self.scans.append(self._scan(rng.choice(f, N_OBS, replace=False), pose, rng))
+
+    def _scan(self, ids: np.ndarray, pose: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        d = self.lms[ids] - pose[:2]
+        r = np.hypot(d[:, 0], d[:, 1]) + rng.normal(0, 0.05, ids.size)
+        b = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - pose[2] + rng.normal(0, 0.017, ids.size))
+        return np.column_stack([ids, r, b])
+
+
+class Case:
+    """One filter on one scenario, stepped a few steps at a time."""
+
+    def __init__(
+        self, name: str, n: int, f: int, steps: int, resampler: str = "rsr",
+        block: int | None = None, scenario: Scenario | None = None,
+    ) -> None:
+        self.label = dict(filter=name, resampler=resampler, N=n, F=f, block=block)
+        self.sc = scenario or Scenario(f, steps)
+        kw: dict[str, Any] = {} if block is None else {"landmark_block": block}
+        self.flt = filters.make(
+            name, resampler=resampler, n_particles=n, seed=1, n_landmarks=f, control_cov=Q,
+            obs_cov=R, wheelbase=0.5, **kw,
+        )
+        self.flt.reset(np.zeros(3))
+        for z in self.sc.mapping:
+            self.flt.step(self.sc.u, z, 0.1)
+        self.t = 0
+        self.times: list[float] = []
+
+    def run(self, k: int, timed: bool = True) -> None:
+        for _ in range(k):
+            z = self.sc.scans[self.t % len(self.sc.scans)]
+            self.t += 1
+            t0 = time.perf_counter()
+            self.flt.step(self.sc.u, z, 0.1)
+            if timed:
+                self.times.append(time.perf_counter() - t0)
+
+    def row(self) -> dict[str, Any]:
+        ts = np.asarray(self.times) * 1e3
+        st = getattr(self.flt, "_store", None)
+        n, f = self.label["N"], self.label["F"]
+        out: dict[str, Any] = dict(self.label)
+        q1, med, q3 = np.percentile(ts, [25, 50, 75])
+        out.update(median_ms=med, q1_ms=q1, q3_ms=q3, steps=int(ts.size))
+        out["dense_mb"] = n * f * DENSE_BYTES_PER_LANDMARK / 1e6
+        if st is not None:
+            live = st.live_blocks()
+            out["store_mb"] = st.memory_bytes() / 1e6
+            out["peak_mb"] = st.peak_bytes / 1e6
+            out["live_mb"] = (live * st.block * DENSE_BYTES_PER_LANDMARK + st.table.nbytes) / 1e6
+            out["block"] = st.block
+        return out
+
+
+def interleaved(cases: list[Case], rounds: int, per_round: int, warm: int = 10) -> None:
+    for c in cases:
+        c.run(warm, timed=False)
+    for _ in range(rounds):
+        for c in cases:
+            c.run(per_round)
+
+
+def grr_vs_rsr(steps: int, rounds: int) -> dict[str, Any]:
+    """Alternate steps of an RSR and a GRR filter on the same scans; ratio per round."""
+    sc = Scenario(50, steps, seed=2)
+    rsr = Case("fastslam2", 50, 50, steps, "rsr", scenario=sc)
+    grr = Case("fastslam2", 50, 50, steps, "grr", scenario=sc)
+    ratios = []
+    for _ in range(rounds):
+        rsr.times, grr.times = [], []
+        for _ in range(steps):
+            rsr.run(1)
+            grr.run(1)
+        ratios.append(np.median(grr.times) / np.median(rsr.times))
+    return {
+        "rsr_ms": float(np.median(rsr.times) * 1e3),
+        "grr_ms": float(np.median(grr.times) * 1e3),
+        "ratio_median": float(np.median(ratios)),
+        "ratio_min": float(np.min(ratios)),
+        "ratio_max": float(np.max(ratios)),
+        "rounds": rounds,
+        "steps_per_round": steps,
+    }
+
+
+def _table(rows: list[dict[str, Any]]) -> str:
+    lines = [
+        "| N | F | B | step median [ms] | IQR [ms] | store allocated [MB] (peak) | live [MB] "
+        "| dense [MB] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['N']} | {r['F']:,} | {r.get('block', '-')} | {r['median_ms']:.3f} | "
+            f"{r['q1_ms']:.3f}-{r['q3_ms']:.3f} | {r.get('store_mb', float('nan')):.1f} "
+            f"({r.get('peak_mb', float('nan')):.1f}) | "
+            f"{r.get('live_mb', float('nan')):.2f} | {r['dense_mb']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _plot(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    for n in sorted({r["N"] for r in rows}):
+        rs = sorted((r for r in rows if r["N"] == n), key=lambda r: r["F"])
+        fs = [r["F"] for r in rs]
+        a.errorbar(
+            fs, [r["median_ms"] for r in rs],
+            yerr=[[r["median_ms"] - r["q1_ms"] for r in rs],
+                  [r["q3_ms"] - r["median_ms"] for r in rs]],
+            marker="o", capsize=3, label=f"N = {n}",
+        )  # fmt: skip
+        b.plot(fs, [r["live_mb"] for r in rs], marker="o", label=f"N = {n}: live blocks")
+        b.plot(fs, [r["store_mb"] for r in rs], ls=":", marker=".", label=f"N = {n}: allocated")
+        b.plot(fs, [r["dense_mb"] for r in rs], ls="--", color="grey", alpha=0.5)
+    a.set(xscale="log", yscale="log", xlabel="landmarks F", ylabel="step time [ms] (median, IQR)",
+          title=f"FastSLAM 2.0 + RSR, {N_OBS} observed per step")
+    b.set(xscale="log", yscale="log", xlabel="landmarks F", ylabel="map memory [MB]",
+          title="landmark store (dashed grey: dense N x F x 48 B)")
+    a.legend()
+    b.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--blocks", action="store_true", help="only the block-size sweep")
+    ap.add_argument("--out", default="docs", help="directory for scale.json / scale.png")
+    ap.add_argument("--max-n-f", type=float, default=5e7, help="skip cases with N*F above this")
+    args = ap.parse_args()
+    rounds, per_round = (3, 10) if args.quick else (10, 20)
+    print(f"cores visible: {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}")
+    out = Path(args.out)
+    if args.blocks:
+        sweep = []
+        for f in (50, 5000, 50000):
+            sc = Scenario(f, rounds * per_round)
+            sweep += [
+                Case("fastslam2", 100, f, 0, block=b, scenario=sc) for b in (4, 8, 16, 32, 64)
+            ]
+        interleaved(sweep, rounds, per_round)
+        rows = [c.row() for c in sweep]
+        print(_table(rows))
+        (out / "scale_blocks.json").write_text(json.dumps(rows, indent=1))
+        return
+    cases = [
+        Case("fastslam2", n, f, rounds * per_round)
+        for n in (10, 100, 1000)
+        for f in (50, 500, 5000, 50000)
+        if n * f <= args.max_n_f
+    ]
+    t0 = time.perf_counter()
+    interleaved(cases, rounds, per_round)
+    rows = [c.row() for c in cases]
+    print(_table(rows))
+    print(f"({time.perf_counter() - t0:.0f} s)")
+    by = {(r["N"], r["F"]): r for r in rows}
+    goals: dict[str, Any] = {}
+    if (100, 50) in by and (100, 5000) in by:
+        goals["F5000_over_F50_N100"] = by[(100, 5000)]["median_ms"] / by[(100, 50)]["median_ms"]
+    if (100, 50000) in by:
+        keys = ("median_ms", "store_mb", "peak_mb", "live_mb", "dense_mb")
+        goals["F50000_N100"] = {k: by[(100, 50000)][k] for k in keys}
+    g = grr_vs_rsr(200 if args.quick else 400, 3 if args.quick else 9)
+    goals["grr_over_rsr_N50_F50"] = g
+    print(json.dumps(goals, indent=1))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "scale.json").write_text(json.dumps({"rows": rows, "goals": goals}, indent=1))
+    _plot(rows, out / "scale.png")
+    print(f"wrote {out / 'scale.json'} and {out / 'scale.png'}")
+
+
+if __name__ == "__main__":
+    main()
