@@ -1,8 +1,9 @@
 """Filters at scale (issue 15): step time and memory against map size and particle count.
 
-    .venv/bin/python benchmarks/bench_scale.py                 # grid + GRR/RSR, writes docs/
-    .venv/bin/python benchmarks/bench_scale.py --quick         # fewer steps (smoke run)
-    .venv/bin/python benchmarks/bench_scale.py --blocks        # only the block-size sweep
+    .venv/bin/python benchmarks/bench_scale.py               # grid + GRR/RSR, writes docs/
+    .venv/bin/python benchmarks/bench_scale.py --quick       # fewer steps (smoke run)
+    .venv/bin/python benchmarks/bench_scale.py --blocks      # only the block sweep, B = 1 ... 64
+    .venv/bin/python benchmarks/bench_scale.py --plot-only   # redraw docs/scale.png
 
 FastSLAM 2.0 (RSR, resampling every step) on the steady-state scenario of
 ``benchmarks/bench_filter.py``: ``F`` landmarks on a ring of 1-5 m around a robot driving a
@@ -177,14 +178,18 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     for n in sorted({r["N"] for r in rows}):
         rs = sorted((r for r in rows if r["N"] == n), key=lambda r: r["F"])
         fs = [r["F"] for r in rs]
-        a.errorbar(
+        line = a.errorbar(
             fs, [r["median_ms"] for r in rs],
             yerr=[[r["median_ms"] - r["q1_ms"] for r in rs],
                   [r["q3_ms"] - r["median_ms"] for r in rs]],
             marker="o", capsize=3, label=f"N = {n}",
         )  # fmt: skip
-        b.plot(fs, [r["live_mb"] for r in rs], marker="o", label=f"N = {n}: live blocks")
-        b.plot(fs, [r["store_mb"] for r in rs], ls=":", marker=".", label=f"N = {n}: allocated")
+        nan = float("nan")
+        col = line[0].get_color()
+        b.plot(fs, [r.get("live_mb", nan) for r in rs], marker="o", color=col,
+               label=f"N = {n}: live blocks")
+        b.plot(fs, [r.get("store_mb", nan) for r in rs], ls=":", marker=".", color=col,
+               label=f"N = {n}: allocated")
         b.plot(fs, [r["dense_mb"] for r in rs], ls="--", color="grey", alpha=0.5)
     a.set(xscale="log", yscale="log", xlabel="landmarks F", ylabel="step time [ms] (median, IQR)",
           title=f"FastSLAM 2.0 + RSR, {N_OBS} observed per step")
@@ -203,7 +208,12 @@ def main() -> None:
     ap.add_argument("--blocks", action="store_true", help="only the block-size sweep")
     ap.add_argument("--out", default="docs", help="directory for scale.json / scale.png")
     ap.add_argument("--max-n-f", type=float, default=5e7, help="skip cases with N*F above this")
+    ap.add_argument("--plot-only", action="store_true", help="redraw scale.png from scale.json")
     args = ap.parse_args()
+    if args.plot_only:
+        _plot(json.loads((Path(args.out) / "scale.json").read_text())["rows"],
+              Path(args.out) / "scale.png")
+        return
     rounds, per_round = (3, 10) if args.quick else (10, 20)
     print(f"cores visible: {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}")
     out = Path(args.out)
@@ -212,7 +222,8 @@ def main() -> None:
         for f in (50, 5000, 50000):
             sc = Scenario(f, rounds * per_round)
             sweep += [
-                Case("fastslam2", 100, f, 0, block=b, scenario=sc) for b in (4, 8, 16, 32, 64)
+                Case("fastslam2", 100, f, 0, block=b, scenario=sc)
+                for b in (1, 2, 4, 8, 16, 32, 64)
             ]
         interleaved(sweep, rounds, per_round)
         rows = [c.row() for c in sweep]
@@ -236,7 +247,7 @@ def main() -> None:
         goals["F5000_over_F50_N100"] = by[(100, 5000)]["median_ms"] / by[(100, 50)]["median_ms"]
     if (100, 50000) in by:
         keys = ("median_ms", "store_mb", "peak_mb", "live_mb", "dense_mb")
-        goals["F50000_N100"] = {k: by[(100, 50000)][k] for k in keys}
+        goals["F50000_N100"] = {k: by[(100, 50000)].get(k) for k in keys}
     g = grr_vs_rsr(200 if args.quick else 400, 3 if args.quick else 9)
     goals["grr_over_rsr_N50_F50"] = g
     print(json.dumps(goals, indent=1))
