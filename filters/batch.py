@@ -77,11 +77,11 @@ class FilterBatch:
         make_resampler: builds the resampler object of one env (called at every
             :meth:`reset_env`, so per-env resampler state never leaks across episodes).
 
-    Attributes (read-only views for callers; arrays ``(K, ...)``): ``poses``, ``lm_mean``,
-    ``lm_cov``, ``logw``, ``seen``, ``ess``, ``weights_reset``, ``resampled``, ``ancestors``,
-    ``pre_w``, ``pre_poses``, ``grr_selected`` (and :meth:`grr`), ``steps``; the belief
-    moments after :meth:`moments`: ``pose_mean``, ``pose_cov``, ``mu``,
-    ``cov``, ``weights``.
+    Attributes (read-only views for callers; arrays ``(K, ...)``): ``poses``, ``store`` (the
+    maps; ``lm_mean`` / ``lm_cov`` materialise them densely on access), ``logw``, ``seen``,
+    ``ess``, ``weights_reset``, ``resampled``, ``ancestors``, ``pre_w``, ``pre_poses``,
+    ``grr_selected`` (and :meth:`grr`), ``steps``; the belief moments after :meth:`moments`:
+    ``pose_mean``, ``pose_cov``, ``mu``, ``cov``, ``weights``.
     """
 
     def __init__(self, template: FastSLAMBase, n_envs: int, make_resampler: Any) -> None:

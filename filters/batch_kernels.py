@@ -7,10 +7,10 @@ over ``K`` particle sets, each env's work done by the per-filter kernels of
 (views of its own arrays) and :class:`filters.batch.FilterBatch` with ``K`` envs, so a batched
 env's results equal the single filter's bit for bit.
 
-Shapes: poses ``(K, N, 3)``, landmark means ``(K, N, F, 2)``, covariances ``(K, N, F, 2, 2)``,
-log-weights ``(K, N)``, seen ``(K, F)``, FastSLAM 2.0 carried covariances ``(K, N, 3, 3)``,
-``active (K,)`` the envs to step. Randomness never enters a kernel: the caller draws ``eps``
-from each env's generator (see :func:`draws_pose_noise`).
+Shapes: poses ``(K, N, 3)``, the maps in a :class:`filters.landmark_store.LandmarkStore` (block
+table ``(K, N, F/B)`` into a shared pool), log-weights ``(K, N)``, seen ``(K, F)``, FastSLAM 2.0
+carried covariances ``(K, N, 3, 3)``, ``active (K,)`` the envs to step. Randomness never enters a
+kernel: the caller draws ``eps`` from each env's generator (see :func:`draws_pose_noise`).
 """
 
 from __future__ import annotations

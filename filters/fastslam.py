@@ -1,10 +1,13 @@
 """FastSLAM 1.0 and 2.0 for 2-D point landmarks with range–bearing observations.
 
 Known data association: every observation carries its landmark id. The particle set is held in
-arrays — poses ``(N, 3)``, landmark means ``(N, F, 2)``, landmark covariances ``(N, F, 2, 2)``,
-log-weights ``(N,)``; FastSLAM 2.0 adds the carried motion-prior covariances ``(N, 3, 3)`` —
-and every step is a fixed number of compiled passes over particles × observations, whatever
-``N``.
+arrays — poses ``(N, 3)``, log-weights ``(N,)``, FastSLAM 2.0's carried motion-prior
+covariances ``(N, 3, 3)`` — and the ``N`` maps of ``F`` landmarks (means ``(2,)``, covariances
+``(2, 2)``) in one :class:`~filters.landmark_store.LandmarkStore`: copy-on-write blocks shared
+between particles until one of them updates a landmark (issue 15). Every step is a fixed number
+of compiled passes over particles × observed landmarks, whatever ``N``; nothing per step reads
+the whole map (resampling copies ``F / B`` block ids per particle, ``B = 16`` landmarks a
+block).
 
 One step (:meth:`FastSLAMBase.step`)
 ------------------------------------
@@ -28,12 +31,15 @@ One step (:meth:`FastSLAMBase.step`)
    ``|x|, |y| <=`` :data:`~filters.validation.MAX_COORDINATE` (1e9 m, where float64 stops
    resolving :data:`~filters.validation.MIN_RANGE`) as non-finite.
 5. **Resample** with the configured scheme (every step — the paper — or when
-   ``ESS < resample_threshold * N``). Resampling copies everything a particle carries,
-   including a carried motion prior.
-6. **Check** the belief's moments (weighted mean and covariance of the poses and landmarks,
-   computed once per step and reused by :meth:`~FastSLAMBase.belief`): if any is non-finite
-   (a spread beyond ~1e154 m overflows the squares) the step raises
-   :class:`FilterDivergedError`. After that error the filter must be ``reset``.
+   ``ESS < resample_threshold * N``). A copy carries everything its ancestor carries,
+   including a carried motion prior; its map is shared with the ancestor's (block-table rows),
+   not copied, until one of them updates a landmark.
+6. **Check** the belief's moments: the weighted mean and covariance of the poses (kept for
+   :meth:`~FastSLAMBase.belief`) and the mixture moments of the landmarks this step updated
+   (no other landmark changed). If any is non-finite (a spread beyond ~1e154 m overflows the
+   squares) the step raises :class:`FilterDivergedError`; after that error the filter must be
+   ``reset``. :meth:`~FastSLAMBase.belief` computes the whole map's moments when it is asked
+   (and raises the same way).
 
 FastSLAM 2.0: the proposal, and the motion prior carried between observations
 -----------------------------------------------------------------------------

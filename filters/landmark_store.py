@@ -421,11 +421,11 @@ class LandmarkStore:
         self.peak_bytes = max(self.peak_bytes, self.memory_bytes())
 
     def blocks_for(self, ids: IntArray) -> int:
-        """Distinct blocks the landmark ``ids`` fall in (what one particle's write of them
-        may take from the free list)."""
+        """At least the number of distinct blocks the landmark ``ids`` fall in (what one
+        particle's write of them may take from the free list)."""
         m = ids.shape[0]
-        if m <= 1:
-            return m
+        if m <= 32:  # a bound is enough for a small scan (np.unique costs microseconds)
+            return min(m, self.n_cols)
         return min(int(np.unique(ids // self.block).size), self.n_cols)
 
     def resample(self, k: int, idx: IntArray) -> None:
