@@ -234,7 +234,7 @@ class FilterBatch:
             mask = np.zeros(self.n_envs, dtype=bool)
             mask[part] = True
             st = self.store
-            st.reserve(part.size * n * min(int(counts[part].max(initial=0)), st.n_cols))
+            st.reserve(n * int(np.minimum(counts[part], st.n_cols).sum()))
             propose_and_fuse(
                 self.kind, mask, self.poses, controls, dt, self.wheelbase, self._model_code,
                 self.control_cov, self._floor_cov, st.table, st.lineage, st.next_lineage,
