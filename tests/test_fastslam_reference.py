@@ -4,14 +4,8 @@ The references (``tests/data/fastslam_reference.npz``, :mod:`tests.fastslam_refe
 recorded from the per-step FastSLAM 2.0. With an observation every step, both proposals must
 reproduce them; on the sparse trace, the per-step proposal must.
 
-"Reproduce" is: integer arrays (ancestors, selections) equal, floating-point arrays equal to
-``rtol = 1e-9`` (plus ``atol = 1e-12`` for zeros). Not bit for bit across machines: numpy's
-transcendental ufuncs (``sin``, ``cos``, ``exp``, ``log``) take CPU-specific SIMD paths (AVX-512
-on some x86 CPUs, others elsewhere) that differ in the last ulp, and the references were recorded
-on one CPU. Measured between an Intel Xeon (recording) and an AMD EPYC: at most 1.5e-14 relative
-after 300 steps, with every resampling decision the same. A real change of the filter moves the
-beliefs by far more than 1e-9 (or flips an ancestor). On one machine, one seed still gives one
-result bit for bit (tested elsewhere, e.g. ``test_vector_env``, ``test_study``).
+"Reproduce" is :func:`tests.reproduce.assert_reproduces` (to 1e-9: the references were recorded
+on another CPU).
 """
 
 from __future__ import annotations
@@ -22,6 +16,7 @@ import numpy as np
 import pytest
 
 from tests import fastslam_references as refs
+from tests.reproduce import assert_reproduces
 
 _TRACES = refs.traces()
 _REF = np.load(refs.PATH)
@@ -35,15 +30,6 @@ def _check(case: tuple[str, str, str, dict[str, Any]], **extra: Any) -> None:
         want = _REF[f"{k}/{name}"]
         assert_reproduces(arr, want, f"{k}/{name}")
 
-
-def assert_reproduces(got: np.ndarray, want: np.ndarray, what: str) -> None:
-    """Integers and booleans equal; floats to ``rtol = 1e-9, atol = 1e-12`` (module docstring)."""
-    got, want = np.asarray(got), np.asarray(want)
-    assert got.shape == want.shape, f"{what}: shape {got.shape}, recorded {want.shape}"
-    if np.issubdtype(want.dtype, np.floating):
-        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12, equal_nan=True, err_msg=what)
-    else:
-        assert np.array_equal(got, want), f"{what} differs"
 
 
 #: Where the defaults must not have changed: everything but FastSLAM 2.0 on the sparse trace

@@ -2,7 +2,9 @@
 
 The references (``tests/data/scale_reference.npz``, :mod:`tests.scale_references`) were
 recorded from the filters with dense per-particle maps; the storage behind the maps must not
-change one bit of any belief: FastSLAM 1.0/2.0 × every resampler × known and ML association.
+change any belief: FastSLAM 1.0/2.0 × every resampler × known and ML association. On the
+machine that recorded them they are reproduced bit for bit; elsewhere to 1e-9
+(:mod:`tests.reproduce`: numpy's SIMD ufuncs differ in the last ulp between CPUs).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import numpy as np
 import pytest
 
 from tests import scale_references as refs
+from tests.reproduce import assert_reproduces
 
 _TRACES = refs.traces()
 _REF = np.load(refs.PATH)
@@ -19,7 +22,7 @@ _REF = np.load(refs.PATH)
 @pytest.mark.parametrize("case", refs.cases(), ids=lambda c: refs.key(*c))
 def test_filters_reproduce_the_recorded_beliefs(case: tuple[str, str, str, str]) -> None:
     """Every step's pose mean and ESS, and every ``EVERY``-th step's covariance, weights,
-    ancestors and map equal the recorded ones bit for bit."""
+    ancestors and map reproduce the recorded ones (:func:`tests.reproduce.assert_reproduces`)."""
     tr, f, r, a = case
     got = refs.record(_TRACES[tr], f, r, a)
     k = refs.key(*case)
@@ -27,11 +30,7 @@ def test_filters_reproduce_the_recorded_beliefs(case: tuple[str, str, str, str])
     assert names == set(got), f"{k}: recorded {sorted(names)}, got {sorted(got)}"
     for name, arr in got.items():
         want = _REF[f"{k}/{name}"]
-        assert arr.shape == want.shape, f"{k}/{name}: shape {arr.shape} != {want.shape}"
-        assert np.array_equal(arr, want, equal_nan=True), (
-            f"{k}/{name} differs (max |diff| "
-            f"{np.nanmax(np.abs(arr.astype(float) - want.astype(float))):.3g})"
-        )
+        assert_reproduces(arr, want, f"{k}/{name}")
 
 
 def test_references_exercise_resampling_and_growing_maps() -> None:
