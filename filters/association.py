@@ -77,7 +77,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from filters import kernels, kernels_ml
 from filters.belief import Belief
-from filters.fastslam import FastSLAM1, FastSLAM2, FastSLAMBase, set_association_resolver
+from filters.fastslam import (
+    MAX_COORDINATE,
+    FastSLAM1,
+    FastSLAM2,
+    FastSLAMBase,
+    FilterDivergedError,
+    set_association_resolver,
+)
 from filters.validation import check_control, check_dt
 
 FloatArray = NDArray[np.float64]
@@ -293,36 +300,36 @@ class _MLFastSLAM(FastSLAMBase):
         self._assoc = np.zeros((n, 0), dtype=np.int64)
         self._n_obs = 0
         self._zero_pose_cov = np.zeros((n, 3, 3))
+        self._no_map_mean = np.zeros((n, 0, 2))
+        self._no_map_cov = np.zeros((n, 0, 2, 2))
 
     # ------------------------------------------------------------------ maps
-    # Per-particle maps of different sizes, renumbered when landmarks are pruned: held densely
-    # as ``(N, C, ...)`` arrays (not the known-association filter's shared block store).
-    def _init_maps(self) -> None:
-        n, f = self.n_particles, self.n_landmarks
-        self._dense_mean = np.zeros((n, f, 2))
-        self._dense_cov = np.zeros((n, f, 2, 2))
-
-    @property
-    def _lm_mean(self) -> FloatArray:
-        """``(N, C, 2)`` per-particle landmark means (the array itself, written in place)."""
-        return self._dense_mean
-
-    @_lm_mean.setter
-    def _lm_mean(self, value: FloatArray) -> None:
-        self._dense_mean = value
-
-    @property
-    def _lm_cov(self) -> FloatArray:
-        """``(N, C, 2, 2)`` per-particle landmark covariances (the array itself)."""
-        return self._dense_cov
-
-    @_lm_cov.setter
-    def _lm_cov(self, value: FloatArray) -> None:
-        self._dense_cov = value
-
-    def _resample_maps(self, idx: NDArray[np.intp]) -> None:
-        self._dense_mean = self._dense_mean[idx]
-        self._dense_cov = self._dense_cov[idx]
+    # Per-particle maps of different sizes, renumbered when landmarks are pruned, in the shared
+    # copy-on-write block store of the known-association filter (FastSLAMBase._init_maps; its
+    # ``F`` is the capacity ``C`` and grows): resampling copies table rows, never a landmark.
+    # Keys and visibility counters are small dense ``(N, C)`` int arrays.
+    def _drop_nonfinite(
+        self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]
+    ) -> int:
+        """:meth:`FastSLAMBase._drop_nonfinite` with the maps copied in the store (a corrupted
+        particle takes a healthy particle's table row; both then share frozen blocks)."""
+        n_bad = int(np.count_nonzero(nonfinite))
+        if n_bad == self.n_particles:
+            raise FilterDivergedError(
+                f"step {self._step + 1}: every particle's state became non-finite "
+                f"or left |x|, |y| <= {MAX_COORDINATE:g} m (check controls, dt and noise "
+                "covariances); reset the filter"
+            )
+        if n_bad:
+            logw[nonfinite] = -np.inf
+            good = int(np.flatnonzero(~nonfinite)[0])
+            pv = getattr(self, "_pv", None)
+            dense = (self._poses, *(() if pv is None else (pv,)), *extra)
+            for arr in dense:
+                arr[nonfinite] = arr[good]
+            for p in np.flatnonzero(nonfinite):
+                self._store.copy_particle(0, int(p), good)
+        return n_bad
 
     def _landmark_moments(self, w: FloatArray, landmarks: NDArray[np.intp]) -> bool:
         return True  # the belief's map is the best particle's (belief), not a mixture
@@ -334,7 +341,7 @@ class _MLFastSLAM(FastSLAMBase):
     @property
     def capacity(self) -> int:
         """Landmark slots per particle ``C`` (grows by doubling as maps grow)."""
-        return int(self._lm_mean.shape[1])
+        return int(self._store.n_landmarks)
 
     @property
     def landmark_counts(self) -> Int64Array:
@@ -369,15 +376,12 @@ class _MLFastSLAM(FastSLAMBase):
             return
         new = max(needed, 2 * cap)
         n = self.n_particles
-        mean = np.zeros((n, new, 2))
-        cov = np.zeros((n, new, 2, 2))
         keys = np.full((n, new), -1, dtype=np.int64)
         counters = np.zeros((n, new), dtype=np.int64)
-        mean[:, :cap] = self._lm_mean
-        cov[:, :cap] = self._lm_cov
         keys[:, :cap] = self._keys
         counters[:, :cap] = self._counters
-        self._lm_mean, self._lm_cov, self._keys, self._counters = mean, cov, keys, counters
+        self._keys, self._counters = keys, counters
+        self._store.grow(new)
 
     # ------------------------------------------------------------------ step
     def step(self, control: ArrayLike, observations: ArrayLike, dt: float) -> None:
@@ -401,12 +405,20 @@ class _MLFastSLAM(FastSLAMBase):
         logw += corr
         n_before = self._counts.copy()
         n_new = np.count_nonzero(slots < 0, axis=1)
+        st = self._store
         if k:
             self._ensure_capacity(int((n_before + n_new).max()))
+            st.reserve(self.n_particles * min(k, st.n_cols))
         loglik, assoc_keys, touched = kernels_ml.fuse_assoc(
             self._poses,
-            self._lm_mean,
-            self._lm_cov,
+            st.table[0],
+            st.lineage[0],
+            st.owner,
+            st.pool_mean,
+            st.pool_cov,
+            st.free,
+            st.n_free,
+            st.block,
             self._keys,
             self._counters,
             self._counts,
@@ -419,7 +431,7 @@ class _MLFastSLAM(FastSLAMBase):
         logw += loglik
 
         nonfinite = kernels_ml.nonfinite_assoc(
-            self._poses, self._lm_mean, self._lm_cov, touched, logw
+            self._poses, st.table[0], st.pool_mean, st.pool_cov, st.block, touched, logw
         )
         n_bad = self._drop_nonfinite(
             nonfinite, logw, self._keys, self._counters, self._counts, slots, n_before
@@ -427,20 +439,28 @@ class _MLFastSLAM(FastSLAMBase):
         removed = 0.0
         if self.params.prune:
             assert self.params.max_range is not None
-            dropped = kernels_ml.negative_evidence(
+            first = kernels_ml.negative_evidence(
                 self._poses,
-                self._lm_mean,
-                self._lm_cov,
-                self._keys,
+                st.table[0],
+                st.pool_mean,
+                st.block,
                 self._counters,
-                self._counts,
                 n_before,
                 slots,
                 float(self.params.min_range),
                 float(self.params.max_range),
                 0.5 * float(self.params.fov),
             )
-            removed = float(dropped.mean())
+            dropping = first >= 0
+            if dropping.any():
+                b = st.block
+                last = (self._counts[dropping] - 1) // b
+                st.reserve(int(np.sum(last - first[dropping] // b + 1)))
+                dropped = kernels_ml.remove_dropped(
+                    st.table[0], st.lineage[0], st.owner, st.pool_mean, st.pool_cov, st.free,
+                    st.n_free, b, self._keys, self._counters, self._counts, first,
+                )
+                removed = float(dropped.mean())
 
         self._assoc = assoc_keys
         self._n_obs += k
@@ -480,9 +500,10 @@ class _MLFastSLAM(FastSLAMBase):
         best = self._best_row()
         m = int(self._counts[best])
         values = {f.name: getattr(base, f.name) for f in fields(Belief)}
+        mean, cov = self._store.particle_map(0, best, m)
         values.update(
-            landmark_means=self._lm_mean[best, :m].copy(),
-            landmark_covs=self._lm_cov[best, :m].copy(),
+            landmark_means=mean,
+            landmark_covs=cov,
             seen=np.ones(m, dtype=bool),
         )
         diagnostics = dict(base.diagnostics)
@@ -506,12 +527,15 @@ class FastSLAM1ML(_MLFastSLAM, FastSLAM1):
     ) -> tuple[Int64Array, FloatArray]:
         no_ids = np.zeros(0, dtype=np.intp)
         corr = self._sample_poses(u, dt, no_ids, z[:0])
+        st = self._store
         slots: Int64Array = kernels_ml.associate(
             self._poses,
             self._zero_pose_cov,
             False,
-            self._lm_mean,
-            self._lm_cov,
+            st.table[0],
+            st.pool_mean,
+            st.pool_cov,
+            st.block,
             self._counts,
             z,
             self.obs_cov,
@@ -533,13 +557,22 @@ class FastSLAM2ML(_MLFastSLAM, FastSLAM2):
         self, u: FloatArray, dt: float, z: FloatArray
     ) -> tuple[Int64Array, FloatArray]:
         no_ids = np.zeros(0, dtype=np.intp)
-        x_pred, pv0, _, _ = self._proposal(u, dt, no_ids, z[:0])
+        # The one-step prior (no observation of a mapped landmark refines it here): the
+        # proposal kernel reads no map, so it gets empty ones.
+        x_pred, pv0, _, _ = kernels.fs2_proposal(
+            self._poses, u, dt, self.wheelbase, self._model_code, self.control_cov,
+            self._floor_cov, self._no_map_mean, self._no_map_cov, no_ids, z[:0], self.obs_cov,
+            self._sequential,
+        )
+        st = self._store
         slots: Int64Array = kernels_ml.associate(
             x_pred,
             pv0,
             True,
-            self._lm_mean,
-            self._lm_cov,
+            st.table[0],
+            st.pool_mean,
+            st.pool_cov,
+            st.block,
             self._counts,
             z,
             self.obs_cov,
@@ -547,7 +580,8 @@ class FastSLAM2ML(_MLFastSLAM, FastSLAM2):
             self._log_p0,
         )
         xv, pv = kernels_ml.fs2_proposal_assoc(
-            x_pred, pv0, self._lm_mean, self._lm_cov, slots, z, self.obs_cov
+            x_pred, pv0, st.table[0], st.pool_mean, st.pool_cov, st.block, slots, z,
+            self.obs_cov,
         )
         eps = self.rng.standard_normal((self.n_particles, 3))
         xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pv, eps, True)

@@ -6,11 +6,15 @@ compiled loops over particles × observations × landmarks, no randomness inside
 [rad])``, ``R`` the ``(2, 2)`` observation covariance.
 
 Per-particle maps: particle ``p`` holds ``counts[p]`` landmarks in slots ``0 .. counts[p]-1`` of
-``lm_mean (N, C, 2)`` / ``lm_cov (N, C, 2, 2)`` (``C`` the capacity, grown by the caller), each
-with a ``key`` (``keys (N, C)`` int64: the index, counted from the filter's reset, of the
-observation that created it; ``-1`` in empty slots) and a visibility counter
-(``counters (N, C)`` int64). Associations ``slots (N, k)`` give, per particle and observation,
-the landmark slot it was fused with, ``-1`` for "new landmark".
+its row of a :class:`filters.landmark_store.LandmarkStore` of one filter (``C`` slots, the
+capacity, grown by the caller): slot ``j`` is entry ``j % B`` of block ``table[p, j // B]`` of
+the shared pool (``pool_mean (P, B, 2)``, ``pool_cov (P, B, 2, 2)``, ``table (N, C/B)``), and
+every write goes through the store's copy on write (a block shared with other particles is
+copied first; the caller reserves free blocks), so resampling copies table rows, never a
+landmark. Each landmark has a ``key`` (``keys (N, C)`` int64, dense: the index, counted from
+the filter's reset, of the observation that created it; ``-1`` in empty slots) and a
+visibility counter (``counters (N, C)`` int64, dense). Associations ``slots (N, k)`` give,
+per particle and observation, the landmark slot it was fused with, ``-1`` for "new landmark".
 
 The math is in the :mod:`filters.association` module docstring; the EKF update and the
 inverse-observation initialisation are the same arithmetic as :func:`filters.kernels.fuse`.
@@ -33,6 +37,7 @@ from filters.kernels import (
     landmark_terms,
     solve_proposal,
 )
+from filters.landmark_store import _writable
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -43,13 +48,19 @@ _LOG_2PI = math.log(2.0 * math.pi)
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
 
+Int32Array = NDArray[np.int32]
+Int64Array = NDArray[np.int64]
+
+
 @_jit
 def associate(
     poses: FloatArray,
     pose_cov: FloatArray,
     use_pose_cov: bool,
-    lm_mean: FloatArray,
-    lm_cov: FloatArray,
+    table: Int32Array,
+    pool_mean: FloatArray,
+    pool_cov: FloatArray,
+    block: int,
     counts: IntArray,
     z: FloatArray,
     r: FloatArray,
@@ -58,16 +69,17 @@ def associate(
 ) -> IntArray:
     """Maximum-likelihood association of every particle: ``slots (N, k)``, ``-1`` = new.
 
-    For particle ``p`` and landmark ``j`` the innovation covariance at ``poses[p]`` is
-    ``S = Hf P_j Hf^T + R`` (+ ``Hv pose_cov[p] Hv^T`` if ``use_pose_cov``). A pair ``(o, j)`` is a
-    candidate when its squared Mahalanobis distance ``v^T S^-1 v <= gate`` and its log-likelihood
-    ``log N(v; 0, S) >= log_p0``. Candidates are assigned greedily by decreasing likelihood, each
-    observation and each landmark at most once (mutual exclusion within a step); observations
-    left over are new landmarks. Ties go to the lower slot, then the lower observation index.
+    For particle ``p`` and landmark ``j`` (read through ``table (N, C/B)``) the innovation
+    covariance at ``poses[p]`` is ``S = Hf P_j Hf^T + R`` (+ ``Hv pose_cov[p] Hv^T`` if
+    ``use_pose_cov``). A pair ``(o, j)`` is a candidate when its squared Mahalanobis distance
+    ``v^T S^-1 v <= gate`` and its log-likelihood ``log N(v; 0, S) >= log_p0``. Candidates are
+    assigned greedily by decreasing likelihood, each observation and each landmark at most once
+    (mutual exclusion within a step); observations left over are new landmarks. Ties go to the
+    lower slot, then the lower observation index.
     """
     n = poses.shape[0]
     k = z.shape[0]
-    cap = lm_mean.shape[1]
+    cap = table.shape[1] * block
     slots = np.full((n, k), -1, dtype=np.int64)
     if k == 0:
         return slots
@@ -91,12 +103,14 @@ def associate(
             qyt = 0.5 * (pc[1, 2] + pc[2, 1])
         nc = 0
         for j in range(counts[p]):
-            dx = lm_mean[p, j, 0] - x
-            dy = lm_mean[p, j, 1] - y
+            b = table[p, j // block]
+            s = j % block
+            dx = pool_mean[b, s, 0] - x
+            dy = pool_mean[b, s, 1] - y
             d = math.sqrt(dx * dx + dy * dy)
             inv_d = 1.0 / d
             f00, f01 = dx * inv_d, dy * inv_d
-            c = lm_cov[p, j]
+            c = pool_cov[b, s]
             pa, pb, pcc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
             m00 = pa * f00 + pb * f01
             m10 = pb * f00 + pcc * f01
@@ -167,8 +181,10 @@ def associate(
 def fs2_proposal_assoc(
     x_pred: FloatArray,
     pv0: FloatArray,
-    lm_mean: FloatArray,
-    lm_cov: FloatArray,
+    table: Int32Array,
+    pool_mean: FloatArray,
+    pool_cov: FloatArray,
+    block: int,
     slots: IntArray,
     z: FloatArray,
     r: FloatArray,
@@ -197,8 +213,10 @@ def fs2_proposal_assoc(
             lid = slots[p, o]
             if lid < 0:
                 continue
+            b = table[p, lid // block]
+            s = lid % block
             v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = landmark_terms(
-                lm_mean[p, lid, 0], lm_mean[p, lid, 1], lm_cov[p, lid], xp, yp, tp, z[o, 0],
+                pool_mean[b, s, 0], pool_mean[b, s, 1], pool_cov[b, s], xp, yp, tp, z[o, 0],
                 z[o, 1], r,
             )
             add_information(info, eta, v0, v1, f00, f01, f10, f11, s00, s01, s11)
@@ -209,8 +227,14 @@ def fs2_proposal_assoc(
 @_jit
 def fuse_assoc(
     poses: FloatArray,
-    lm_mean: FloatArray,
-    lm_cov: FloatArray,
+    table: Int32Array,
+    lineage: Int64Array,
+    owner: Int64Array,
+    pool_mean: FloatArray,
+    pool_cov: FloatArray,
+    free: Int32Array,
+    n_free: Int64Array,
+    block: int,
     keys: IntArray,
     counters: IntArray,
     counts: IntArray,
@@ -220,8 +244,8 @@ def fuse_assoc(
     log_p0: float,
     key_base: int,
 ) -> tuple[FloatArray, IntArray, IntArray]:
-    """Map update at the sampled poses, in place; returns ``(loglik (N,), assoc_keys (N, k),
-    touched (N, k))``.
+    """Map update at the sampled poses, in place (copy on write: the free list must hold
+    ``N * min(k, C/B)`` blocks); returns ``(loglik (N,), assoc_keys (N, k), touched (N, k))``.
 
     An associated observation (``slots[p, o] = j >= 0``) updates landmark ``j`` by an EKF step
     and adds ``log N(v; 0, S)`` at the sampled pose; a new one (``-1``) is appended at slot
@@ -243,12 +267,16 @@ def fuse_assoc(
             if lid >= 0:
                 assoc_keys[p, o] = keys[p, lid]
                 touched[p, o] = lid
+                b = _writable(
+                    table, lineage, owner, pool_mean, pool_cov, free, n_free, p, lid // block
+                )
+                s = lid % block
                 v0, v1, _, _, _, _, m00, m01, m10, m11, s00, s01, s11 = landmark_terms(
-                    lm_mean[p, lid, 0], lm_mean[p, lid, 1], lm_cov[p, lid], x, y, th, z[o, 0],
+                    pool_mean[b, s, 0], pool_mean[b, s, 1], pool_cov[b, s], x, y, th, z[o, 0],
                     z[o, 1], r,
                 )
                 acc += ekf_apply(
-                    lm_mean[p, lid], lm_cov[p, lid], v0, v1, m00, m01, m10, m11, s00, s01, s11
+                    pool_mean[b, s], pool_cov[b, s], v0, v1, m00, m01, m10, m11, s00, s01, s11
                 )
             else:
                 lid = counts[p]
@@ -256,7 +284,11 @@ def fuse_assoc(
                 touched[p, o] = lid
                 keys[p, lid] = key_base + o
                 counters[p, lid] = 1
-                init_landmark(lm_mean[p, lid], lm_cov[p, lid], x, y, th, z[o, 0], z[o, 1], r)
+                b = _writable(
+                    table, lineage, owner, pool_mean, pool_cov, free, n_free, p, lid // block
+                )
+                s = lid % block
+                init_landmark(pool_mean[b, s], pool_cov[b, s], x, y, th, z[o, 0], z[o, 1], r)
                 acc += log_p0
         loglik[p] = acc
     return loglik, assoc_keys, touched
@@ -265,29 +297,28 @@ def fuse_assoc(
 @_jit
 def negative_evidence(
     poses: FloatArray,
-    lm_mean: FloatArray,
-    lm_cov: FloatArray,
-    keys: IntArray,
+    table: Int32Array,
+    pool_mean: FloatArray,
+    block: int,
     counters: IntArray,
-    counts: IntArray,
     n_before: IntArray,
     slots: IntArray,
     min_range: float,
     max_range: float,
     half_fov: float,
 ) -> IntArray:
-    """Visibility counters and removal, in place; returns the landmarks removed ``(N,)``.
+    """Visibility counters, in place; returns ``first (N,)``, the first slot of each particle
+    whose counter fell below 0 (``-1``: none), for :func:`remove_dropped`.
 
     For each landmark that existed before the step (slots ``< n_before[p]``): observed this
     step (``slots[p, o] == j``) -> counter + 1; not observed but inside the sensor footprint seen
     from ``poses[p]`` (``min_range <= range <= max_range``, ``|bearing| <= half_fov``) -> counter
-    − 1; otherwise unchanged. Landmarks whose counter fell below 0 are removed and the remaining
-    slots compacted in order (emptied slots: zero mean and covariance, key −1, counter 0).
+    − 1; otherwise unchanged. Reads the maps only.
     """
     n = poses.shape[0]
     k = slots.shape[1]
-    cap = lm_mean.shape[1]
-    removed = np.zeros(n, dtype=np.int64)
+    cap = table.shape[1] * block
+    first = np.full(n, -1, dtype=np.int64)
     observed = np.zeros(cap, dtype=np.bool_)
     for p in range(n):
         nb = n_before[p]
@@ -297,43 +328,79 @@ def negative_evidence(
             if j >= 0:
                 observed[j] = True
         x, y, th = poses[p, 0], poses[p, 1], poses[p, 2]
-        any_drop = False
         for j in range(nb):
             if observed[j]:
                 counters[p, j] += 1
                 continue
-            dx = lm_mean[p, j, 0] - x
-            dy = lm_mean[p, j, 1] - y
+            b = table[p, j // block]
+            s = j % block
+            dx = pool_mean[b, s, 0] - x
+            dy = pool_mean[b, s, 1] - y
             d = math.sqrt(dx * dx + dy * dy)
             if d < min_range or d > max_range:
                 continue
             if abs(_wrap(math.atan2(dy, dx) - th)) > half_fov:
                 continue
             counters[p, j] -= 1
-            if counters[p, j] < 0:
-                any_drop = True
-        if not any_drop:
+            if counters[p, j] < 0 and first[p] < 0:
+                first[p] = j
+    return first
+
+
+@_jit
+def remove_dropped(
+    table: Int32Array,
+    lineage: Int64Array,
+    owner: Int64Array,
+    pool_mean: FloatArray,
+    pool_cov: FloatArray,
+    free: Int32Array,
+    n_free: Int64Array,
+    block: int,
+    keys: IntArray,
+    counters: IntArray,
+    counts: IntArray,
+    first: IntArray,
+) -> IntArray:
+    """Remove every landmark whose counter is below 0 (particles with ``first[p] >= 0``, from
+    :func:`negative_evidence`) and compact the remaining slots in order (emptied slots: zero
+    mean and covariance, key −1, counter 0), in place, copy on write (the free list must hold
+    the blocks of slots ``first[p] .. counts[p]-1`` of every such particle); returns the
+    landmarks removed ``(N,)``."""
+    n = counts.shape[0]
+    removed = np.zeros(n, dtype=np.int64)
+    for p in range(n):
+        if first[p] < 0:
             continue
-        w = 0
+        w = first[p]
         m = counts[p]
-        for j in range(m):
+        bw = -1
+        for j in range(first[p], m):
             if counters[p, j] < 0:
                 continue
             if w != j:
-                lm_mean[p, w, 0] = lm_mean[p, j, 0]
-                lm_mean[p, w, 1] = lm_mean[p, j, 1]
+                bj = table[p, j // block]
+                sj = j % block
+                bw = _writable(
+                    table, lineage, owner, pool_mean, pool_cov, free, n_free, p, w // block
+                )
+                sw = w % block
+                pool_mean[bw, sw, 0] = pool_mean[bj, sj, 0]
+                pool_mean[bw, sw, 1] = pool_mean[bj, sj, 1]
                 for a in range(2):
-                    for b in range(2):
-                        lm_cov[p, w, a, b] = lm_cov[p, j, a, b]
+                    for c in range(2):
+                        pool_cov[bw, sw, a, c] = pool_cov[bj, sj, a, c]
                 keys[p, w] = keys[p, j]
                 counters[p, w] = counters[p, j]
             w += 1
         for j in range(w, m):
-            lm_mean[p, j, 0] = 0.0
-            lm_mean[p, j, 1] = 0.0
+            bw = _writable(table, lineage, owner, pool_mean, pool_cov, free, n_free, p, j // block)
+            sw = j % block
+            pool_mean[bw, sw, 0] = 0.0
+            pool_mean[bw, sw, 1] = 0.0
             for a in range(2):
-                for b in range(2):
-                    lm_cov[p, j, a, b] = 0.0
+                for c in range(2):
+                    pool_cov[bw, sw, a, c] = 0.0
             keys[p, j] = -1
             counters[p, j] = 0
         removed[p] = m - w
@@ -344,8 +411,10 @@ def negative_evidence(
 @_jit
 def nonfinite_assoc(
     poses: FloatArray,
-    lm_mean: FloatArray,
-    lm_cov: FloatArray,
+    table: Int32Array,
+    pool_mean: FloatArray,
+    pool_cov: FloatArray,
+    block: int,
     touched: IntArray,
     logw: FloatArray,
 ) -> BoolArray:
@@ -359,8 +428,10 @@ def nonfinite_assoc(
             ok = ok and math.isfinite(poses[p, i])
         for o in range(touched.shape[1]):
             lid = touched[p, o]
-            ok = ok and math.isfinite(lm_mean[p, lid, 0]) and math.isfinite(lm_mean[p, lid, 1])
-            ok = ok and math.isfinite(lm_cov[p, lid, 0, 0]) and math.isfinite(lm_cov[p, lid, 1, 1])
-            ok = ok and math.isfinite(lm_cov[p, lid, 0, 1])
+            b = table[p, lid // block]
+            s = lid % block
+            ok = ok and math.isfinite(pool_mean[b, s, 0]) and math.isfinite(pool_mean[b, s, 1])
+            ok = ok and math.isfinite(pool_cov[b, s, 0, 0]) and math.isfinite(pool_cov[b, s, 1, 1])
+            ok = ok and math.isfinite(pool_cov[b, s, 0, 1])
         bad[p] = not ok
     return bad

@@ -420,6 +420,42 @@ class LandmarkStore:
         self.growths += 1
         self.peak_bytes = max(self.peak_bytes, self.memory_bytes())
 
+    def grow(self, n_landmarks: int) -> None:
+        """Widen every map to ``n_landmarks`` slots (>= the current ``F``; for maps that grow,
+        as with ML association): the tables gain ``-1`` columns (zeros), no block is touched.
+        ``O(K N F/B)`` ints, so a caller doubling ``F`` pays amortised ``O(1)`` per slot."""
+        f = int(n_landmarks)
+        if f < self.n_landmarks:
+            raise ValueError(
+                f"n_landmarks: a store only grows, got {f} < {self.n_landmarks} slots"
+            )
+        cols = -(-f // self.block)
+        if cols > self.n_cols:
+            k, n = self.n_envs, self.n_particles
+            table = np.full((k, n, cols), -1, dtype=np.int32)
+            table[:, :, : self.n_cols] = self.table
+            self.table = table
+            self._scratch = np.empty((n, cols), dtype=np.int32)
+            self.n_cols = cols
+        self.n_landmarks = f
+        self.peak_bytes = max(self.peak_bytes, self.memory_bytes())
+
+    def copy_particle(self, k: int, dst: int, src: int) -> None:
+        """Env ``k``'s particle ``dst`` takes particle ``src``'s map (:func:`copy_row`)."""
+        copy_row(self.table[k], self.lineage[k], self.next_lineage, dst, src)
+
+    def particle_map(self, k: int, p: int, m: int) -> tuple[FloatArray, FloatArray]:
+        """``(means (m, 2), covs (m, 2, 2))``: landmarks ``0 .. m-1`` of env ``k``'s particle
+        ``p`` (a new copy, ``O(m)``)."""
+        if not 0 <= m <= self.n_landmarks:
+            raise ValueError(f"m: expected 0 <= m <= {self.n_landmarks}, got {m}")
+        mean = np.empty((1, m, 2))
+        cov = np.empty((1, m, 2, 2))
+        ids = np.arange(m, dtype=np.intp)
+        gather(self.table[k, p : p + 1], self.pool_mean, self.pool_cov, ids, self.block, mean,
+               cov)  # fmt: skip
+        return mean[0], cov[0]
+
     def blocks_for(self, ids: IntArray) -> int:
         """At least the number of distinct blocks the landmark ``ids`` fall in (what one
         particle's write of them may take from the free list)."""

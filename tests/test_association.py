@@ -18,6 +18,7 @@ from filters.association import (
     FastSLAM2ML,
     check_ml_observations,
 )
+from filters.landmark_store import LandmarkStore
 from filters.landmarks import innovation, pose_jacobian, predict_observation
 from filters.motion import bicycle_step, wrap_angle
 
@@ -207,8 +208,10 @@ def test_associate_matches_numpy_reference(use_pose_cov: bool) -> None:
     z = zp0 + rng.normal(size=(k, 2)) * [0.1, 0.05]
     z[:, 0] = np.abs(z[:, 0]) + 0.1
     z[:, 1] = wrap_angle(z[:, 1])
-    slots = kernels_ml.associate(poses, pose_cov, use_pose_cov, lms, covs, counts, z, R, gate,
-                                 log_p0)
+    st = LandmarkStore(1, n, cap, block=5)  # the maps in shared blocks, a partial last block
+    st.load(0, lms, covs)
+    slots = kernels_ml.associate(poses, pose_cov, use_pose_cov, st.table[0], st.pool_mean,
+                                 st.pool_cov, st.block, counts, z, R, gate, log_p0)
     n_assoc = 0
     for p in range(n):
         m = int(counts[p])
@@ -368,11 +371,12 @@ def test_negative_evidence_bounds_spurious_landmarks_under_clutter() -> None:
 
 
 # --------------------------------------------------------------------------- state, belief
-def _run_clutter(n_landmarks: int, steps: int = 150):
+def _run_clutter(n_landmarks: int, steps: int = 150, name: str = "fastslam2", **kw):
     controls, obs, _, truth, dt = _drive(2, steps=steps, clutter_rate=1.0, p_detect=0.9)
-    f = filters.make("fastslam2", n_particles=30, seed=9, n_landmarks=n_landmarks,
+    f = filters.make(name, n_particles=30, seed=9, n_landmarks=n_landmarks,
                      control_cov=Q, obs_cov=R, wheelbase=WB, resampler="grr", association="ml",
-                     association_params={"prune": True, "max_range": MAX_RANGE, "fov": FOV})
+                     association_params={"prune": True, "max_range": MAX_RANGE, "fov": FOV},
+                     **kw)
     f.reset(truth[0])
     out, caps = [], []
     for u, z in zip(controls, obs, strict=True):
@@ -413,6 +417,39 @@ def test_capacity_grows_by_doubling_and_does_not_change_results() -> None:
         prev = c
     assert all(int(b.landmark_counts.max()) <= c for b, c in zip(small, caps, strict=True))
     assert f.landmark_means.shape[1] == f.capacity == f.landmark_keys.shape[1]
+
+
+@pytest.mark.parametrize("name", ["fastslam1", "fastslam2"])
+def test_results_do_not_depend_on_the_landmark_block_size(name: str) -> None:
+    """The maps live in the shared copy-on-write block store: every belief and every particle's
+    whole map, keys and counters are bit for bit the same for blocks of 1, 3 and 64 landmarks
+    (a clutter run that resamples, grows its maps from one slot and prunes them), so no write
+    through a shared block leaks into another particle's map."""
+    runs = [_run_clutter(1, 100, name, landmark_block=b) for b in (1, 3, 64)]
+    ref_f, ref_b, _ = runs[0]
+    assert sum(b.diagnostics["removed_landmarks"] for b in ref_b) > 0
+    assert sum(b.resampled for b in ref_b) > 10
+    for f, b, _ in runs[1:]:
+        _assert_same_beliefs(ref_b, b)
+        for attr in ("landmark_means", "landmark_covs", "landmark_keys", "visibility_counters"):
+            assert np.array_equal(getattr(ref_f, attr), getattr(f, attr)), attr
+
+
+def test_resampling_shares_landmark_blocks_instead_of_copying() -> None:
+    """After a resampling, the copies of one ancestor point to the same blocks (table rows
+    equal), and a step writes only the blocks of the landmarks it touched: fewer blocks are in
+    use than private copies of every particle's map would take."""
+    f, beliefs, _ = _run_clutter(1, 60, landmark_block=2)
+    st = f._store
+    anc = beliefs[-1].ancestors
+    assert beliefs[-1].resampled and np.unique(anc).size < anc.size
+    rows = st.table[0]
+    for a in np.unique(anc):
+        same = np.flatnonzero(anc == a)
+        assert (rows[same] == rows[same[0]]).all()
+    private = int(np.sum(-(-f.landmark_counts // st.block)))  # blocks of N private maps
+    assert st.live_blocks() < private, (st.live_blocks(), private)
+    assert st.n_blocks < 4 * private
 
 
 def test_belief_reports_the_best_particles_map_and_last_associations() -> None:
