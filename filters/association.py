@@ -302,12 +302,47 @@ class _MLFastSLAM(FastSLAMBase):
         self._zero_pose_cov = np.zeros((n, 3, 3))
         self._no_map_mean = np.zeros((n, 0, 2))
         self._no_map_cov = np.zeros((n, 0, 2, 2))
+        self._box_key: tuple[int, int, int] | None = None
 
     # ------------------------------------------------------------------ maps
     # Per-particle maps of different sizes, renumbered when landmarks are pruned, in the shared
     # copy-on-write block store of the known-association filter (FastSLAMBase._init_maps; its
     # ``F`` is the capacity ``C`` and grows): resampling copies table rows, never a landmark.
     # Keys and visibility counters are small dense ``(N, C)`` int arrays.
+    @property
+    def _lm_mean(self) -> FloatArray:
+        """``(N, C, 2)`` per-particle landmark means: a dense copy materialised from the
+        store (``O(N C)``; for inspection and tests, no step reads it)."""
+        return self._store.dense(0)[0]
+
+    @_lm_mean.setter
+    def _lm_mean(self, value: FloatArray) -> None:
+        FastSLAMBase._lm_mean.fset(self, value)  # type: ignore[attr-defined]
+        self._box_key = None  # every block rewritten: the association's summaries are stale
+
+    @property
+    def _lm_cov(self) -> FloatArray:
+        """``(N, C, 2, 2)`` per-particle landmark covariances (a dense copy, as
+        :attr:`_lm_mean`)."""
+        return self._store.dense(0)[1]
+
+    @_lm_cov.setter
+    def _lm_cov(self, value: FloatArray) -> None:
+        FastSLAMBase._lm_cov.fset(self, value)  # type: ignore[attr-defined]
+        self._box_key = None
+
+    def _block_summaries(self) -> tuple[FloatArray, BoolArray]:
+        """``(box (P, 5), valid (P,))``: the per-block bounds :func:`kernels_ml.associate`
+        uses to skip blocks (computed lazily there; the kernels that write a block mark it
+        stale). All stale when the pool was reallocated (grown or compacted: block ids move)."""
+        st = self._store
+        key = (id(st), st.growths, st.compactions)
+        if self._box_key != key:
+            self._box = np.empty((st.n_blocks, 5))
+            self._box_valid = np.zeros(st.n_blocks, dtype=np.bool_)
+            self._box_key = key
+        return self._box, self._box_valid
+
     def _drop_nonfinite(
         self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]
     ) -> int:
@@ -427,6 +462,7 @@ class _MLFastSLAM(FastSLAMBase):
             self.obs_cov,
             self._log_p0,
             self._n_obs,
+            self._block_summaries()[1],
         )
         logw += loglik
 
@@ -459,6 +495,7 @@ class _MLFastSLAM(FastSLAMBase):
                 dropped = kernels_ml.remove_dropped(
                     st.table[0], st.lineage[0], st.owner, st.pool_mean, st.pool_cov, st.free,
                     st.n_free, b, self._keys, self._counters, self._counts, first,
+                    self._block_summaries()[1],
                 )
                 removed = float(dropped.mean())
 
@@ -541,6 +578,7 @@ class FastSLAM1ML(_MLFastSLAM, FastSLAM1):
             self.obs_cov,
             float(self.params.gate),
             self._log_p0,
+            *self._block_summaries(),
         )
         return slots, corr
 
@@ -578,6 +616,7 @@ class FastSLAM2ML(_MLFastSLAM, FastSLAM2):
             self.obs_cov,
             float(self.params.gate),
             self._log_p0,
+            *self._block_summaries(),
         )
         xv, pv = kernels_ml.fs2_proposal_assoc(
             x_pred, pv0, st.table[0], st.pool_mean, st.pool_cov, st.block, slots, z,

@@ -52,6 +52,63 @@ Int32Array = NDArray[np.int32]
 Int64Array = NDArray[np.int64]
 
 
+#: Relative and absolute slack of :func:`associate`'s block test, far above the rounding error
+#: of its distances and variances (a few ulp), so a skipped block provably holds no candidate.
+_GATE_SLACK = 1e-6
+#: A block is only skipped when its box lies this far from the pose at least (so that no
+#: landmark's distance rounds to 0, where the exact score is NaN) and within ``1 / _TINY``.
+_TINY = 1e-150
+
+
+@_jit
+def _summarise(pool_mean: FloatArray, pool_cov: FloatArray, b: int, box: FloatArray) -> None:
+    """``box[b] = (xmin, xmax, ymin, ymax, pmax)`` over every entry of block ``b``, with
+    ``pmax = max(P00, P11) + |(P01 + P10) / 2|`` >= ``f P f^T`` for every unit ``f``
+    (Gershgorin); ``pmax = inf`` if any entry is not finite (the block is then never
+    skipped)."""
+    xmin = ymin = math.inf
+    xmax = ymax = -math.inf
+    pmax = 0.0
+    for s in range(pool_mean.shape[1]):
+        mx, my = pool_mean[b, s, 0], pool_mean[b, s, 1]
+        c = pool_cov[b, s]
+        pa, pb, pcc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
+        if not (math.isfinite(mx) and math.isfinite(my) and math.isfinite(pa)
+                and math.isfinite(pb) and math.isfinite(pcc)):  # fmt: skip
+            pmax = math.inf
+            break
+        xmin, xmax = min(xmin, mx), max(xmax, mx)
+        ymin, ymax = min(ymin, my), max(ymax, my)
+        pmax = max(pmax, max(pa, pcc) + abs(pb))
+    box[b, 0], box[b, 1], box[b, 2], box[b, 3], box[b, 4] = xmin, xmax, ymin, ymax, pmax
+
+
+@_jit
+def _block_outside_gate(
+    bx: FloatArray, x: float, y: float, qmax: float, r00: float, gate: float, z: FloatArray
+) -> bool:
+    """Whether no landmark of a block with summary ``bx`` (:func:`_summarise`) can pass the
+    range pre-gate of :func:`associate` for any observation: every landmark's distance ``d``
+    lies in ``[lo, hi]`` (the box's nearest and farthest points from ``(x, y)``) and its
+    ``S00 <= pmax + qmax + r00``, so ``|z_o - d| > sqrt(gate * that)`` (with slack) for every
+    ``o`` rejects every pair. ``False`` whenever anything is not finite."""
+    gx = max(bx[0] - x, 0.0, x - bx[1])
+    gy = max(bx[2] - y, 0.0, y - bx[3])
+    lo = math.sqrt(gx * gx + gy * gy)
+    fx = max(abs(x - bx[0]), abs(x - bx[1]))
+    fy = max(abs(y - bx[2]), abs(y - bx[3]))
+    hi = math.sqrt(fx * fx + fy * fy)
+    g = math.sqrt(gate * (bx[4] + qmax + r00))
+    if not (lo > _TINY and hi < 1.0 / _TINY and g < 1.0 / _TINY):
+        return False  # also False for NaN
+    for o in range(z.shape[0]):
+        zr = z[o, 0]
+        tol = g * (1.0 + _GATE_SLACK) + _GATE_SLACK * (abs(zr) + hi) + _TINY
+        if not (zr + tol < lo or zr - tol > hi):
+            return False
+    return True
+
+
 @_jit
 def associate(
     poses: FloatArray,
@@ -66,6 +123,8 @@ def associate(
     r: FloatArray,
     gate: float,
     log_p0: float,
+    box: FloatArray,
+    box_valid: BoolArray,
 ) -> IntArray:
     """Maximum-likelihood association of every particle: ``slots (N, k)``, ``-1`` = new.
 
@@ -76,6 +135,15 @@ def associate(
     assigned greedily by decreasing likelihood, each observation and each landmark at most once
     (mutual exclusion within a step); observations left over are new landmarks. Ties go to the
     lower slot, then the lower observation index.
+
+    Candidate search: a pair is scored only if it passes a range pre-gate
+    (``v0^2 <= gate * S00``, implied by the gate since ``v^T S^-1 v >= v0^2 / S00``), and a
+    full block of the particle's map is skipped without reading its landmarks when a cached
+    bound (``box (P, 5)``, :func:`_summarise`, recomputed where ``box_valid (P,)`` is false and
+    then marked valid) proves that none of its landmarks passes the pre-gate for any
+    observation (:func:`_block_outside_gate`). Both only drop pairs that cannot be candidates,
+    so the associations are those of scoring every pair. The caller invalidates the summary of
+    every block it writes (or of all of them when the pool is reallocated).
     """
     n = poses.shape[0]
     k = z.shape[0]
@@ -101,70 +169,82 @@ def associate(
             qxy = 0.5 * (pc[0, 1] + pc[1, 0])
             qxt = 0.5 * (pc[0, 2] + pc[2, 0])
             qyt = 0.5 * (pc[1, 2] + pc[2, 1])
+        qmax = max(qxx, qyy) + abs(qxy)  # >= f Qxy f^T for a unit f (Gershgorin)
         nc = 0
-        for j in range(counts[p]):
-            b = table[p, j // block]
-            s = j % block
-            dx = pool_mean[b, s, 0] - x
-            dy = pool_mean[b, s, 1] - y
-            d = math.sqrt(dx * dx + dy * dy)
-            inv_d = 1.0 / d
-            f00, f01 = dx * inv_d, dy * inv_d
-            c = pool_cov[b, s]
-            pa, pb, pcc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
-            m00 = pa * f00 + pb * f01
-            m10 = pb * f00 + pcc * f01
-            s00 = f00 * m00 + f01 * m10 + r[0, 0]
-            if use_pose_cov:
-                # Hv = -[[f00, f01, 0], [f10, f11, 1]]: the Hv pose_cov Hv^T terms.
-                a0 = qxx * f00 + qxy * f01
-                a1 = qxy * f00 + qyy * f01
-                s00 += f00 * a0 + f01 * a1
-            # Range pre-gate: v^T S^-1 v >= v0^2 / S00 for any v, so a pair failing it fails
-            # the gate; the rest of S and the bearing are computed only once a pair passes.
-            bound = gate * s00
-            ready = False
-            i00 = i01 = i11 = norm = zb = 0.0
-            for o in range(k):
-                v0 = z[o, 0] - d
-                if v0 * v0 > bound:
+        m = counts[p]
+        for col in range((m + block - 1) // block):
+            b = table[p, col]
+            j0 = col * block
+            j1 = min(m, j0 + block)
+            if j1 - j0 == block:
+                if not box_valid[b]:
+                    _summarise(pool_mean, pool_cov, b, box)
+                    box_valid[b] = True
+                if _block_outside_gate(box[b], x, y, qmax, r[0, 0], gate, z):
                     continue
-                if not ready:
-                    f10, f11 = -f01 * inv_d, f00 * inv_d
-                    m01 = pa * f10 + pb * f11
-                    m11 = pb * f10 + pcc * f11
-                    s01 = f00 * m01 + f01 * m11 + r01
-                    s11 = f10 * m01 + f11 * m11 + r[1, 1]
-                    if use_pose_cov:
-                        b0 = qxx * f10 + qxy * f11
-                        b1 = qxy * f10 + qyy * f11
-                        s01 += f10 * a0 + f11 * a1 + f00 * qxt + f01 * qyt
-                        s11 += f10 * b0 + f11 * b1 + 2.0 * (f10 * qxt + f11 * qyt) + qtt
-                    det = s00 * s11 - s01 * s01
-                    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-                    norm = -0.5 * math.log(det) - _LOG_2PI
-                    zb = _wrap(math.atan2(dy, dx) - th)
-                    ready = True
-                v1 = zb_obs[o] - zb  # both in [-pi, pi): one conditional wrap suffices
-                if v1 >= math.pi:
-                    v1 -= 2.0 * math.pi
-                elif v1 < -math.pi:
-                    v1 += 2.0 * math.pi
-                maha = i00 * v0 * v0 + 2.0 * i01 * v0 * v1 + i11 * v1 * v1
-                if maha > gate:
-                    continue
-                ll = -0.5 * maha + norm
-                if ll < log_p0:
-                    continue
-                cand_ll[nc] = -ll
-                cand_o[nc] = o
-                cand_j[nc] = j
-                nc += 1
+            for j in range(j0, j1):
+                s = j - j0
+                dx = pool_mean[b, s, 0] - x
+                dy = pool_mean[b, s, 1] - y
+                d = math.sqrt(dx * dx + dy * dy)
+                inv_d = 1.0 / d
+                f00, f01 = dx * inv_d, dy * inv_d
+                c = pool_cov[b, s]
+                pa, pb, pcc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
+                m00 = pa * f00 + pb * f01
+                m10 = pb * f00 + pcc * f01
+                s00 = f00 * m00 + f01 * m10 + r[0, 0]
+                if use_pose_cov:
+                    # Hv = -[[f00, f01, 0], [f10, f11, 1]]: the Hv pose_cov Hv^T terms.
+                    a0 = qxx * f00 + qxy * f01
+                    a1 = qxy * f00 + qyy * f01
+                    s00 += f00 * a0 + f01 * a1
+                # Range pre-gate: v^T S^-1 v >= v0^2 / S00 for any v, so a pair failing it
+                # fails the gate; the rest of S and the bearing are computed only once a pair
+                # passes.
+                bound = gate * s00
+                ready = False
+                i00 = i01 = i11 = norm = zb = 0.0
+                for o in range(k):
+                    v0 = z[o, 0] - d
+                    if v0 * v0 > bound:
+                        continue
+                    if not ready:
+                        f10, f11 = -f01 * inv_d, f00 * inv_d
+                        m01 = pa * f10 + pb * f11
+                        m11 = pb * f10 + pcc * f11
+                        s01 = f00 * m01 + f01 * m11 + r01
+                        s11 = f10 * m01 + f11 * m11 + r[1, 1]
+                        if use_pose_cov:
+                            b0 = qxx * f10 + qxy * f11
+                            b1 = qxy * f10 + qyy * f11
+                            s01 += f10 * a0 + f11 * a1 + f00 * qxt + f01 * qyt
+                            s11 += f10 * b0 + f11 * b1 + 2.0 * (f10 * qxt + f11 * qyt) + qtt
+                        det = s00 * s11 - s01 * s01
+                        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+                        norm = -0.5 * math.log(det) - _LOG_2PI
+                        zb = _wrap(math.atan2(dy, dx) - th)
+                        ready = True
+                    v1 = zb_obs[o] - zb  # both in [-pi, pi): one conditional wrap suffices
+                    if v1 >= math.pi:
+                        v1 -= 2.0 * math.pi
+                    elif v1 < -math.pi:
+                        v1 += 2.0 * math.pi
+                    maha = i00 * v0 * v0 + 2.0 * i01 * v0 * v1 + i11 * v1 * v1
+                    if maha > gate:
+                        continue
+                    ll = -0.5 * maha + norm
+                    if ll < log_p0:
+                        continue
+                    cand_ll[nc] = -ll
+                    cand_o[nc] = o
+                    cand_j[nc] = j
+                    nc += 1
         if nc == 0:
             continue
         order = np.argsort(cand_ll[:nc], kind="mergesort")
         used_o[:] = False
-        used_j[: counts[p]] = False
+        used_j[:m] = False
         for i in range(nc):
             c_ = order[i]
             o = cand_o[c_]
@@ -243,6 +323,7 @@ def fuse_assoc(
     r: FloatArray,
     log_p0: float,
     key_base: int,
+    box_valid: BoolArray,
 ) -> tuple[FloatArray, IntArray, IntArray]:
     """Map update at the sampled poses, in place (copy on write: the free list must hold
     ``N * min(k, C/B)`` blocks); returns ``(loglik (N,), assoc_keys (N, k), touched (N, k))``.
@@ -252,7 +333,8 @@ def fuse_assoc(
     ``counts[p]`` (``counts`` is incremented; the caller has made room) from the inverse
     observation with covariance ``Gz R Gz^T``, key ``key_base + o`` and counter 1, and adds
     ``log_p0``. ``assoc_keys[p, o]`` is the key of the associated landmark or ``-1`` (new);
-    ``touched[p, o]`` the slot written.
+    ``touched[p, o]`` the slot written. Every block written is marked in ``box_valid (P,)`` as
+    needing a new summary (:func:`associate`).
     """
     n = poses.shape[0]
     k = z.shape[0]
@@ -270,6 +352,7 @@ def fuse_assoc(
                 b = _writable(
                     table, lineage, owner, pool_mean, pool_cov, free, n_free, p, lid // block
                 )
+                box_valid[b] = False
                 s = lid % block
                 v0, v1, _, _, _, _, m00, m01, m10, m11, s00, s01, s11 = landmark_terms(
                     pool_mean[b, s, 0], pool_mean[b, s, 1], pool_cov[b, s], x, y, th, z[o, 0],
@@ -287,6 +370,7 @@ def fuse_assoc(
                 b = _writable(
                     table, lineage, owner, pool_mean, pool_cov, free, n_free, p, lid // block
                 )
+                box_valid[b] = False
                 s = lid % block
                 init_landmark(pool_mean[b, s], pool_cov[b, s], x, y, th, z[o, 0], z[o, 1], r)
                 acc += log_p0
@@ -361,12 +445,13 @@ def remove_dropped(
     counters: IntArray,
     counts: IntArray,
     first: IntArray,
+    box_valid: BoolArray,
 ) -> IntArray:
     """Remove every landmark whose counter is below 0 (particles with ``first[p] >= 0``, from
     :func:`negative_evidence`) and compact the remaining slots in order (emptied slots: zero
     mean and covariance, key −1, counter 0), in place, copy on write (the free list must hold
-    the blocks of slots ``first[p] .. counts[p]-1`` of every such particle); returns the
-    landmarks removed ``(N,)``."""
+    the blocks of slots ``first[p] .. counts[p]-1`` of every such particle; every block written
+    is marked in ``box_valid``); returns the landmarks removed ``(N,)``."""
     n = counts.shape[0]
     removed = np.zeros(n, dtype=np.int64)
     for p in range(n):
@@ -384,6 +469,7 @@ def remove_dropped(
                 bw = _writable(
                     table, lineage, owner, pool_mean, pool_cov, free, n_free, p, w // block
                 )
+                box_valid[bw] = False
                 sw = w % block
                 pool_mean[bw, sw, 0] = pool_mean[bj, sj, 0]
                 pool_mean[bw, sw, 1] = pool_mean[bj, sj, 1]
@@ -395,6 +481,7 @@ def remove_dropped(
             w += 1
         for j in range(w, m):
             bw = _writable(table, lineage, owner, pool_mean, pool_cov, free, n_free, p, j // block)
+            box_valid[bw] = False
             sw = j % block
             pool_mean[bw, sw, 0] = 0.0
             pool_mean[bw, sw, 1] = 0.0

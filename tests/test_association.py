@@ -11,6 +11,7 @@ import pytest
 import filters
 from filters import kernels_ml
 from filters.association import (
+    CHI2_2DOF_999,
     AssociationBelief,
     AssociationParams,
     AssociationScorer,
@@ -195,6 +196,57 @@ def _random_maps(rng: np.random.Generator, n: int, cap: int):
     return poses, pose_cov, counts, lms, covs
 
 
+def test_block_gate_skips_only_blocks_without_a_pre_gate_pass() -> None:
+    """Whenever the block test says "skip", no landmark of the block passes the range pre-gate
+    ``(z - d)^2 <= gate * S00`` for any observation (every pose-covariance term included), on
+    random blocks many of which lie just outside the gate; and it does skip most far blocks."""
+    rng = np.random.default_rng(11)
+    r = R
+    skipped = near_misses = 0
+    for trial in range(3000):
+        centre = rng.uniform(-30, 30, 2)
+        spread = rng.choice([0.01, 0.5, 3.0])
+        mean = centre + rng.normal(size=(1, 16, 2)) * spread
+        a = rng.normal(size=(1, 16, 2, 2)) * rng.choice([1e-3, 0.05, 0.5])
+        cov = a @ np.swapaxes(a, -1, -2)
+        q = rng.normal(size=(3, 3)) * rng.choice([0.0, 1e-3, 0.1])
+        qc = q @ q.T
+        x, y = rng.uniform(-5, 5, 2)
+        d = np.hypot(*(mean[0] - [x, y]).T)
+        gate = float(rng.choice([1.0, CHI2_2DOF_999, 100.0]))
+        # observation ranges: some near the block's distances, at the gate's edge
+        z = np.column_stack([np.abs(rng.choice(d, 5) + rng.normal(size=5) * rng.choice(
+            [0.01, 1.0, 10.0])) + 1e-3, np.zeros(5)])  # fmt: skip
+        box = np.empty((1, 5))
+        kernels_ml._summarise(mean[0][None], cov[0][None], 0, box)
+        qmax = max(qc[0, 0], qc[1, 1]) + abs(qc[0, 1])
+        skip = kernels_ml._block_outside_gate(box[0], x, y, qmax, r[0, 0], gate, z)
+        f = (mean[0] - [x, y]) / d[:, None]
+        s00 = np.einsum("ji,jik,jk->j", f, cov[0], f) + np.einsum("ji,ik,jk->j", f, qc[:2, :2],
+                                                                  f) + r[0, 0]
+        passes = (z[:, 0][:, None] - d[None, :]) ** 2 <= gate * s00[None, :]
+        if skip:
+            skipped += 1
+            assert not passes.any(), trial
+            near_misses += bool(np.min(np.abs(z[:, 0][:, None] - d) - np.sqrt(gate * s00)) < 0.5)
+    assert skipped > 300 and near_misses > 10, (skipped, near_misses)
+
+
+def test_block_gate_never_skips_a_block_with_a_non_finite_entry() -> None:
+    mean = np.full((1, 4, 2), 50.0)
+    cov = np.tile(np.eye(2) * 1e-4, (1, 4, 1, 1))
+    mean[0, 2, 1] = np.nan
+    box = np.empty((1, 5))
+    kernels_ml._summarise(mean, cov, 0, box)
+    z = np.array([[1.0, 0.0]])
+    assert not kernels_ml._block_outside_gate(box[0], 0.0, 0.0, 0.0, R[0, 0], 9.0, z)
+    mean[0, 2, 1] = 50.0
+    kernels_ml._summarise(mean, cov, 0, box)
+    assert kernels_ml._block_outside_gate(box[0], 0.0, 0.0, 0.0, R[0, 0], 9.0, z)
+    assert not kernels_ml._block_outside_gate(box[0], np.nan, 0.0, 0.0, R[0, 0], 9.0, z)
+    assert not kernels_ml._block_outside_gate(box[0], 0.0, 0.0, 0.0, R[0, 0], np.inf, z)
+
+
 @pytest.mark.parametrize("use_pose_cov", [False, True])
 def test_associate_matches_numpy_reference(use_pose_cov: bool) -> None:
     """The compiled association equals a plain numpy computation of every pair's gate and
@@ -210,8 +262,9 @@ def test_associate_matches_numpy_reference(use_pose_cov: bool) -> None:
     z[:, 1] = wrap_angle(z[:, 1])
     st = LandmarkStore(1, n, cap, block=5)  # the maps in shared blocks, a partial last block
     st.load(0, lms, covs)
+    box, valid = np.empty((st.n_blocks, 5)), np.zeros(st.n_blocks, dtype=bool)
     slots = kernels_ml.associate(poses, pose_cov, use_pose_cov, st.table[0], st.pool_mean,
-                                 st.pool_cov, st.block, counts, z, R, gate, log_p0)
+                                 st.pool_cov, st.block, counts, z, R, gate, log_p0, box, valid)
     n_assoc = 0
     for p in range(n):
         m = int(counts[p])
