@@ -47,10 +47,18 @@ One step
 Per-particle maps and keys
 --------------------------
 Particle ``p`` holds :attr:`~FastSLAM2ML.landmark_counts` ``[p]`` landmarks in slots
-``0 .. count-1`` of ``landmark_means (N, C, 2)`` / ``landmark_covs (N, C, 2, 2)``. The capacity
-``C`` starts at ``n_landmarks`` and doubles whenever a step needs more room (amortised ``O(1)``
-per landmark). Slots are renumbered when landmarks are removed, so every landmark also carries a
-stable **key**: the index, counted from :meth:`reset`, of the observation that created it (for a
+``0 .. count-1`` of its map (``landmark_means (N, C, 2)`` / ``landmark_covs (N, C, 2, 2)`` are
+dense copies made on access). The capacity ``C`` starts at ``n_landmarks`` and doubles whenever
+a step needs more room (amortised ``O(1)`` per landmark). The maps live in the known-association
+filter's shared copy-on-write block store (:mod:`filters.landmark_store`): resampling copies
+block-table rows, not landmarks, and a step writes only the blocks of the landmarks it updates
+or adds. Association reads the map through the store and skips every full block whose cached
+bound proves that none of its landmarks can pass the gate (:func:`filters.kernels_ml.associate`;
+the associations are exactly those of scoring every landmark). Keys and visibility counters
+are dense ``(N, C)`` ints, copied at resampling.
+
+Slots are renumbered when landmarks are removed, so every landmark also carries a stable
+**key**: the index, counted from :meth:`reset`, of the observation that created it (for a
 replayed :class:`~grr_env.trace.Trace` that is the row of ``trace.obs``, so a scorer maps a key to
 the true landmark behind it).
 

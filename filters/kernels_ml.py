@@ -85,13 +85,15 @@ def _summarise(pool_mean: FloatArray, pool_cov: FloatArray, b: int, box: FloatAr
 
 @_jit
 def _block_outside_gate(
-    bx: FloatArray, x: float, y: float, qmax: float, r00: float, gate: float, z: FloatArray
+    bx: FloatArray, x: float, y: float, qmax: float, r00: float, gate: float, z: FloatArray,
+    zmax: float,
 ) -> bool:
     """Whether no landmark of a block with summary ``bx`` (:func:`_summarise`) can pass the
     range pre-gate of :func:`associate` for any observation: every landmark's distance ``d``
     lies in ``[lo, hi]`` (the box's nearest and farthest points from ``(x, y)``) and its
     ``S00 <= pmax + qmax + r00``, so ``|z_o - d| > sqrt(gate * that)`` (with slack) for every
-    ``o`` rejects every pair. ``False`` whenever anything is not finite."""
+    ``o`` rejects every pair. ``False`` whenever anything is not finite. ``zmax`` is the largest
+    observed range (ranges are > 0): a block beyond it is decided by one comparison."""
     gx = max(bx[0] - x, 0.0, x - bx[1])
     gy = max(bx[2] - y, 0.0, y - bx[3])
     lo = math.sqrt(gx * gx + gy * gy)
@@ -101,6 +103,8 @@ def _block_outside_gate(
     g = math.sqrt(gate * (bx[4] + qmax + r00))
     if not (lo > _TINY and hi < 1.0 / _TINY and g < 1.0 / _TINY):
         return False  # also False for NaN
+    if zmax + g * (1.0 + _GATE_SLACK) + _GATE_SLACK * (zmax + hi) + _TINY < lo:
+        return True  # every range <= zmax, and the slack grows with the range
     for o in range(z.shape[0]):
         zr = z[o, 0]
         tol = g * (1.0 + _GATE_SLACK) + _GATE_SLACK * (abs(zr) + hi) + _TINY
@@ -157,8 +161,10 @@ def associate(
     used_o = np.zeros(k, dtype=np.bool_)
     used_j = np.zeros(cap, dtype=np.bool_)
     zb_obs = np.empty(k)
+    zmax = 0.0
     for o in range(k):
         zb_obs[o] = _wrap(z[o, 1])
+        zmax = max(zmax, z[o, 0])
     r01 = 0.5 * (r[0, 1] + r[1, 0])
     for p in range(n):
         x, y, th = poses[p, 0], poses[p, 1], poses[p, 2]
@@ -180,7 +186,7 @@ def associate(
                 if not box_valid[b]:
                     _summarise(pool_mean, pool_cov, b, box)
                     box_valid[b] = True
-                if _block_outside_gate(box[b], x, y, qmax, r[0, 0], gate, z):
+                if _block_outside_gate(box[b], x, y, qmax, r[0, 0], gate, z, zmax):
                     continue
             for j in range(j0, j1):
                 s = j - j0
@@ -244,7 +250,6 @@ def associate(
             continue
         order = np.argsort(cand_ll[:nc], kind="mergesort")
         used_o[:] = False
-        used_j[:m] = False
         for i in range(nc):
             c_ = order[i]
             o = cand_o[c_]
@@ -254,6 +259,9 @@ def associate(
             used_o[o] = True
             used_j[j] = True
             slots[p, o] = j
+        for o in range(k):  # clear only what was set (not O(C) per particle)
+            if slots[p, o] >= 0:
+                used_j[slots[p, o]] = False
     return slots
 
 

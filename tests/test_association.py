@@ -220,7 +220,8 @@ def test_block_gate_skips_only_blocks_without_a_pre_gate_pass() -> None:
         box = np.empty((1, 5))
         kernels_ml._summarise(mean[0][None], cov[0][None], 0, box)
         qmax = max(qc[0, 0], qc[1, 1]) + abs(qc[0, 1])
-        skip = kernels_ml._block_outside_gate(box[0], x, y, qmax, r[0, 0], gate, z)
+        skip = kernels_ml._block_outside_gate(box[0], x, y, qmax, r[0, 0], gate, z,
+                                              float(z[:, 0].max()))
         f = (mean[0] - [x, y]) / d[:, None]
         s00 = np.einsum("ji,jik,jk->j", f, cov[0], f) + np.einsum("ji,ik,jk->j", f, qc[:2, :2],
                                                                   f) + r[0, 0]
@@ -239,12 +240,13 @@ def test_block_gate_never_skips_a_block_with_a_non_finite_entry() -> None:
     box = np.empty((1, 5))
     kernels_ml._summarise(mean, cov, 0, box)
     z = np.array([[1.0, 0.0]])
-    assert not kernels_ml._block_outside_gate(box[0], 0.0, 0.0, 0.0, R[0, 0], 9.0, z)
+    out = kernels_ml._block_outside_gate
+    assert not out(box[0], 0.0, 0.0, 0.0, R[0, 0], 9.0, z, 1.0)
     mean[0, 2, 1] = 50.0
     kernels_ml._summarise(mean, cov, 0, box)
-    assert kernels_ml._block_outside_gate(box[0], 0.0, 0.0, 0.0, R[0, 0], 9.0, z)
-    assert not kernels_ml._block_outside_gate(box[0], np.nan, 0.0, 0.0, R[0, 0], 9.0, z)
-    assert not kernels_ml._block_outside_gate(box[0], 0.0, 0.0, 0.0, R[0, 0], np.inf, z)
+    assert out(box[0], 0.0, 0.0, 0.0, R[0, 0], 9.0, z, 1.0)
+    assert not out(box[0], np.nan, 0.0, 0.0, R[0, 0], 9.0, z, 1.0)
+    assert not out(box[0], 0.0, 0.0, 0.0, R[0, 0], np.inf, z, 1.0)
 
 
 @pytest.mark.parametrize("use_pose_cov", [False, True])
