@@ -28,8 +28,9 @@ landmarks drawn from all ``F``. The filters of today (maps in the shared block s
 the commit before (``--ml-baseline``, default ``aa572f7``: dense ``(N, C, ...)`` maps copied at
 every resampling, loaded from ``git archive`` as the package ``filters_before``) run in **one
 process**, stepped interleaved on the same scans; their beliefs are checked to be equal bit for
-bit. A second table splits the step: the ML scoring kernel (``kernels_ml.associate``) timed alone
-on the filter's state.
+bit. A column splits the step: the ML scoring kernel (``kernels_ml.associate``) timed alone on
+the filter's final state. Two observation models: ``local`` (the 10 drawn within
+:data:`SENSOR_RANGE` of the robot) and ``any range`` (drawn from the whole map).
 
 GRR vs RSR: FastSLAM 2.0, N = 50, F = 50, 10 observed, the two filters stepped alternately on
 the same observation sequence; the ratio of the median step times, over several rounds (the
