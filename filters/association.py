@@ -398,7 +398,11 @@ class _MLFastSLAM(FastSLAMBase):
 
     @property
     def visibility_counters(self) -> Int64Array:
-        """``(N, C)`` negative-evidence counters (maintained only with ``prune=True``)."""
+        """``(N, C)`` negative-evidence counters (maintained only with ``prune=True``; without
+        it every landmark's counter stays 1, so they are derived from the map sizes)."""
+        if not self.params.prune:
+            out: Int64Array = (np.arange(self.capacity) < self._counts[:, None]).astype(np.int64)
+            return _readonly(out)
         return _readonly(self._counters)
 
     @property
@@ -532,7 +536,8 @@ class _MLFastSLAM(FastSLAMBase):
             idx = self._ancestors
             self._counts = self._counts[idx]
             self._keys = self._keys[idx]
-            self._counters = self._counters[idx]
+            if self.params.prune:  # without pruning no step reads them (visibility_counters)
+                self._counters = self._counters[idx]
 
     # ------------------------------------------------------------------ belief
     def _best_row(self) -> int:
