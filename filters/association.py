@@ -86,11 +86,9 @@ from numpy.typing import ArrayLike, NDArray
 from filters import kernels, kernels_ml
 from filters.belief import Belief
 from filters.fastslam import (
-    MAX_COORDINATE,
     FastSLAM1,
     FastSLAM2,
     FastSLAMBase,
-    FilterDivergedError,
     set_association_resolver,
 )
 from filters.validation import check_control, check_dt
@@ -350,29 +348,6 @@ class _MLFastSLAM(FastSLAMBase):
             self._box_valid = np.zeros(st.n_blocks, dtype=np.bool_)
             self._box_key = key
         return self._box, self._box_valid
-
-    def _drop_nonfinite(
-        self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]
-    ) -> int:
-        """:meth:`FastSLAMBase._drop_nonfinite` with the maps copied in the store (a corrupted
-        particle takes a healthy particle's table row; both then share frozen blocks)."""
-        n_bad = int(np.count_nonzero(nonfinite))
-        if n_bad == self.n_particles:
-            raise FilterDivergedError(
-                f"step {self._step + 1}: every particle's state became non-finite "
-                f"or left |x|, |y| <= {MAX_COORDINATE:g} m (check controls, dt and noise "
-                "covariances); reset the filter"
-            )
-        if n_bad:
-            logw[nonfinite] = -np.inf
-            good = int(np.flatnonzero(~nonfinite)[0])
-            pv = getattr(self, "_pv", None)
-            dense = (self._poses, *(() if pv is None else (pv,)), *extra)
-            for arr in dense:
-                arr[nonfinite] = arr[good]
-            for p in np.flatnonzero(nonfinite):
-                self._store.copy_particle(0, int(p), good)
-        return n_bad
 
     def _landmark_moments(self, w: FloatArray, landmarks: NDArray[np.intp]) -> bool:
         return True  # the belief's map is the best particle's (belief), not a mixture

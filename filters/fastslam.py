@@ -510,9 +510,12 @@ class FastSLAMBase:
         self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]
     ) -> int:
         """Give corrupted particles zero weight and a finite copy of a healthy particle's
-        state (``extra``: further per-particle arrays to copy), so that no NaN reaches the
-        belief (a zero weight times NaN is still NaN); raise :class:`FilterDivergedError` when
-        every particle is corrupted. Returns how many were dropped."""
+        state — pose, FastSLAM 2.0's carried covariance, ``extra`` (further per-particle
+        arrays) and the map (the healthy particle's store row: both then share frozen blocks) —
+        so that no NaN reaches the belief (a zero weight times NaN is still NaN); raise
+        :class:`FilterDivergedError` when every particle is corrupted. Returns how many were
+        dropped. (The known-association step does this inside its compiled batch; the ML
+        association step calls this.)"""
         n_bad = int(np.count_nonzero(nonfinite))
         if n_bad == self.n_particles:
             raise FilterDivergedError(
@@ -523,8 +526,11 @@ class FastSLAMBase:
         if n_bad:
             logw[nonfinite] = -np.inf
             good = int(np.flatnonzero(~nonfinite)[0])
-            for arr in (self._poses, self._lm_mean, self._lm_cov, *extra):
+            pv = getattr(self, "_pv", None)
+            for arr in (self._poses, *(() if pv is None else (pv,)), *extra):
                 arr[nonfinite] = arr[good]
+            for p in np.flatnonzero(nonfinite):
+                self._store.copy_particle(0, int(p), good)
         return n_bad
 
     def _finish_step(
@@ -845,11 +851,6 @@ class FastSLAM2(FastSLAMBase):
             self._sequential,
         )
         return out
-
-    def _drop_nonfinite(
-        self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]
-    ) -> int:
-        return super()._drop_nonfinite(nonfinite, logw, self._pv, *extra)
 
     def _resample(self, w: FloatArray) -> None:
         super()._resample(w)

@@ -600,3 +600,26 @@ def test_scorer_rejects_bad_input() -> None:
         s.update(np.full((1, 1), -1), _fake_belief([[-1, -1]], [1.0]))
     with pytest.raises(ValueError, match="same N"):
         s.update(np.full((2, 1), -1), _fake_belief([[-1]], [1.0]))
+
+
+@pytest.mark.parametrize("name", ["fastslam1", "fastslam2"])
+def test_ml_corrupted_particle_gets_a_healthy_copy_and_the_belief_stays_finite(name: str) -> None:
+    """A particle whose pose went NaN (injected) gets zero weight and a healthy particle's
+    pose and map (the store row is copied), so no NaN reaches the belief; if every particle is
+    corrupted the step raises FilterDivergedError."""
+    f = filters.make(name, n_particles=8, seed=0, association="ml", resampler="systematic")
+    f.reset(np.zeros(3))
+    z = np.array([[3.0, 0.2], [4.0, -0.3]])
+    f.step([0.5, 0.0], z, 0.1)
+    f._poses[3] = np.nan
+    f.step([0.5, 0.0], z * [0.97, 1.0], 0.1)
+    b = f.belief()
+    assert b.diagnostics["nonfinite_particles"] == 1.0
+    assert b.pre_resample_weights[3] == 0.0
+    assert 3 not in b.ancestors
+    for field in ("pose_mean", "pose_cov", "weights", "particle_poses"):
+        assert np.all(np.isfinite(getattr(b, field))), field
+    assert np.all(np.isfinite(b.landmark_means[b.seen]))
+    f._poses[:] = np.nan
+    with pytest.raises(filters.FilterDivergedError, match="every particle"):
+        f.step([0.5, 0.0], z, 0.1)
