@@ -469,6 +469,7 @@ def random_world(
     wall_offset: float = 0.25,
     min_landmark_separation: float = 1.0,
     name: str | None = None,
+    mirror_probability: float = 0.0,
 ) -> World:
     """A random corridor world for training generalisation, drawn from ``rng`` only.
 
@@ -492,6 +493,11 @@ def random_world(
         wall_offset: landmark distance from its wall [m].
         min_landmark_separation: minimum distance between landmarks [m].
         name: world name (default ``"random"``).
+        mirror_probability: chance that the world is mirrored left-right (``x -> width - x``;
+            headings ``theta -> pi - theta``), which reverses the lap's sense of rotation. The
+            unmirrored lap always runs the same way round, so a policy trained on it can learn a
+            turning bias; with ``0.5`` both senses are equally likely. With ``0`` (default) no
+            extra random number is drawn, so the worlds are those of before the option.
 
     Returns:
         A validated :class:`World` with one route, ``lap``.
@@ -510,6 +516,9 @@ def random_world(
     nlo, nhi = n_landmarks_range
     if not (1 <= nlo <= nhi):
         raise ValueError(f"n_landmarks_range: need 1 <= lo <= hi, got {n_landmarks_range}")
+    mp = mirror_probability
+    if isinstance(mp, bool) or not isinstance(mp, int | float) or not 0.0 <= mp <= 1.0:
+        raise ValueError(f"mirror_probability: expected a number in [0, 1], got {mp!r}")
     q = 0.25  # grid quantum [m]
 
     def snap(v: float) -> float:
@@ -650,6 +659,14 @@ def random_world(
         start = jb
         order = np.vstack([jb, *right, jt, jb, *left, jt, jb])
     routes = {"lap": round_corners(order, half, 0.5)}
+    mirrored = mirror_probability > 0 and bool(rng.random() < mirror_probability)
+    if mirrored:  # x -> width - x: walls keep their segments, the lap turns the other way
+        walls = walls.copy()
+        walls[:, [0, 2]] = width - walls[:, [0, 2]]
+        landmarks = landmarks.copy()
+        landmarks[:, 0] = width - landmarks[:, 0]
+        routes = {k: np.column_stack([width - r[:, 0], r[:, 1]]) for k, r in routes.items()}
+        start = np.array([width - start[0], start[1]])
     d0 = routes["lap"][1] - routes["lap"][0]
     start_poses = {"lap": np.array([start[0], start[1], math.atan2(d0[1], d0[0])])}
     world = World(
@@ -662,6 +679,7 @@ def random_world(
         description=(
             f"random corridor world {width} x {height} m, corridor {cw} m, "
             f"{landmarks.shape[0]} landmarks, cross corridor: {cross is not None}"
+            + (", mirrored" if mirrored else "")
         ),
     )
     return world

@@ -322,3 +322,33 @@ def test_round_corners() -> None:
     assert polyline_length(wp) == pytest.approx(20.0 - 2 * 1.25 + 1.25 * math.pi / 2, abs=0.02)
     with pytest.raises(ValueError, match="corners"):
         round_corners(corners[:1], 1.0)
+
+
+def test_random_world_mirror_reverses_the_lap_and_keeps_the_default_stream() -> None:
+    """``mirror_probability=1`` reflects the world left-right (landmarks, walls, lap, start
+    heading ``pi - theta``), so the lap turns the other way round; ``0`` (default) draws no
+    extra number, so the worlds are those of before the option; bad values are refused."""
+    from grr_env.geometry import polyline_length
+
+    for seed in range(4):
+        a = random_world(np.random.default_rng(seed))
+        again = random_world(np.random.default_rng(seed), mirror_probability=0.0)
+        np.testing.assert_array_equal(a.landmarks, again.landmarks)
+        b = random_world(np.random.default_rng(seed), mirror_probability=1.0)
+        width = a.bounds[1]
+        np.testing.assert_allclose(b.landmarks[:, 0], width - a.landmarks[:, 0])
+        np.testing.assert_allclose(b.landmarks[:, 1], a.landmarks[:, 1])
+        np.testing.assert_allclose(b.route("lap")[:, 0], width - a.route("lap")[:, 0])
+        ta, tb = a.start_pose("lap")[2], b.start_pose("lap")[2]
+        assert math.isclose(math.cos(tb), -math.cos(ta), abs_tol=1e-12)
+        assert math.isclose(math.sin(tb), math.sin(ta), abs_tol=1e-12)
+        # the signed area of the lap changes sign: the sense of rotation is reversed
+        def area(r: np.ndarray) -> float:
+            x, y = r[:, 0], r[:, 1]
+            return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+        assert np.sign(area(a.route("lap"))) == -np.sign(area(b.route("lap")))
+        assert polyline_length(a.route("lap")) == pytest.approx(polyline_length(b.route("lap")))
+        assert b.wall_distance(b.start_pose("lap")[None, :2])[0] > 0.5
+    with pytest.raises(ValueError, match="mirror_probability"):
+        random_world(np.random.default_rng(0), mirror_probability=1.5)
