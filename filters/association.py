@@ -315,27 +315,8 @@ class _MLFastSLAM(FastSLAMBase):
     # copy-on-write block store of the known-association filter (FastSLAMBase._init_maps; its
     # ``F`` is the capacity ``C`` and grows): resampling copies table rows, never a landmark.
     # Keys and visibility counters are small dense ``(N, C)`` int arrays.
-    @property
-    def _lm_mean(self) -> FloatArray:
-        """``(N, C, 2)`` per-particle landmark means: a dense copy materialised from the
-        store (``O(N C)``; for inspection and tests, no step reads it)."""
-        return self._store.dense(0)[0]
-
-    @_lm_mean.setter
-    def _lm_mean(self, value: FloatArray) -> None:
-        FastSLAMBase._lm_mean.fset(self, value)  # type: ignore[attr-defined]
+    def _maps_replaced(self) -> None:
         self._box_key = None  # every block rewritten: the association's summaries are stale
-
-    @property
-    def _lm_cov(self) -> FloatArray:
-        """``(N, C, 2, 2)`` per-particle landmark covariances (a dense copy, as
-        :attr:`_lm_mean`)."""
-        return self._store.dense(0)[1]
-
-    @_lm_cov.setter
-    def _lm_cov(self, value: FloatArray) -> None:
-        FastSLAMBase._lm_cov.fset(self, value)  # type: ignore[attr-defined]
-        self._box_key = None
 
     def _block_summaries(self) -> tuple[FloatArray, BoolArray]:
         """``(box (P, 5), valid (P,))``: the per-block bounds :func:`kernels_ml.associate`

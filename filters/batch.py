@@ -17,8 +17,12 @@ filter's bit for bit given the same inputs and seed.
 Randomness: env ``k`` has its own ``numpy.random.Generator`` (seeded like the single filter,
 ``numpy.random.default_rng(seed)``) and its own resampler object; per step each env draws, in the
 single filter's order, its pose noise (``(N, 2)`` FastSLAM 1.0, ``(N, 3)`` FastSLAM 2.0) and
-then the resampler's draws. Those draws (and the resampler, a per-env object) run in a Python
-loop over envs; all arithmetic is batched.
+then the resampler's draws. For the compiled schemes (RSR, GRR) both draws run in compiled
+loops over the envs (:func:`~filters.batch_kernels.draw_pose_noise_batch`,
+:func:`~filters.batch_kernels.draw_resampling_uniforms`) on the same generator objects: numba's
+``Generator`` shares numpy's bit-generator state and algorithms, so every env's stream is the
+single filter's, bit for bit. Other resamplers are called per env in Python; all arithmetic is
+batched.
 
 Scope: known data association, observation ids distinct within one env's scan (what the
 simulated sensor reports), FastSLAM 1.0 and 2.0 with any registered resampler.
@@ -28,6 +32,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -36,7 +41,8 @@ from filters.batch_kernels import (
     FS2,
     belief_moments_batch,
     distinct_batch,
-    draws_pose_noise,
+    draw_pose_noise_batch,
+    draw_resampling_uniforms,
     fs1_move,
     gather_particles,
     grr_batch,
@@ -109,6 +115,8 @@ class FilterBatch:
         self.resample_threshold = template.resample_threshold
         self._make_resampler = make_resampler
         self.rngs: list[np.random.Generator] = [np.random.default_rng(0) for _ in range(k)]
+        # the same generator objects, for the compiled draws (numba shares their state)
+        self._rng_list = numba.typed.List(self.rngs)
         self.resamplers: list[Resampler] = [make_resampler() for _ in range(k)]
         self._resample_fns: list[Any] = [
             getattr(rs, "resample_unchecked", rs.resample) for rs in self.resamplers
@@ -159,7 +167,6 @@ class FilterBatch:
         self.mu = np.full((k, f, 2), np.nan)
         self.cov = np.full((k, f, 2, 2), np.nan)
         self._eps = np.zeros((k, n, 3 if self.kind == FS2 else 2))
-        self._eps_views = list(self._eps)  # per-env views (no indexing per step)
         #: flat view of the carried priors (for gather_particles)
         self._pv_flat = self.pv.reshape(k, n, 9)
         self._uniform_logw = float(-np.log(n))
@@ -171,7 +178,7 @@ class FilterBatch:
         """Restart env ``k``: a fresh generator ``default_rng(seed)`` and resampler, every
         particle at ``pose (3,)``, an empty map (the single filter's construction + reset)."""
         n = self.n_particles
-        self.rngs[k] = np.random.default_rng(seed)
+        self.rngs[k] = self._rng_list[k] = np.random.default_rng(seed)
         rs = self._make_resampler()
         self.resamplers[k] = rs
         # built-in schemes skip re-validating what the filter guarantees (as the single filter)
@@ -213,15 +220,8 @@ class FilterBatch:
         n = self.n_particles
         act = np.flatnonzero(active)
         eps = self._eps
-        rngs = self.rngs
-        views = self._eps_views
-        if self.kind == FS1 or not self.carry:
-            for k in act.tolist():
-                rngs[k].standard_normal(out=views[k])  # the stream of standard_normal((n, d))
-        else:
-            for k in act.tolist():
-                if draws_pose_noise(self.kind, self.carry, int(counts[k])):
-                    rngs[k].standard_normal(out=views[k])
+        # each env's stream of standard_normal((n, d)) from its generator, in one call
+        draw_pose_noise_batch(self._rng_list, active, self.kind, self.carry, counts, eps)
         if self.kind == FS1 and act.size:
             with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected below
                 moved = fs1_move(
@@ -285,9 +285,8 @@ class FilterBatch:
         self.ancestors[act[~due[act]]] = self._ident
         due_idx = act[due[act]]
         if self._fast is not None:
-            rngs = self.rngs
             # the one uniform RSR / GRR draw per env (1 - U in float64, as the resamplers)
-            self._v[due_idx] = [1.0 - rngs[k].random() for k in due_idx.tolist()]
+            draw_resampling_uniforms(self._rng_list, due, self._v)
         if self._fast == "rsr":
             rsr_batch(due, self.pre_w, self._v, self.ancestors)
         elif self._fast == "grr":

@@ -49,6 +49,36 @@ def draws_pose_noise(kind: int, carry: bool, n_obs: int) -> bool:
     return kind == FS1 or not carry or n_obs > 0
 
 
+@_jit
+def draw_pose_noise_batch(
+    gens: list[np.random.Generator], active: BoolArray, kind: int, carry: bool,
+    counts: IntArray, eps: FloatArray,
+) -> None:
+    """Every active env's pose noise from its own generator ``gens[k]``, in place: ``eps[k]``
+    ``(N, d)`` gets ``standard_normal((N, d))`` in C order when :func:`draws_pose_noise` says
+    the step draws (the stream ``gens[k].standard_normal(out=eps[k])`` would give, bit for bit:
+    numba's ``Generator`` shares numpy's bit generator state and algorithms)."""
+    for k in range(eps.shape[0]):
+        if not active[k] or not (kind == FS1 or not carry or counts[k] > 0):
+            continue
+        g = gens[k]
+        e = eps[k]
+        for p in range(e.shape[0]):
+            for j in range(e.shape[1]):
+                e[p, j] = g.standard_normal()
+
+
+@_jit
+def draw_resampling_uniforms(
+    gens: list[np.random.Generator], due: BoolArray, v: FloatArray
+) -> None:
+    """``v[k] = 1 - U`` from ``gens[k].random()`` for every env with ``due[k]``: the one
+    uniform of the RSR / GRR resamplers (in float64, as theirs)."""
+    for k in range(v.shape[0]):
+        if due[k]:
+            v[k] = 1.0 - gens[k].random()
+
+
 def fs1_move(
     poses: FloatArray, u: FloatArray, eps: FloatArray, chol_q: FloatArray, motion: str,
     dt: float, wheelbase: float,

@@ -406,6 +406,7 @@ class FastSLAMBase:
     def _lm_mean(self, value: FloatArray) -> None:
         self._store.load(0, value, self._store.dense(0)[1])
         self._version += 1
+        self._maps_replaced()
 
     @property
     def _lm_cov(self) -> FloatArray:
@@ -417,6 +418,11 @@ class FastSLAMBase:
     def _lm_cov(self, value: FloatArray) -> None:
         self._store.load(0, self._store.dense(0)[0], value)
         self._version += 1
+        self._maps_replaced()
+
+    def _maps_replaced(self) -> None:
+        """Hook called after :attr:`_lm_mean` or :attr:`_lm_cov` was assigned (every block of
+        the maps rewritten): subclasses drop what they cached about the maps."""
 
     def _resample_maps(self, idx: IntArray) -> None:
         """Particle ``p`` takes the map of particle ``idx[p]`` (table rows, no landmark

@@ -225,7 +225,6 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         # each step's standard normal draws per env (control, then observations) and the
         # detection draws (p_detect < 1); the per-env views avoid indexing in the draw loop
         self._draws = np.zeros((k, 2 + 2 * f))
-        self._draw_views = list(self._draws)
         self._keep = np.ones((k, f), dtype=bool)
         self._applied_noisy = np.zeros((k, 2))
         self._motion_code = vk.BICYCLE if sim.motion == "bicycle" else vk.UNICYCLE
@@ -251,6 +250,7 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
             self._slices = proto._slices
 
         self._np_randoms: list[np.random.Generator | None] = [None] * k
+        self._rng_list: Any = None  # numba.typed.List of the same generators (first reset)
         self._np_random_seeds: list[int | None] = [None] * k
         self._started = False
         self._done = np.zeros(k, dtype=bool)
@@ -489,6 +489,12 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
             elif self._np_randoms[j] is None:
                 self._np_randoms[j], self._np_random_seeds[j] = seeding.np_random(None)
             self._reset_env(int(j), None if starts is None else starts[j])
+        # the sub-envs' generators for the compiled draws (the same objects: shared state)
+        if self._rng_list is None:
+            self._rng_list = numba.typed.List(self.np_randoms)
+        else:
+            for i in np.flatnonzero(mask).tolist():
+                self._rng_list[i] = self._np_randoms[i]
         self._after_reset(mask)
         self._started = True
         self._done[mask] = False
@@ -566,35 +572,15 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         if self._egocentric:
             self._motion[active] = self._applied[active] / self._motion_scale
         # random draws, per sub-env in the single env's order (its generator's stream)
-        rngs = self._np_randoms
-        views = self._draw_views
         sensor_noise = bool(c.sensor_noise)
         p_detect = float(c.p_detect)
         use_keep = sensor_noise and p_detect < 1.0
+        assert self._rng_list is not None  # built by the first reset
+        vk.draw_sim_noise(
+            self._rng_list, active, counts, bool(c.control_noise), sensor_noise, p_detect,
+            use_keep, self._draws, self._keep,
+        )
         act = np.flatnonzero(active).tolist()
-        if c.control_noise and sensor_noise and not use_keep:
-            # the stream of standard_normal(2) then standard_normal((n, 2)), in one call
-            n_obs = counts.tolist()
-            for j in act:
-                rngs[j].standard_normal(out=views[j][: 2 + 2 * n_obs[j]])  # type: ignore[union-attr]
-        else:
-            keep = self._keep
-            n_obs = counts.tolist()
-            for j in act:
-                rng = rngs[j]
-                assert rng is not None
-                if c.control_noise:
-                    rng.standard_normal(out=views[j][:2])
-                nj = n_obs[j]
-                if sensor_noise and nj:
-                    if use_keep:
-                        kj = rng.random(nj) < p_detect
-                        keep[j, :nj] = kj
-                        nk = int(np.count_nonzero(kj))
-                        if nk:
-                            rng.standard_normal(out=views[j][2 : 2 + 2 * nk])
-                    else:
-                        rng.standard_normal(out=views[j][2 : 2 + 2 * nj])
         vk.add_noise(
             active, self._applied, self._draws, self._keep, use_keep, bool(c.control_noise),
             sensor_noise, self._noise_std, c.sigma_r, c.sigma_b, self._obs_rows, counts,

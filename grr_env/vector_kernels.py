@@ -252,6 +252,41 @@ def move_and_sense(
 
 
 @_jit
+def draw_sim_noise(
+    gens: list[np.random.Generator], active: BoolArray, counts: IntArray, control_noise: bool,
+    sensor_noise: bool, p_detect: float, use_keep: bool, draws: FloatArray, keep: BoolArray,
+) -> None:
+    """Every active sub-env's simulation draws from its own ``np_random`` ``gens[j]``, in the
+    single env's order (:meth:`grr_env.simulate.RobotSim.step`, :func:`grr_env.sensor.observe`):
+    ``draws[j, :2]`` the control noise (``standard_normal(2)``) if ``control_noise``; with
+    ``use_keep`` one uniform per observation row (``random(n) < p_detect`` into ``keep[j, :n]``)
+    and then ``standard_normal((kept, 2))`` into ``draws[j, 2:]``, else
+    ``standard_normal((n, 2))`` if ``sensor_noise``. numba's ``Generator`` shares numpy's
+    bit-generator state and algorithms: the same stream, bit for bit."""
+    for j in range(draws.shape[0]):
+        if not active[j]:
+            continue
+        g = gens[j]
+        d = draws[j]
+        if control_noise:
+            d[0] = g.standard_normal()
+            d[1] = g.standard_normal()
+        nj = counts[j]
+        if not sensor_noise or nj == 0:
+            continue
+        nk = nj
+        if use_keep:
+            nk = 0
+            for o in range(nj):
+                kept = g.random() < p_detect
+                keep[j, o] = kept
+                if kept:
+                    nk += 1
+        for i in range(2, 2 + 2 * nk):
+            d[i] = g.standard_normal()
+
+
+@_jit
 def add_noise(
     active: BoolArray, applied: FloatArray, draws: FloatArray, keep: BoolArray,
     use_keep: bool, control_noise: bool, sensor_noise: bool, noise_std: FloatArray,
