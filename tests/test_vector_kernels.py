@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba
 import numpy as np
 import pytest
 
@@ -30,12 +31,13 @@ def test_pairwise_sum_is_numpy_sum_bit_for_bit() -> None:
 
 def _kernel_sim(world: Any, cfg: SimConfig, start: np.ndarray, actions: np.ndarray,
                 seed: int) -> list[tuple[np.ndarray, ...]]:
-    """Drive ``actions`` through move_and_sense / add_noise with K = 1, drawing from
-    ``default_rng(seed)`` in the single sim's order; per step (pose, noisy, obs, collided)."""
+    """Drive ``actions`` through move_and_sense / draw_sim_noise / add_noise with K = 1, drawing
+    from ``default_rng(seed)``; per step (pose, noisy, obs, collided, applied). Equal to
+    ``RobotSim`` seeded alike only if the compiled draws follow the single sim's order."""
     env = GRRSlamEnv(resampler="rsr", world=world, config={"sim": cfg.to_dict()})
     drive = env.drive_spec()
     f = world.n_landmarks
-    rng = np.random.default_rng(seed)
+    gens = numba.typed.List([np.random.default_rng(seed)])  # the compiled draws' generator
     walls = world.walls[None].copy() if world.walls.shape[0] else np.zeros((1, 1, 4))
     n_walls = np.array([world.walls.shape[0]], dtype=np.int64)
     lm = world.landmarks[None].copy()
@@ -62,18 +64,10 @@ def _kernel_sim(world: Any, cfg: SimConfig, start: np.ndarray, actions: np.ndarr
             cfg.fov, walls, n_walls, lm, pose, steer, wall_dist, t, command, applied, collided,
             rows, counts,
         )
-        if cfg.control_noise:
-            draws[0, :2] = rng.standard_normal(2)
-        n = int(counts[0])
-        if cfg.sensor_noise and n:
-            if use_keep:
-                kj = rng.random(n) < cfg.p_detect
-                keep[0, :n] = kj
-                nk = int(kj.sum())
-                if nk:
-                    draws[0, 2 : 2 + 2 * nk] = rng.standard_normal((nk, 2)).ravel()
-            else:
-                draws[0, 2 : 2 + 2 * n] = rng.standard_normal((n, 2)).ravel()
+        vk.draw_sim_noise(
+            gens, active, counts, cfg.control_noise, cfg.sensor_noise, cfg.p_detect, use_keep,
+            draws, keep,
+        )
         vk.add_noise(
             active, applied, draws, keep, use_keep, cfg.control_noise, cfg.sensor_noise, std,
             cfg.sigma_r, cfg.sigma_b, rows, counts, noisy,
