@@ -236,21 +236,23 @@ def _wrap_phases(pt: PhaseTimer, v: GRRSlamVectorEnv) -> None:
     import filters.batch as fbm
     from grr_env import vector_kernels as vk
 
-    for name in ("move_and_sense", "add_noise", "rewards", "info_values", "belief_logdets"):
+    for name in ("move_and_sense", "draw_sim_noise", "add_noise", "rewards", "info_values",
+                 "belief_logdets"):
         pt.wrap(vk, name, f"env kernel: {name}")
-    pt.wrap(v, "_simulate", "env Python: per-env noise draws (_simulate)")
+    pt.wrap(v, "_simulate", "env Python: _simulate")
     pt.wrap(v, "_rewards", "env Python: _rewards")
     pt.wrap(v, "_observe", "env: observation (_observe, builder kernel + float32 dict)")
     pt.wrap(v, "_info", "env Python: _info (copies, dict, masks)")
     pt.wrap(v, "_reset_env", "env Python: autoreset (_reset_env)")
     pt.wrap(v, "_after_reset", "env Python: autoreset (_after_reset)")
-    for name in ("propose_and_fuse", "normalise", "grr_batch", "rsr_batch", "gather",
-                 "distinct_batch", "belief_moments_batch"):
+    for name in ("propose_and_fuse", "normalise", "grr_batch", "rsr_batch", "gather_particles",
+                 "distinct_batch", "belief_moments_batch", "draw_pose_noise_batch",
+                 "draw_resampling_uniforms"):
         if hasattr(fbm, name):
             pt.wrap(fbm, name, f"filter kernel: {name}")
     fb = v.filter_batch
-    pt.wrap(fb, "step", "filter Python: step (pose-noise draws per env, bookkeeping)")
-    pt.wrap(fb, "_resample", "filter Python: _resample (uniform draws per env, bookkeeping)")
+    pt.wrap(fb, "step", "filter Python: step (chunks, store reserve, checks)")
+    pt.wrap(fb, "_resample", "filter Python: _resample (due masks, GRR report)")
     pt.wrap(fb, "moments", "filter Python: moments")
     pt.wrap(fb, "reset_env", "filter Python: reset_env (generator, resampler)")
     pt.wrap(v, "step", "env Python: step (checks, flags, autoreset bookkeeping)")
