@@ -41,6 +41,7 @@ FS1 = 1
 FS2 = 2
 
 
+@_jit
 def draws_pose_noise(kind: int, carry: bool, n_obs: int) -> bool:
     """Whether a step with ``n_obs`` observation rows draws pose noise from the filter's
     generator (before the resampler's draws): FastSLAM 1.0 always (``(N, 2)``), FastSLAM 2.0
@@ -59,7 +60,7 @@ def draw_pose_noise_batch(
     the step draws (the stream ``gens[k].standard_normal(out=eps[k])`` would give, bit for bit:
     numba's ``Generator`` shares numpy's bit generator state and algorithms)."""
     for k in range(eps.shape[0]):
-        if not active[k] or not (kind == FS1 or not carry or counts[k] > 0):
+        if not active[k] or not draws_pose_noise(kind, carry, counts[k]):
             continue
         g = gens[k]
         e = eps[k]

@@ -223,7 +223,7 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         self._terms_arr = np.zeros((len(REWARD_TERMS), k))
         self._weight_rows = np.array([float(self._weights[t]) for t in REWARD_TERMS])
         # each step's standard normal draws per env (control, then observations) and the
-        # detection draws (p_detect < 1); the per-env views avoid indexing in the draw loop
+        # detection draws (p_detect < 1), filled by vector_kernels.draw_sim_noise
         self._draws = np.zeros((k, 2 + 2 * f))
         self._keep = np.ones((k, f), dtype=bool)
         self._applied_noisy = np.zeros((k, 2))
