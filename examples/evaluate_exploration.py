@@ -4,6 +4,11 @@ Run from the project root (the shipped policy by default)::
 
     .venv/bin/python examples/evaluate_exploration.py --workers 2
     .venv/bin/python examples/evaluate_exploration.py --model runs/x --random-episodes 20
+    .venv/bin/python examples/evaluate_exploration.py --seed 2000 --out /tmp/seeds2000
+
+Forty episodes do not separate a policy that is level with the explorer from one slightly better
+or worse (the paired spread is about 8 landmarks per episode): the README pools the default
+seeds with a second set (``--seed 2000``).
 
 What it runs, all with the model's own env settings (filter, resampler, particles, reward) and
 episode seeds ``seed, seed + 1, ...`` (default 1000: never used in training, whose envs are
