@@ -22,6 +22,7 @@ from filters.association import (
 from filters.landmark_store import LandmarkStore
 from filters.landmarks import innovation, pose_jacobian, predict_observation
 from filters.motion import bicycle_step, wrap_angle
+from tests.corruption import assert_corrupted_particle_is_replaced
 
 Q = np.diag([0.1**2, np.deg2rad(3.0) ** 2])
 R = np.diag([0.05**2, np.deg2rad(1.0) ** 2])
@@ -610,16 +611,5 @@ def test_ml_corrupted_particle_gets_a_healthy_copy_and_the_belief_stays_finite(n
     f = filters.make(name, n_particles=8, seed=0, association="ml", resampler="systematic")
     f.reset(np.zeros(3))
     z = np.array([[3.0, 0.2], [4.0, -0.3]])
-    f.step([0.5, 0.0], z, 0.1)
-    f._poses[3] = np.nan
-    f.step([0.5, 0.0], z * [0.97, 1.0], 0.1)
-    b = f.belief()
-    assert b.diagnostics["nonfinite_particles"] == 1.0
-    assert b.pre_resample_weights[3] == 0.0
-    assert 3 not in b.ancestors
-    for field in ("pose_mean", "pose_cov", "weights", "particle_poses"):
-        assert np.all(np.isfinite(getattr(b, field))), field
-    assert np.all(np.isfinite(b.landmark_means[b.seen]))
-    f._poses[:] = np.nan
-    with pytest.raises(filters.FilterDivergedError, match="every particle"):
-        f.step([0.5, 0.0], z, 0.1)
+    u = [0.5, 0.0]
+    assert_corrupted_particle_is_replaced(f, [(u, z, 0.1), (u, z * [0.97, 1.0], 0.1), (u, z, 0.1)])

@@ -10,6 +10,7 @@ from filters import kernels
 from filters.fastslam import FastSLAM2
 from filters.motion import bicycle_step, wrap_angle
 from tests import reference_fastslam as ref
+from tests.corruption import assert_corrupted_particle_is_replaced
 
 Q = np.diag([0.1**2, np.deg2rad(3.0) ** 2])
 R = np.diag([0.05**2, np.deg2rad(1.0) ** 2])
@@ -342,16 +343,7 @@ def test_corrupted_particle_is_dropped_and_counted_and_all_corrupted_raises() ->
     raises FilterDivergedError rather than returning NaN."""
     f = filters.make("fastslam2", n_particles=10, seed=0, n_landmarks=4, resampler="systematic")
     f.reset(np.zeros(3))
-    f.step([0.5, 0.0], [[0, 3.0, 0.1]], 0.1)
-    f._poses[3] = np.nan
-    f.step([0.5, 0.0], [[0, 2.9, 0.1]], 0.1)
-    b = f.belief()
-    assert b.diagnostics["nonfinite_particles"] == 1.0
-    assert b.pre_resample_weights[3] == 0.0
-    assert 3 not in b.ancestors
-    for field in ("pose_mean", "pose_cov", "weights", "particle_poses"):
-        assert np.all(np.isfinite(getattr(b, field))), field
-    assert np.all(np.isfinite(b.landmark_means[b.seen]))
-    f._poses[:] = np.nan
-    with pytest.raises(filters.FilterDivergedError, match="every particle"):
-        f.step([0.5, 0.0], [[0, 2.8, 0.1]], 0.1)
+    u = [0.5, 0.0]
+    assert_corrupted_particle_is_replaced(
+        f, [(u, [[0, 3.0, 0.1]], 0.1), (u, [[0, 2.9, 0.1]], 0.1), (u, [[0, 2.8, 0.1]], 0.1)]
+    )
