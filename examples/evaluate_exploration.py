@@ -65,10 +65,18 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
 
     label, policy, world, episodes, seed, resampler = args
     t0 = time.perf_counter()
-    baseline = policy in ("greedy", "random")
-    spec = resolve_policy(policy) if baseline else model_policy(policy)
-    kw = json.loads(json.dumps(_model_env_kwargs(MODEL_PATH[0]) if baseline else spec.env_kwargs))
-    if baseline:  # the same env and rewards, with the belief observation the baselines read
+    baseline = policy in ("greedy", "random", "reflex")
+    if policy == "reflex":  # the explorer + a scripted wall reflex on the proximity ring
+        from agents.reflex import reflex_policy
+
+        spec = reflex_policy(_model_env_kwargs(MODEL_PATH[0]))
+        kw = json.loads(json.dumps(spec.env_kwargs))
+    else:
+        spec = resolve_policy(policy) if baseline else model_policy(policy)
+        kw = json.loads(
+            json.dumps(_model_env_kwargs(MODEL_PATH[0]) if baseline else spec.env_kwargs)
+        )
+    if policy in ("greedy", "random"):  # the same env and rewards, the belief observation
         kw.setdefault("config", {})["observation"] = "belief"
         kw["config"].pop("egocentric", None)
     kw["world"] = world
@@ -179,6 +187,31 @@ def _table(world: str, res: dict[str, dict[str, Any]], lines: list[str]) -> dict
     return out
 
 
+def _reflex_table(done: dict[str, dict[str, Any]], lines: list[str]) -> dict[str, Any]:
+    """The explorer with the scripted wall reflex against the policy and the plain explorer."""
+    from grr_env.study.stats import paired_mean_difference
+
+    out: dict[str, Any] = {}
+    lines.append("\n### The explorer with the scripted wall reflex (`agents/reflex.py`)\n")
+    lines.append("| world | metric | greedy + reflex | policy − reflex [95% CI], p "
+                 "| reflex − greedy [95% CI], p |")
+    lines.append("|---|---|---|---|---|")
+    for world in ("random", "paper"):
+        rf, pol, gr = (done[f"{world}/{p}"] for p in ("reflex", "policy", "greedy"))
+        for m, label, fmt in ROWS[:3]:
+            d1 = paired_mean_difference(_values(pol, m), _values(rf, m))
+            d2 = paired_mean_difference(_values(rf, m), _values(gr, m))
+            lines.append(
+                f"| {world} | {label} | {_values(rf, m).mean():{fmt}} | "
+                f"{d1.diff:+{fmt}} [{d1.diff_low:+{fmt}}, {d1.diff_high:+{fmt}}], p = {d1.p:.2g} | "
+                f"{d2.diff:+{fmt}} [{d2.diff_low:+{fmt}}, {d2.diff_high:+{fmt}}], p = {d2.p:.2g} |"
+            )
+            out.setdefault(world, {})[m] = {"policy_vs_reflex": d1.as_dict(),
+                                            "reflex_vs_greedy": d2.as_dict()}
+        out[world]["collisions"] = int(sum(e["collided"] for e in rf["episodes"]))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model", default=str(MODEL))
@@ -191,7 +224,11 @@ def main() -> None:
     ap.add_argument("--cache", default="runs/eval_cache",
                     help="baseline results are cached here (they do not depend on the model)")
     ap.add_argument("--only-baselines", action="store_true",
-                    help="run (and cache) the greedy and random evaluations only")
+                    help="run (and cache) the baseline evaluations only")
+    ap.add_argument("--reflex", action="store_true",
+                    help="also evaluate the explorer with the scripted wall reflex on the "
+                         "proximity ring (agents/reflex.py), the baseline of a policy that "
+                         "reads the ring")
     args = ap.parse_args()
 
     m = args.model
@@ -208,8 +245,13 @@ def main() -> None:
             ("filter/rsr", m, "random", args.filter_episodes, args.seed, "rsr"),
             ("filter/grr", m, "random", args.filter_episodes, args.seed, "grr"),
         ]
+    if args.reflex:
+        jobs += [
+            ("random/reflex", "reflex", "random", args.random_episodes, args.seed, None),
+            ("paper/reflex", "reflex", "paper", args.paper_episodes, args.seed, None),
+        ]
     if args.only_baselines:
-        jobs = [j for j in jobs if j[1] in ("greedy", "random")]
+        jobs = [j for j in jobs if j[1] in ("greedy", "random", "reflex")]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(m, args.cache)) as pool:
         done = {r["label"]: r for r in pool.map(_job, jobs)}
@@ -224,6 +266,8 @@ def main() -> None:
     for world in ("random", "paper"):
         res = {p: done[f"{world}/{p}"] for p in ("policy", "greedy", "random")}
         summary[world] = _table(world, res, lines)
+    if args.reflex:
+        summary["reflex"] = _reflex_table(done, lines)
     if args.filter_episodes:
         from grr_env.study.stats import paired_mean_difference
 

@@ -441,6 +441,9 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
     | `frontier`       | (8,)  | two cues to the nearest unexplored free cell (8)     |
     | `coverage`       | (8,)  | unexplored fraction of free cells within 6 m, 8 sectors|
     | `motion`         | (2,)  | applied speed / max speed, steering / its limit      |
+    | `proximity`      | (m,)  | only with `n_proximity = m > 0` (off by default): a  |
+    |                  |       | proximity ring, ranges to the real walls from the    |
+    |                  |       | *true* pose, capped at 2 m (a bumper / sonar ring)   |
 
     (6) forward, left [m] in the robot frame (clipped to +-12 m), their std [m], 1 if the slot
     is used; nearest first. (7) 16 rays from the heading anticlockwise, capped at 10 m.
@@ -909,7 +912,8 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
 
     def egocentric_observation(self, b: Belief) -> ObsDict:
         """The egocentric observation dict of a belief (:mod:`grr_env.observation`, K = 1);
-        updates the explored grid from the belief's pose (call once per step)."""
+        updates the explored grid from the belief's pose (call once per step). The optional
+        proximity ring reads the current true pose (:attr:`true_pose`)."""
         if not self._ego_state:
             self._reset_ego_state()
         st = self._ego_state
@@ -922,7 +926,8 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             b.landmark_covs[None], b.seen[None], np.array([b.ess / b.n_particles]),
             self._motion, lay.starts, lay.lo, lay.hi, p.n_landmarks, p.n_rays, p.ray_range,
             p.cell, float(p.explore_range or 0.0), self.sim_config.fov, p.lookahead,
-            p.n_sectors, p.coverage_radius,
+            p.n_sectors, p.coverage_radius, self._true_pose[None], p.n_proximity,
+            p.proximity_range,
         )
         out = buf[0].astype(np.float32)
         return {k: out[sl] for k, sl in lay.slices.items()}

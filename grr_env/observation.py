@@ -25,7 +25,20 @@ key             shape     content                                               
 ``coverage``    (s,)      fraction of the free cells within ``coverage_radius`` in each   0..1
                           of ``s`` sectors around the heading that are still unexplored
 ``motion``      (2,)      applied speed / max speed, applied steering / its limit          -1..1
+``proximity``   (m,)      only with ``n_proximity = m > 0``: a short-range proximity ring  0..r_p
+                          (a bumper / sonar ring), distance from the robot's centre to the
+                          walls along ``m`` rays from the **true** pose (ray ``i`` at
+                          ``2 pi i / m`` from the true heading), capped at ``r_p`` [m]
 ==============  ========  ==============================================================  =========
+
+**Proximity ring.** Every other key is computed from the belief and the floor plan, so it is only
+as right as the estimate: a robot whose estimate has drifted by a metre plans past a wall it is
+about to hit, and nothing in those keys can tell (the filter's covariance is over-confident on
+drift). The optional ring is a second, local sensor, as real robots carry (bumpers, sonar or IR
+rings, a 2D lidar's short range): it measures the real walls around the real robot, noise-free
+and without any draw from the env's generator (so turning it on changes no random stream). It is
+off by default (``n_proximity = 0``: the key is absent and the space is unchanged); the scripted
+explorer never reads it.
 
 **Explored grid.** Cells of ``cell`` [m] over the world's bounds. A cell is *free* when its
 centre is at least ``clearance`` from every wall; it becomes *explored* once its centre has been
@@ -74,6 +87,9 @@ KEYS: Final[tuple[str, ...]] = (
     "motion",
 )
 
+#: The optional proximity ring's key, after :data:`KEYS` when ``EgoParams.n_proximity > 0``.
+PROXIMITY_KEY: Final[str] = "proximity"
+
 #: Numbers per landmark slot (forward, left, std forward, std left, used).
 LANDMARK_FIELDS: Final[int] = 5
 
@@ -98,6 +114,9 @@ class EgoParams:
         frontier_range: ``d_max`` [m], cap of the frontier path length.
         n_sectors: ``s``, coverage sectors.
         coverage_radius: radius of the coverage sectors [m].
+        n_proximity: ``m``, rays of the proximity ring from the true pose; ``0`` (default): no
+            ring (no ``proximity`` key).
+        proximity_range: ``r_p`` [m], range cap of the proximity ring.
     """
 
     n_landmarks: int = 8
@@ -111,6 +130,8 @@ class EgoParams:
     frontier_range: float = 50.0
     n_sectors: int = 8
     coverage_radius: float = 6.0
+    n_proximity: int = 0
+    proximity_range: float = 2.0
 
     def validate(self) -> None:
         """``ValueError`` naming the bad field."""
@@ -118,8 +139,13 @@ class EgoParams:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
                 raise ValueError(f"config['egocentric'][{name!r}]: expected an int >= 1, got {v!r}")
+        v = self.n_proximity
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
+            raise ValueError(
+                f"config['egocentric']['n_proximity']: expected an int >= 0, got {v!r}"
+            )
         for f in fields(self):
-            if f.name in ("n_landmarks", "n_rays", "n_sectors"):
+            if f.name in ("n_landmarks", "n_rays", "n_sectors", "n_proximity"):
                 continue
             v = getattr(self, f.name)
             if v is None and f.name == "explore_range":
@@ -150,9 +176,15 @@ class EgoParams:
         return asdict(self)
 
 
+def keys(p: EgoParams) -> tuple[str, ...]:
+    """The observation's keys in layout order: :data:`KEYS`, then :data:`PROXIMITY_KEY` when the
+    ring is on."""
+    return (*KEYS, PROXIMITY_KEY) if p.n_proximity > 0 else KEYS
+
+
 def sizes(p: EgoParams) -> dict[str, int]:
-    """Flat size of each key."""
-    return {
+    """Flat size of each key of :func:`keys`."""
+    out = {
         "pose_std": 3,
         "ess": 1,
         "landmarks": LANDMARK_FIELDS * p.n_landmarks,
@@ -161,16 +193,20 @@ def sizes(p: EgoParams) -> dict[str, int]:
         "coverage": p.n_sectors,
         "motion": 2,
     }
+    if p.n_proximity > 0:
+        out[PROXIMITY_KEY] = p.n_proximity
+    return out
 
 
 def bounds(p: EgoParams) -> dict[str, tuple[FloatArray, FloatArray]]:
-    """``(low, high)`` of each key (float64; the space's float32 bounds are their casts)."""
+    """``(low, high)`` of each key of :func:`keys` (float64; the space's float32 bounds are their
+    casts)."""
     pi = float(np.float32(np.pi))
     lm_lo = np.tile([-p.landmark_range, -p.landmark_range, 0.0, 0.0, 0.0], p.n_landmarks)
     lm_hi = np.tile([p.landmark_range, p.landmark_range, 2.0, 2.0, 1.0], p.n_landmarks)
     fr_lo = np.tile([-1.0, -1.0, 0.0, 0.0], 2)
     fr_hi = np.tile([1.0, 1.0, p.frontier_range, 1.0], 2)
-    return {
+    out = {
         "pose_std": (np.zeros(3), np.array([2.0, 2.0, pi])),
         "ess": (np.zeros(1), np.ones(1)),
         "landmarks": (lm_lo, lm_hi),
@@ -179,21 +215,24 @@ def bounds(p: EgoParams) -> dict[str, tuple[FloatArray, FloatArray]]:
         "coverage": (np.zeros(p.n_sectors), np.ones(p.n_sectors)),
         "motion": (-np.ones(2), np.ones(2)),
     }
+    if p.n_proximity > 0:
+        out[PROXIMITY_KEY] = (np.zeros(p.n_proximity), np.full(p.n_proximity, p.proximity_range))
+    return out
 
 
 def observation_space(p: EgoParams) -> spaces.Dict:
-    """The Dict of float32 Boxes of :data:`KEYS` (independent of the world)."""
+    """The Dict of float32 Boxes of :func:`keys` (independent of the world)."""
     out = {}
     for k, (lo, hi) in bounds(p).items():
         out[k] = spaces.Box(
             lo.astype(np.float32), hi.astype(np.float32), shape=lo.shape, dtype=np.float32
         )
-    return spaces.Dict({k: out[k] for k in KEYS})
+    return spaces.Dict({k: out[k] for k in keys(p)})
 
 
 @dataclass(frozen=True)
 class Layout:
-    """The flat layout: ``starts`` (offsets in :data:`KEYS` order), ``size``, clip bounds
+    """The flat layout: ``starts`` (offsets in :func:`keys` order), ``size``, clip bounds
     ``lo``/``hi`` (float64 copies of the float32 box bounds) and per-key ``slices``."""
 
     starts: IntArray
@@ -210,12 +249,12 @@ def layout(p: EgoParams) -> Layout:
     starts = []
     slices = {}
     s = 0
-    for k in KEYS:
+    for k in keys(p):
         starts.append(s)
         slices[k] = slice(s, s + sz[k])
         s += sz[k]
-    lo = np.concatenate([b[k][0].astype(np.float32).astype(np.float64) for k in KEYS])
-    hi = np.concatenate([b[k][1].astype(np.float32).astype(np.float64) for k in KEYS])
+    lo = np.concatenate([b[k][0].astype(np.float32).astype(np.float64) for k in keys(p)])
+    hi = np.concatenate([b[k][1].astype(np.float32).astype(np.float64) for k in keys(p)])
     return Layout(np.array(starts, dtype=np.int64), s, lo, hi, slices)
 
 
@@ -424,13 +463,14 @@ def observe(
     motion: FloatArray, starts: IntArray, lo: FloatArray, hi: FloatArray,
     n_landmarks: int, n_rays: int, ray_range: float, cell: float, explore_range: float,
     fov: float, lookahead: float, n_sectors: int, coverage_radius: float,
+    true_pose: FloatArray, n_proximity: int, proximity_range: float,
 ) -> None:
     """Update the explored grids from the estimated poses and write the observations.
 
     Shapes (``K`` envs, ``F`` landmark slots, ``W`` wall slots, grids ``(NX, NY)``):
 
     Args:
-        out: ``(K, D)`` output, the flat observation in :data:`KEYS` order (offsets ``starts``),
+        out: ``(K, D)`` output, the flat observation in :func:`keys` order (offsets ``starts``),
             NaN set to 0 and clipped to ``[lo, hi]``.
         explored: ``(K, NX, NY)`` bool, updated in place (cleared by the caller at reset).
         free: ``(K, NX, NY)`` bool from :func:`free_cells`.
@@ -443,6 +483,9 @@ def observe(
         starts, lo, hi: :func:`layout`.
         n_landmarks .. coverage_radius: :class:`EgoParams` (``explore_range`` resolved) and
             ``fov`` [rad], the sensor's field of view.
+        true_pose: ``(K, 3)`` true poses, read only by the proximity ring; n_proximity,
+            proximity_range: :class:`EgoParams` (``n_proximity = 0``: no ring, ``starts`` has
+            one offset per key of :data:`KEYS`).
     """
     K = out.shape[0]
     NX, NY = free.shape[1], free.shape[2]
@@ -563,6 +606,13 @@ def observe(
             o[s_cov + sec] = une[sec] / tot[sec] if tot[sec] > 0 else 0.0
         o[s_mot] = motion[k, 0]
         o[s_mot + 1] = motion[k, 1]
+        # proximity ring from the true pose
+        if n_proximity > 0:
+            s_px = starts[7]
+            tx, ty, tth = true_pose[k, 0], true_pose[k, 1], true_pose[k, 2]
+            for r in range(n_proximity):
+                o[s_px + r] = _ray(tx, ty, tth + 2.0 * math.pi * r / n_proximity, walls[k], nw,
+                                   proximity_range)
         for i in range(o.shape[0]):
             v = o[i]
             if math.isnan(v):
@@ -573,11 +623,13 @@ def observe(
 __all__ = [
     "KEYS",
     "LANDMARK_FIELDS",
+    "PROXIMITY_KEY",
     "EgoParams",
     "Layout",
     "bounds",
     "free_cells",
     "grid_shape",
+    "keys",
     "layout",
     "observation_space",
     "observe",

@@ -629,7 +629,7 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
                 fb.mu[idx], fb.cov[idx], fb.seen[idx], ess_frac, self._motion[idx],
                 lay.starts, lay.lo, lay.hi, p.n_landmarks, p.n_rays, p.ray_range, p.cell,
                 float(p.explore_range or 0.0), self.sim_config.fov, p.lookahead, p.n_sectors,
-                p.coverage_radius,
+                p.coverage_radius, self._pose[idx], p.n_proximity, p.proximity_range,
             )
             if part:
                 self._explored[idx] = explored

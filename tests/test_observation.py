@@ -29,6 +29,7 @@ def _call(
     seen: np.ndarray,
     explored: np.ndarray | None = None,
     fov: float = 2 * math.pi,
+    true_pose: np.ndarray | None = None,
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """One env (K = 1) through the compiled kernels; returns the observation and the grid."""
     lay = ego.layout(p)
@@ -47,6 +48,7 @@ def _call(
         np.tile(np.eye(2) * 0.04, (1, F, 1, 1)), seen[None], np.array([0.5]), np.zeros((1, 2)),
         lay.starts, lay.lo, lay.hi, p.n_landmarks, p.n_rays, p.ray_range, p.cell,
         float(p.explore_range or 4.5), fov, p.lookahead, p.n_sectors, p.coverage_radius,
+        (pose if true_pose is None else true_pose)[None], p.n_proximity, p.proximity_range,
     )
     return {k: out[0, s] for k, s in lay.slices.items()}, ex[0]
 
@@ -150,14 +152,15 @@ def test_batched_call_equals_single_calls() -> None:
     out = np.empty((K, lay.size))
     ex = np.zeros((K, nx, ny), dtype=bool)
     ego.observe(out, ex, free, origin, dims, W, nw, poses, pc, lm, covs, seen,
-                np.full(K, 0.7), np.zeros((K, 2)), lay.starts, lay.lo, lay.hi, *args)
+                np.full(K, 0.7), np.zeros((K, 2)), lay.starts, lay.lo, lay.hi, *args, poses,
+                0, 2.0)
     for k in range(K):
         o1 = np.empty((1, lay.size))
         e1 = np.zeros((1, nx, ny), dtype=bool)
         ego.observe(o1, e1, free[k:k + 1], origin[k:k + 1], dims[k:k + 1], W[k:k + 1],
                     nw[k:k + 1], poses[k:k + 1], pc[k:k + 1], lm[k:k + 1], covs[k:k + 1],
                     seen[k:k + 1], np.full(1, 0.7), np.zeros((1, 2)), lay.starts, lay.lo,
-                    lay.hi, *args)
+                    lay.hi, *args, poses[k:k + 1], 0, 2.0)
         np.testing.assert_array_equal(o1[0], out[k])
         np.testing.assert_array_equal(e1[0], ex[k])
 
@@ -169,6 +172,81 @@ def test_bad_egocentric_config_is_named() -> None:
         gym.make("GRRSlam-v0", config={**EGO, "egocentric": {"n_rays": 0}})
     with pytest.raises(ValueError, match="unknown key"):
         gym.make("GRRSlam-v0", config={**EGO, "egocentric": {"rays": 4}})
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match="n_proximity"):
+            gym.make("GRRSlam-v0", config={**EGO, "egocentric": {"n_proximity": bad}})
+    with pytest.raises(ValueError, match="proximity_range"):
+        gym.make("GRRSlam-v0", config={**EGO, "egocentric": {"n_proximity": 4,
+                                                              "proximity_range": 0.0}})
+
+
+def test_proximity_ring_reads_the_true_pose_not_the_estimate() -> None:
+    p = ego.EgoParams(n_proximity=4, proximity_range=2.5)
+    assert ego.keys(p)[-1] == ego.PROXIMITY_KEY
+    walls = _box_walls(10, 6)
+    # the estimate says (5, 3) (far from every wall); the robot is really at (1, 1), heading +x
+    obs, _ = _call(p, walls, (20, 12), np.array([5.0, 3.0, 0.0]), np.zeros((1, 2)),
+                   np.zeros(1, dtype=bool), true_pose=np.array([1.0, 1.0, 0.0]))
+    # rays: ahead (+x) 9 m -> capped, left (+y) 5 m -> capped, behind 1 m, right 1 m
+    np.testing.assert_allclose(obs["proximity"], [2.5, 2.5, 1.0, 1.0], atol=1e-9)
+    # the estimate-based wall ranges are the estimate's: 5, 3, 5, 3
+    np.testing.assert_allclose(obs["wall_ranges"][[0, 4, 8, 12]], [5.0, 3.0, 5.0, 3.0],
+                               atol=1e-9)
+    # turned by 90 deg, the ring turns with the true heading
+    obs, _ = _call(p, walls, (20, 12), np.array([5.0, 3.0, 0.0]), np.zeros((1, 2)),
+                   np.zeros(1, dtype=bool), true_pose=np.array([1.0, 1.0, math.pi / 2]))
+    np.testing.assert_allclose(obs["proximity"], [2.5, 1.0, 1.0, 2.5], atol=1e-9)
+
+
+def test_proximity_ring_changes_nothing_else() -> None:
+    """Turning the ring on adds one key; every other key, the reward and the true path are the
+    same (the ring draws nothing from the env's generator); off, the space is unchanged."""
+    runs = []
+    for extra in ({}, {"egocentric": {"n_proximity": 8}}):
+        env = gym.make("GRRSlam-v0", world="random", n_particles=10, config={**EGO, **extra})
+        obs, _ = env.reset(seed=9)
+        keys = sorted(obs)
+        seq = [np.concatenate([obs[k] for k in ego.KEYS])]
+        ring = [obs.get("proximity")]
+        rewards, poses = [], []
+        for i in range(60):
+            obs, r, term, trunc, _ = env.step(np.array([0.6, math.sin(i / 7)], dtype=np.float32))
+            assert env.observation_space.contains(obs)
+            seq.append(np.concatenate([obs[k] for k in ego.KEYS]))
+            ring.append(obs.get("proximity"))
+            rewards.append(r)
+            poses.append(env.unwrapped.true_pose)
+            if term or trunc:
+                break
+        runs.append((keys, np.array(seq), rewards, np.array(poses), ring))
+        env.close()
+    (k0, s0, r0, p0, _), (k1, s1, r1, p1, ring) = runs
+    assert k0 == sorted(ego.KEYS)
+    assert k1 == sorted((*ego.KEYS, "proximity"))
+    np.testing.assert_array_equal(s0, s1)
+    assert r0 == r1
+    np.testing.assert_array_equal(p0, p1)
+    # the ring is a ray cast from the true pose against the real walls (an independent cast)
+    world = gym.make("GRRSlam-v0", world="random", config=EGO).unwrapped
+    world.reset(seed=9)
+    walls = np.asarray(world.world.walls, dtype=np.float64)
+    for pose, r in zip(p1, ring[1:], strict=True):
+        phi = pose[2] + 2 * np.pi * np.arange(8) / 8
+        np.testing.assert_allclose(r, _cast(walls, pose[:2], phi, 2.0), rtol=1e-5, atol=1e-5)
+    assert min(r.min() for r in ring[1:]) < 2.0  # the walls came within range
+
+
+def _cast(walls: np.ndarray, xy: np.ndarray, phi: np.ndarray, rmax: float) -> np.ndarray:
+    """Distance from ``xy`` along each bearing ``phi`` to the first wall segment (capped)."""
+    d = np.stack([np.cos(phi), np.sin(phi)], axis=1)[:, None, :]  # (R, 1, 2)
+    a, e = walls[None, :, :2], (walls[:, 2:] - walls[:, :2])[None]  # (1, W, 2)
+    den = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
+    ap = a - xy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (ap[..., 0] * e[..., 1] - ap[..., 1] * e[..., 0]) / den
+        u = (ap[..., 0] * d[..., 1] - ap[..., 1] * d[..., 0]) / den
+    hit = (np.abs(den) > 1e-12) & (t >= 0) & (u >= 0) & (u <= 1)
+    return np.minimum(np.where(hit, t, np.inf).min(axis=1), rmax)
 
 
 def test_one_seed_one_observation_sequence() -> None:

@@ -291,6 +291,17 @@ def test_egocentric_equals_single_envs(world: str) -> None:
     assert counts["autoreset"] >= 3
 
 
+def test_proximity_ring_equals_single_envs() -> None:
+    """With the proximity ring on, the sub-envs' rings (read from their true poses) and every
+    other key equal the single env's, across autoresets."""
+    cfg = {"max_steps": 40, **EGO, "egocentric": {"n_proximity": 12}}
+    counts = run_lockstep(
+        3, 90, seed=4, filter="fastslam2", resampler="grr", n_particles=8, world="random",
+        config=cfg,
+    )
+    assert counts["autoreset"] >= 3
+
+
 def test_egocentric_same_step_explored_grid_and_final_obs() -> None:
     """SAME_STEP: the final observation is the episode's last, the reset observation a fresh
     grid's; the explored grids equal the single envs' (cell for cell) throughout."""

@@ -1,0 +1,165 @@
+"""A scripted wall reflex on the greedy explorer: what the proximity ring buys without learning.
+
+The learned explorer may read the env's optional proximity ring (``config["egocentric"]
+["n_proximity"]``, :mod:`grr_env.observation`: ranges to the real walls from the true pose), a
+sensor the greedy explorer (:mod:`agents.greedy`) does not use. A policy that beats the explorer
+with it could owe the gain to the sensor rather than to learning. :class:`WallReflex` is the
+hand-written use of the same sensor, the baseline that tells the two apart: it passes the
+explorer's action through unless a wall is near ahead, and then turns away from it.
+
+**Rule** (constants from the vehicle's geometry, set once, not tuned on any episode):
+
+* *Front clearance* ``c``: the shortest ring range within ``front_angle`` (30 deg) of the heading,
+  minus the robot radius [m]. At 30 deg the side walls of a corridor ``w`` wide are
+  ``w / 2 / sin 30 = w`` away along the edge rays, so driving straight down a corridor wider than
+  the trigger distance does not trigger it.
+* *Trigger* ``d``: the vehicle's minimum turning radius (``wheelbase / tan(max_steer)`` for the
+  bicycle, ``speed / max_turn_rate`` for the unicycle; 0.87 m for the default car) — the room a
+  car needs to turn away from a wall it drives at.
+* While ``c < d``: steer at full lock towards the side whose ring rays (0..90 deg left against
+  0..90 deg right) read more free range in total, and drive at ``max(0.25, c / d)`` of the
+  explorer's speed command (slower as the wall nears, never stopped: a car cannot turn in place).
+  Otherwise: the explorer's action.
+
+It is a residual policy on the greedy explorer's wrapper (:class:`agents.residual.GreedyResidual`
+with ``scale = 2``, so the residual ``(desired - base) / 2`` in ``[-1, 1]`` applies ``desired``
+exactly): the same explorer, the same env, only the reflex added. Build the wrapper with
+:func:`reflex_wrapper`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.evaluate import PolicySpec
+from agents.residual import BASE_KEY, GreedyResidual
+from grr_env.env import DriveSpec
+from grr_env.observation import PROXIMITY_KEY
+
+#: Residual scale of the reflex's wrapper: ``clip(base + 2 * (desired - base) / 2) = desired``.
+REFLEX_SCALE = 2.0
+
+
+def turning_radius(spec: DriveSpec) -> float:
+    """The vehicle's minimum turning radius [m] at its cruise speed (see the module docstring)."""
+    sim = spec.sim
+    if sim.motion == "bicycle":
+        return sim.wheelbase / math.tan(sim.max_steer)
+    return sim.speed / sim.max_turn_rate
+
+
+class WallReflex:
+    """The explorer's action with a wall reflex on the proximity ring (module docstring).
+
+    Args:
+        spec: the env's :class:`~grr_env.env.DriveSpec` (``env.unwrapped.drive_spec()``).
+        n_rays: rays of the ring (``config["egocentric"]["n_proximity"]``).
+        front_angle: half-angle of the front sector [rad].
+        trigger: front clearance [m] below which the reflex acts; default the minimum turning
+            radius (:func:`turning_radius`).
+    """
+
+    def __init__(
+        self, spec: DriveSpec, n_rays: int, *, front_angle: float = math.radians(30.0),
+        trigger: float | None = None,
+    ) -> None:
+        if isinstance(n_rays, bool) or not isinstance(n_rays, int) or n_rays < 4:
+            raise ValueError(f"n_rays: expected an int >= 4 (the ring's rays), got {n_rays!r}")
+        self.spec = spec
+        self.n_rays = n_rays
+        self.trigger = turning_radius(spec) if trigger is None else float(trigger)
+        if not (math.isfinite(self.trigger) and self.trigger > 0):
+            raise ValueError(f"trigger: expected a finite number > 0, got {trigger!r}")
+        ang = np.remainder(2.0 * np.pi * np.arange(n_rays) / n_rays + np.pi, 2.0 * np.pi) - np.pi
+        self._front = np.abs(ang) <= front_angle + 1e-9
+        self._left = (ang > 0) & (ang <= 0.5 * np.pi + 1e-9)
+        self._right = (ang < 0) & (ang >= -0.5 * np.pi - 1e-9)
+
+    def desired(self, base: NDArray[Any], ring: NDArray[Any]) -> NDArray[np.float32]:
+        """``(2,)`` the action to apply given the explorer's ``base`` ``(2,)`` and the ring
+        ``(n_rays,)`` [m]."""
+        ring = np.asarray(ring, dtype=np.float64).reshape(-1)
+        if ring.shape != (self.n_rays,):
+            raise ValueError(f"proximity: expected shape ({self.n_rays},), got {ring.shape}")
+        base = np.asarray(base, dtype=np.float32).reshape(2)
+        clearance = float(ring[self._front].min()) - self.spec.sim.robot_radius
+        if clearance >= self.trigger:
+            return base.copy()
+        command = self.spec.action_to_command(base)
+        turn = 1.0 if ring[self._left].sum() >= ring[self._right].sum() else -1.0
+        command[0] *= max(0.25, clearance / self.trigger)
+        out = self.spec.command_to_action(command)
+        out[1] = turn
+        return out
+
+    def predict(
+        self, observation: dict[str, NDArray[Any]], state: Any = None,
+        episode_start: Any = None, deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], None]:
+        """``(residual (2,), None)`` for one observation of :func:`reflex_wrapper`'s env (keys
+        ``base_action`` and ``proximity``)."""
+        for k in (BASE_KEY, PROXIMITY_KEY):
+            if k not in observation:
+                raise ValueError(
+                    f"observation: no {k!r} key (run the reflex on reflex_wrapper(env) with the "
+                    "proximity ring on)"
+                )
+        base = np.asarray(observation[BASE_KEY], dtype=np.float32).reshape(2)
+        want = self.desired(base, observation[PROXIMITY_KEY])
+        return np.clip((want - base) / REFLEX_SCALE, -1.0, 1.0).astype(np.float32), None
+
+    @classmethod
+    def from_env(cls, env: gym.Env[Any, Any]) -> WallReflex:
+        """The reflex for a (wrapped) ``GRRSlam-v0`` env with the proximity ring on."""
+        u: Any = env.unwrapped
+        n = int(u.config["egocentric"].get("n_proximity", 0))
+        if u.config["observation"] != "egocentric" or n == 0:
+            raise ValueError(
+                "the wall reflex needs the egocentric observation with the proximity ring "
+                "(config['observation'] = 'egocentric', config['egocentric']['n_proximity'] > 0)"
+            )
+        return cls(u.drive_spec(), n)
+
+
+def reflex_wrapper(env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:
+    """The explorer's residual wrapper at :data:`REFLEX_SCALE` (the reflex's env)."""
+    return GreedyResidual(env, scale=REFLEX_SCALE)
+
+
+def reflex_env_kwargs(env_kwargs: dict[str, Any], n_rays: int = 16) -> dict[str, Any]:
+    """``env_kwargs`` (``gym.make`` arguments, not modified) with the egocentric observation and
+    a proximity ring of ``n_rays`` unless it already has one."""
+    kw = copy.deepcopy(env_kwargs)
+    cfg = kw.setdefault("config", {})
+    cfg["observation"] = "egocentric"
+    ego = cfg.setdefault("egocentric", {})
+    if not ego.get("n_proximity"):
+        ego["n_proximity"] = n_rays
+    return kw
+
+
+def reflex_policy(env_kwargs: dict[str, Any] | None = None) -> PolicySpec:
+    """The :class:`~agents.evaluate.PolicySpec` of the reflex (name ``"greedy+reflex"``) on the
+    env of ``env_kwargs`` with the ring added (:func:`reflex_env_kwargs`)."""
+    return PolicySpec(
+        name="greedy+reflex",
+        factory=lambda env, seed: WallReflex.from_env(env),
+        env_kwargs=reflex_env_kwargs(env_kwargs or {}),
+        wrapper=reflex_wrapper,
+    )
+
+
+__all__ = [
+    "REFLEX_SCALE",
+    "WallReflex",
+    "reflex_env_kwargs",
+    "reflex_policy",
+    "reflex_wrapper",
+    "turning_radius",
+]
