@@ -34,6 +34,7 @@ and seed; ``--only-baselines`` fills the cache, e.g. while a model trains).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import time
@@ -86,7 +87,9 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
     if resampler is not None:
         kw["resampler"] = resampler
     key = {"policy": policy, "env_kwargs": kw, "episodes": episodes, "seed": seed}
-    cache = CACHE_DIR[0] / (label.replace("/", "_") + ".json") if baseline else None
+    digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
+    name = f"{label.replace('/', '_')}_{seed}_{episodes}_{digest[:12]}.json"
+    cache = CACHE_DIR[0] / name if baseline else None  # one file per baseline evaluation
     if cache is not None and cache.is_file():
         doc = json.loads(cache.read_text())
         if doc.get("key") == key:  # a baseline does not depend on the model: reuse it
@@ -177,6 +180,7 @@ def _table(world: str, res: dict[str, dict[str, Any]], lines: list[str]) -> dict
         f"(K = {ks.mean():.0f} steps on average) | |"
     )
     out["equal_time_pose_rms_vs_greedy"] = d.as_dict()
+    out["equal_time_pose_rms"] = {"policy": ra.tolist(), "greedy": rb.tolist()}  # for pooling
     col = [int(sum(e["collided"] for e in r["episodes"])) for r in (pol, gr, rnd)]
     lines.append(f"\nCollisions: policy {col[0]}/{n}, greedy {col[1]}/{n}, random {col[2]}/{n}.")
     g_lm = _values(gr, "landmarks").mean()

@@ -1,0 +1,150 @@
+"""Pool several seed sets of ``evaluate_exploration.py`` and score issue 13's goal on the pool.
+
+Forty episodes per world do not separate a policy level with the explorer from a slightly
+better or worse one, so the goal is scored on the pooled episodes of several seed sets (each
+evaluated by ``examples/evaluate_exploration.py --seed S --out DIR``)::
+
+    .venv/bin/python examples/pool_exploration.py DIR1 DIR2 DIR3 --out docs/results/exploration
+
+Every comparison is paired by episode seed (the sets must not overlap). Rows: landmarks,
+collisions, RMS pose error and the RMS pose error over equal driving time (per episode pair, the
+first ``K`` steps, ``K`` the shorter episode) on random worlds; landmarks on the paper world;
+and, where the sets were run with ``--reflex``, the explorer with the scripted wall reflex.
+Differences are :func:`grr_env.study.stats.paired_mean_difference` (mean, bootstrap 95%
+interval, Wilcoxon signed-rank p). The goal (issue 13): on random worlds at least greedy's
+landmarks, at most its collisions, an RMS pose error at most 1.25x greedy's and, over equal
+driving time, at most greedy's; on the paper world at least 0.9x greedy's landmarks.
+
+Writes ``OUT/pooled.md`` and ``OUT/pooled.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _episodes(doc: dict[str, Any], label: str) -> list[dict[str, Any]]:
+    return list(doc["runs"][label]["episodes"])
+
+
+def _pool(docs: list[dict[str, Any]], label: str) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    for d in docs:
+        out += _episodes(d, label)
+    seeds = [e["seed"] for e in out]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"{label}: the seed sets overlap (an episode seed appears twice)")
+    return out
+
+
+def _v(eps: list[dict[str, Any]], metric: str) -> np.ndarray:
+    return np.array([float(e[metric]) for e in eps], dtype=np.float64)
+
+
+def _check_paired(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> None:
+    if [e["seed"] for e in a] != [e["seed"] for e in b]:
+        raise ValueError("the policies' episodes are not paired by seed")
+
+
+def main() -> None:
+    from grr_env.study.stats import paired_mean_difference
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("dirs", nargs="+", type=Path, help="evaluate_exploration.py --out dirs")
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    docs = []
+    for d in args.dirs:
+        f = d / "results.json"
+        if not f.is_file():
+            raise SystemExit(f"{f}: not found (run examples/evaluate_exploration.py --out {d})")
+        docs.append(json.loads(f.read_text()))
+    reflex = all("random/reflex" in d["runs"] for d in docs)
+
+    def diff(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
+        return paired_mean_difference(a, b).as_dict()
+
+    def fmt(d: dict[str, Any], f: str = ".2f") -> str:
+        return (f"{d['diff']:+{f}} [{d['diff_low']:+{f}}, {d['diff_high']:+{f}}], "
+                f"p = {d['p']:.2g}")
+
+    res: dict[str, Any] = {"sets": [str(d) for d in args.dirs]}
+    lines = [f"Pooled over {', '.join(str(d) for d in args.dirs)} (paired by seed).\n"]
+    lines.append("| | policy | greedy | policy − greedy [95% CI], p | goal | met |")
+    lines.append("|---|---|---|---|---|---|")
+    goals: dict[str, bool] = {}
+    for world in ("random", "paper"):
+        pol, gr = _pool(docs, f"{world}/policy"), _pool(docs, f"{world}/greedy")
+        _check_paired(pol, gr)
+        n = len(pol)
+        lm = diff(_v(pol, "landmarks"), _v(gr, "landmarks"))
+        col = diff(_v(pol, "collided"), _v(gr, "collided"))
+        cp, cg = int(_v(pol, "collided").sum()), int(_v(gr, "collided").sum())
+        ratio = _v(pol, "landmarks").mean() / _v(gr, "landmarks").mean()
+        res[world] = {"episodes": n, "landmarks": lm, "collided": col, "collisions": [cp, cg],
+                      "landmark_ratio": ratio}
+        if world == "random":
+            goals["random landmarks >= greedy"] = lm["diff"] >= 0
+            goals["random collisions <= greedy"] = cp <= cg
+            lines.append(f"| random worlds ({n}): landmarks | {lm['treatment']:.1f} | "
+                         f"{lm['baseline']:.1f} | {fmt(lm)} | ≥ greedy | "
+                         f"{'yes' if lm['diff'] >= 0 else 'no'} ({ratio:.3f}×) |")
+            lines.append(f"| random worlds: collisions | {cp}/{n} | {cg}/{n} | {fmt(col)} | "
+                         f"≤ greedy | {'yes' if cp <= cg else 'no'} |")
+            pr = diff(_v(pol, "pose_rms"), _v(gr, "pose_rms"))
+            rr = pr["treatment"] / pr["baseline"]
+            goals["random pose RMS <= 1.25x greedy"] = rr <= 1.25
+            lines.append(f"| random worlds: RMS pose error [m] | {pr['treatment']:.3f} | "
+                         f"{pr['baseline']:.3f} | {fmt(pr, '.3f')} | ≤ 1.25× | "
+                         f"{'yes' if rr <= 1.25 else 'no'} ({rr:.2f}×) |")
+            et_p = np.concatenate([d["summary"]["random"]["equal_time_pose_rms"]["policy"]
+                                   for d in docs])
+            et_g = np.concatenate([d["summary"]["random"]["equal_time_pose_rms"]["greedy"]
+                                   for d in docs])
+            et = diff(et_p, et_g)
+            goals["random pose RMS, equal time <= greedy"] = et["diff"] <= 0
+            lines.append(f"| random worlds: RMS pose error, equal driving time [m] | "
+                         f"{et['treatment']:.3f} | {et['baseline']:.3f} | {fmt(et, '.3f')} | "
+                         f"≤ greedy | {'yes' if et['diff'] <= 0 else 'no'} |")
+            res[world].update({"pose_rms": pr, "equal_time_pose_rms": et})
+        else:
+            goals["paper landmarks >= 0.9x greedy"] = ratio >= 0.9
+            lines.append(f"| paper world ({n}): landmarks | {lm['treatment']:.1f} | "
+                         f"{lm['baseline']:.1f} | {fmt(lm)} | ≥ 0.9× | "
+                         f"{'yes' if ratio >= 0.9 else 'no'} ({ratio:.3f}×) |")
+            lines.append(f"| paper world: collisions | {cp}/{n} | {cg}/{n} | {fmt(col)} | | |")
+    res["goals"] = goals
+    res["goal_met"] = all(goals.values())
+    lines.append(f"\nIssue 13's goal on the pool: **{'met' if res['goal_met'] else 'not met'}**.")
+    if reflex:
+        lines.append("\n| the explorer + scripted wall reflex | reflex | policy − reflex, p "
+                     "| reflex − greedy, p |")
+        lines.append("|---|---|---|---|")
+        res["reflex"] = {}
+        for world in ("random", "paper"):
+            pol, gr, rf = (_pool(docs, f"{world}/{p}") for p in ("policy", "greedy", "reflex"))
+            _check_paired(pol, rf)
+            for m in ("landmarks", "collided", "pose_rms"):
+                d1 = diff(_v(pol, m), _v(rf, m))
+                d2 = diff(_v(rf, m), _v(gr, m))
+                f = ".3f" if m == "pose_rms" else ".2f"
+                lines.append(f"| {world}: {m} | {d1['baseline']:{f}} | {fmt(d1, f)} | "
+                             f"{fmt(d2, f)} |")
+                res["reflex"].setdefault(world, {})[m] = {"policy_vs_reflex": d1,
+                                                          "reflex_vs_greedy": d2}
+            res["reflex"][world]["collisions"] = int(_v(rf, "collided").sum())
+    text = "\n".join(lines) + "\n"
+    print(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "pooled.md").write_text(text)
+    (args.out / "pooled.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
+    print(f"wrote {args.out / 'pooled.md'} and {args.out / 'pooled.json'}")
+
+
+if __name__ == "__main__":
+    main()
