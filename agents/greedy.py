@@ -206,7 +206,7 @@ class GreedyExplorer:
         wall_weight: path cost weight near walls [m] (see :class:`FrontierGrid`).
         uturn_penalty: extra path cost [m] of routes that start by turning around; the
             default (1 km) forbids it wherever a route ahead exists (a 2.5 m corridor is
-            narrower than the car's 1.7 m turning circle plus its body).
+            no wider than the car's 2 m turning circle plus its 0.5 m body).
         lookahead: pure-pursuit lookahead distance [m].
         revisit_radius: a revisited landmark counts as reached within this distance [m].
         max_deviation: replan when the estimated pose is this far from the planned path [m].

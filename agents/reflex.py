@@ -9,17 +9,25 @@ explorer's action through unless a wall is near ahead, and then turns away from 
 
 **Rule** (constants from the vehicle's geometry, set once, not tuned on any episode):
 
-* *Front clearance* ``c``: the shortest ring range within ``front_angle`` (30 deg) of the heading,
-  minus the robot radius [m]. At 30 deg the side walls of a corridor ``w`` wide are
-  ``w / 2 / sin 30 = w`` away along the edge rays, so driving straight down a corridor wider than
-  the trigger distance does not trigger it.
-* *Trigger* ``d``: the vehicle's minimum turning radius (``wheelbase / tan(max_steer)`` for the
-  bicycle, ``speed / max_turn_rate`` for the unicycle; 0.87 m for the default car) — the room a
-  car needs to turn away from a wall it drives at.
+* *Direction of travel*: the heading plus the applied steering angle (the bicycle's reference
+  point moves along ``theta + G``; the applied steering is the observation's ``motion[1]`` times
+  its limit), the heading for the unicycle.
+* *Front clearance* ``c``: the shortest ring range within ``front_angle`` (30 deg) of the
+  direction of travel, minus the robot radius [m] (with the default 16 rays, 22.5 deg apart,
+  two or three rays; the ray nearest the direction always).
+* *Trigger* ``d``: the vehicle's minimum turning radius (``wheelbase / sin(max_steer)`` for the
+  bicycle, whose heading changes at ``V sin(G) / wheelbase``; ``speed / max_turn_rate`` for the
+  unicycle; 1.0 m for the default car) — the room a car needs to turn away from a wall it drives
+  at. The ring must reach farther than ``d + robot_radius`` (``ValueError`` otherwise: the
+  reflex would fire on every step).
 * While ``c < d``: steer at full lock towards the side whose ring rays (0..90 deg left against
-  0..90 deg right) read more free range in total, and drive at ``max(0.25, c / d)`` of the
-  explorer's speed command (slower as the wall nears, never stopped: a car cannot turn in place).
-  Otherwise: the explorer's action.
+  0..90 deg right of the heading) read more free range in total, and drive at
+  ``max(0.25, c / d)`` of the explorer's speed command (slower as the wall nears, never stopped:
+  a car cannot turn in place). Otherwise: the explorer's action.
+
+A first version (evaluated once, reported in the policy's README) looked along the heading only
+and used ``wheelbase / tan(max_steer)`` (0.87 m): it missed walls on the side the car was
+already steering towards.
 
 It is a residual policy on the greedy explorer's wrapper (:class:`agents.residual.GreedyResidual`
 with ``scale = 2``, so the residual ``(desired - base) / 2`` in ``[-1, 1]`` applies ``desired``
@@ -47,10 +55,12 @@ REFLEX_SCALE = 2.0
 
 
 def turning_radius(spec: DriveSpec) -> float:
-    """The vehicle's minimum turning radius [m] at its cruise speed (see the module docstring)."""
+    """The vehicle's minimum turning radius [m] at its cruise speed: ``wheelbase /
+    sin(max_steer)`` for the bicycle (:mod:`filters.motion`: ``theta' = theta + V dt sin(G) /
+    wheelbase``), ``speed / max_turn_rate`` for the unicycle."""
     sim = spec.sim
     if sim.motion == "bicycle":
-        return sim.wheelbase / math.tan(sim.max_steer)
+        return sim.wheelbase / math.sin(sim.max_steer)
     return sim.speed / sim.max_turn_rate
 
 
@@ -70,25 +80,42 @@ class WallReflex:
         trigger: float | None = None,
     ) -> None:
         if isinstance(n_rays, bool) or not isinstance(n_rays, int) or n_rays < 4:
-            raise ValueError(f"n_rays: expected an int >= 4 (the ring's rays), got {n_rays!r}")
+            raise ValueError(
+                f"n_rays (config['egocentric']['n_proximity']): expected an int >= 4, got "
+                f"{n_rays!r}"
+            )
+        if not (math.isfinite(front_angle) and 0 < front_angle <= math.pi):
+            raise ValueError(f"front_angle: expected a number in (0, pi], got {front_angle!r}")
         self.spec = spec
         self.n_rays = n_rays
+        self.front_angle = float(front_angle)
         self.trigger = turning_radius(spec) if trigger is None else float(trigger)
         if not (math.isfinite(self.trigger) and self.trigger > 0):
             raise ValueError(f"trigger: expected a finite number > 0, got {trigger!r}")
-        ang = np.remainder(2.0 * np.pi * np.arange(n_rays) / n_rays + np.pi, 2.0 * np.pi) - np.pi
-        self._front = np.abs(ang) <= front_angle + 1e-9
-        self._left = (ang > 0) & (ang <= 0.5 * np.pi + 1e-9)
-        self._right = (ang < 0) & (ang >= -0.5 * np.pi - 1e-9)
+        self._angles = 2.0 * np.pi * np.arange(n_rays) / n_rays
+        rel = np.remainder(self._angles + np.pi, 2.0 * np.pi) - np.pi  # (-pi, pi] from heading
+        self._left = (rel > 0) & (rel <= 0.5 * np.pi + 1e-9)
+        self._right = (rel < 0) & (rel >= -0.5 * np.pi - 1e-9)
 
-    def desired(self, base: NDArray[Any], ring: NDArray[Any]) -> NDArray[np.float32]:
-        """``(2,)`` the action to apply given the explorer's ``base`` ``(2,)`` and the ring
-        ``(n_rays,)`` [m]."""
+    def front(self, steer: float) -> NDArray[np.bool_]:
+        """``(n_rays,)`` the rays within ``front_angle`` of the direction of travel, ``steer``
+        [rad] from the heading (never empty: the ray nearest the direction is always in)."""
+        rel = np.abs(np.remainder(self._angles - steer + np.pi, 2.0 * np.pi) - np.pi)
+        out = rel <= self.front_angle + 1e-9
+        out[int(np.argmin(rel))] = True
+        return out
+
+    def desired(
+        self, base: NDArray[Any], ring: NDArray[Any], steer: float = 0.0
+    ) -> NDArray[np.float32]:
+        """``(2,)`` the action to apply given the explorer's ``base`` ``(2,)``, the ring
+        ``(n_rays,)`` [m] and the applied steering angle ``steer`` [rad] (direction of travel
+        relative to the heading; 0 for the unicycle)."""
         ring = np.asarray(ring, dtype=np.float64).reshape(-1)
         if ring.shape != (self.n_rays,):
             raise ValueError(f"proximity: expected shape ({self.n_rays},), got {ring.shape}")
         base = np.asarray(base, dtype=np.float32).reshape(2)
-        clearance = float(ring[self._front].min()) - self.spec.sim.robot_radius
+        clearance = float(ring[self.front(steer)].min()) - self.spec.sim.robot_radius
         if clearance >= self.trigger:
             return base.copy()
         command = self.spec.action_to_command(base)
@@ -111,7 +138,10 @@ class WallReflex:
                     "proximity ring on)"
                 )
         base = np.asarray(observation[BASE_KEY], dtype=np.float32).reshape(2)
-        want = self.desired(base, observation[PROXIMITY_KEY])
+        steer = 0.0
+        if self.spec.sim.motion == "bicycle" and "motion" in observation:
+            steer = float(np.asarray(observation["motion"]).reshape(-1)[1]) * self.spec.turn_limit
+        want = self.desired(base, observation[PROXIMITY_KEY], steer)
         return np.clip((want - base) / REFLEX_SCALE, -1.0, 1.0).astype(np.float32), None
 
     @classmethod
@@ -124,7 +154,16 @@ class WallReflex:
                 "the wall reflex needs the egocentric observation with the proximity ring "
                 "(config['observation'] = 'egocentric', config['egocentric']['n_proximity'] > 0)"
             )
-        return cls(u.drive_spec(), n)
+        reflex = cls(u.drive_spec(), n)
+        reach = float(u.config["egocentric"].get("proximity_range", 2.0))
+        radius = reflex.spec.sim.robot_radius
+        if reach <= reflex.trigger + radius:
+            raise ValueError(
+                f"config['egocentric']['proximity_range'] = {reach:g} m: the wall reflex needs a "
+                f"ring reaching farther than its trigger plus the robot radius "
+                f"({reflex.trigger:.3g} + {radius:g} m), or it fires on every step"
+            )
+        return reflex
 
 
 def reflex_wrapper(env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:

@@ -59,7 +59,8 @@ Why: the ``explorer`` policy crashed in every paper-world episode driving at ful
 sparse -5) did not teach it to slow down near walls; this term gives a dense cost of speed near
 a wall ahead, which slowing down or keeping to the corridor's middle removes. ``gap_scale`` 1 m:
 the term starts 1.25 m from a wall ahead (a 2.5 m corridor's half width; the robot turns on a
-0.87 m radius and drives 0.1 m a step at full speed), and is 0 on a 2.5 m corridor's centre line.
+1.0 m radius, ``wheelbase / sin(max_steer)``, and drives 0.1 m a step at full speed), and is 0
+on a 2.5 m corridor's centre line.
 Weight 0.1: full speed with a 0.15 m gap costs 0.085 a step, and a corner taken at full speed
 about 0.4, i.e. under half a landmark, well below what a crash costs (5 plus the landmarks it
 forfeits), so it cannot make crashing pay.

@@ -26,9 +26,10 @@ is dropped), so every model is compared on the same worlds. Paired differences a
 Wilcoxon signed-rank p). The RMS pose error is also compared over equal driving time (the first
 ``K`` steps, ``K`` the shorter episode of the pair; :func:`agents.evaluate.equal_time_pose_rms`).
 
-Writes ``OUT/results.json`` and ``OUT/results.md`` (the tables). Greedy and random results do
-not depend on the model and are cached in ``--cache`` (keyed by their env arguments, episodes
-and seed; ``--only-baselines`` fills the cache, e.g. while a model trains).
+Writes ``OUT/results.json`` and ``OUT/results.md`` (the tables). Every evaluation is cached in
+``--cache``, one file each, keyed by the policy (a baseline's name and behaviour version, a
+model's file contents), the env arguments, episodes and seed; the baselines do not depend on the
+model, so ``--only-baselines`` fills the cache while a model trains.
 """
 
 from __future__ import annotations
@@ -45,6 +46,10 @@ from typing import Any
 import numpy as np
 
 MODEL = Path("agents/pretrained/exploration")
+
+#: Behaviour version of each cached baseline, part of its cache key: bump it when the baseline's
+#: code changes what it does (the reflex's 2: direction of travel and the sin turning radius).
+BASELINE_VERSIONS: dict[str, int] = {"greedy": 1, "random": 1, "reflex": 2}
 
 #: (metric, label, format) rows of the tables.
 ROWS: tuple[tuple[str, str, str], ...] = (
@@ -86,13 +91,16 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
     kw.setdefault("config", {}).pop("random_world", None)
     if resampler is not None:
         kw["resampler"] = resampler
-    key = {"policy": policy, "env_kwargs": kw, "episodes": episodes, "seed": seed}
+    key = {"policy": policy, "env_kwargs": kw, "episodes": episodes, "seed": seed,
+           "version": BASELINE_VERSIONS.get(policy)}
+    if not baseline:  # a model is keyed by its files' contents, not by where it lies
+        key["policy"] = "model " + _model_digest(policy)
     digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
     name = f"{label.replace('/', '_')}_{seed}_{episodes}_{digest[:12]}.json"
-    cache = CACHE_DIR[0] / name if baseline else None  # one file per baseline evaluation
+    cache = CACHE_DIR[0] / name  # one file per evaluation
     if cache is not None and cache.is_file():
         doc = json.loads(cache.read_text())
-        if doc.get("key") == key:  # a baseline does not depend on the model: reuse it
+        if doc.get("key") == key:  # the same policy, env, episodes and seed: reuse it
             return dict(doc["result"])
     rep = evaluate(spec, episodes, seed, env_kwargs=kw)
     result = {
@@ -102,10 +110,22 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
         "env_kwargs": rep.env_kwargs,
         "seconds": time.perf_counter() - t0,
     }
-    if cache is not None:
+    if cache is not None:  # written whole, then renamed: an interrupted run leaves no half file
         cache.parent.mkdir(parents=True, exist_ok=True)
-        cache.write_text(json.dumps({"key": key, "result": result}, default=str))
+        tmp = cache.with_suffix(".part")
+        tmp.write_text(json.dumps({"key": key, "result": result}, default=str))
+        tmp.replace(cache)
     return result
+
+
+def _model_digest(model: str) -> str:
+    """SHA-1 of a run directory's ``model.zip`` and ``config.json`` (or of a model file)."""
+    p = Path(model)
+    files = [p / "model.zip", p / "config.json"] if p.is_dir() else [p]
+    h = hashlib.sha1()
+    for f in files:
+        h.update(f.read_bytes())
+    return h.hexdigest()
 
 
 def _model_env_kwargs(model: str) -> dict[str, Any]:

@@ -64,6 +64,14 @@ def main() -> None:
         if not f.is_file():
             raise SystemExit(f"{f}: not found (run examples/evaluate_exploration.py --out {d})")
         docs.append(json.loads(f.read_text()))
+    for label in ("random/policy", "paper/policy"):
+        kws = {json.dumps(d["runs"][label]["env_kwargs"], sort_keys=True) for d in docs}
+        if len(kws) != 1:
+            raise SystemExit(f"{label}: the sets were run with different env arguments (models)")
+    for d, path in zip(docs, args.dirs, strict=True):
+        if "equal_time_pose_rms" not in d["summary"]["random"]:
+            raise SystemExit(f"{path}: no per-episode equal-time errors (re-run "
+                             "evaluate_exploration.py, which writes them)")
     reflex = all("random/reflex" in d["runs"] for d in docs)
 
     def diff(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:

@@ -443,7 +443,7 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
     | `motion`         | (2,)  | applied speed / max speed, steering / its limit      |
     | `proximity`      | (m,)  | only with `n_proximity = m > 0` (off by default): a  |
     |                  |       | proximity ring, ranges to the real walls from the    |
-    |                  |       | *true* pose, capped at 2 m (a bumper / sonar ring)   |
+    |                  |       | *true* pose, capped at `proximity_range` (2 m)       |
 
     (6) forward, left [m] in the robot frame (clipped to +-12 m), their std [m], 1 if the slot
     is used; nearest first. (7) 16 rays from the heading anticlockwise, capped at 10 m.

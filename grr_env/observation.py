@@ -487,6 +487,8 @@ def observe(
             proximity_range: :class:`EgoParams` (``n_proximity = 0``: no ring, ``starts`` has
             one offset per key of :data:`KEYS`).
     """
+    if n_proximity > 0 and starts.shape[0] < 8:
+        raise ValueError("observe: n_proximity > 0 needs the ring's offset in starts (layout(p))")
     K = out.shape[0]
     NX, NY = free.shape[1], free.shape[2]
     dist = np.empty(NX * NY, dtype=np.int64)

@@ -32,7 +32,9 @@ parameter                     default     reasoning
 ============================  ==========  =========================================================
 ``speed``, ``max_speed``      1.0 m/s     walking pace, typical of indoor mobile robots
 ``wheelbase``                 0.5 m       small car-like robot; at full lock the turning radius is
-                                          0.87 m, inside a 2.5 m corridor's half width (1.25 m)
+                                          1.0 m (``wheelbase / sin(max_steer)``: the model turns
+                                          at ``V sin(G) / wheelbase``), inside a 2.5 m corridor's
+                                          half width (1.25 m)
 ``max_steer``                 30 deg      Bailey's
 ``max_steer_rate``            50 deg/s    Bailey's steering reaches full lock in 1.1 wheelbases
                                           of travel (1.5 s at 3 m/s over 4 m); the same in

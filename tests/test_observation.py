@@ -208,7 +208,7 @@ def test_proximity_ring_changes_nothing_else() -> None:
         keys = sorted(obs)
         seq = [np.concatenate([obs[k] for k in ego.KEYS])]
         ring = [obs.get("proximity")]
-        rewards, poses = [], []
+        rewards, poses = [], [env.unwrapped.true_pose]  # the ring at reset reads the start
         for i in range(60):
             obs, r, term, trunc, _ = env.step(np.array([0.6, math.sin(i / 7)], dtype=np.float32))
             assert env.observation_space.contains(obs)
@@ -230,10 +230,10 @@ def test_proximity_ring_changes_nothing_else() -> None:
     world = gym.make("GRRSlam-v0", world="random", config=EGO).unwrapped
     world.reset(seed=9)
     walls = np.asarray(world.world.walls, dtype=np.float64)
-    for pose, r in zip(p1, ring[1:], strict=True):
+    for pose, r in zip(p1, ring, strict=True):
         phi = pose[2] + 2 * np.pi * np.arange(8) / 8
         np.testing.assert_allclose(r, _cast(walls, pose[:2], phi, 2.0), rtol=1e-5, atol=1e-5)
-    assert min(r.min() for r in ring[1:]) < 2.0  # the walls came within range
+    assert min(r.min() for r in ring) < 2.0  # the walls came within range
 
 
 def _cast(walls: np.ndarray, xy: np.ndarray, phi: np.ndarray, rmax: float) -> np.ndarray:

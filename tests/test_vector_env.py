@@ -300,6 +300,10 @@ def test_proximity_ring_equals_single_envs() -> None:
         config=cfg,
     )
     assert counts["autoreset"] >= 3
+    v = GRRSlamVectorEnv(num_envs=2, n_particles=4, world="random", config=cfg)
+    obs, _ = v.reset(seed=4)
+    assert obs["proximity"].shape == (2, 12)
+    assert (obs["proximity"] <= 2.0).all() and (obs["proximity"] > 0.25).all()
 
 
 def test_egocentric_same_step_explored_grid_and_final_obs() -> None:
