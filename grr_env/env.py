@@ -590,7 +590,9 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
 
     ## Version History
 
-    * v0: Initial version.
+    * v0: Initial version. Later additions keep every default observation, reward and random
+      stream unchanged: the `egocentric` observation (`config["observation"]`) and, in it, the
+      optional proximity ring (`config["egocentric"]["n_proximity"]`, off by default).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}  # noqa: RUF012
