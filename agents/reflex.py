@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from agents.evaluate import PolicySpec
 from agents.residual import BASE_KEY, GreedyResidual
 from grr_env.env import DriveSpec
-from grr_env.observation import PROXIMITY_KEY
+from grr_env.observation import PROXIMITY_KEY, EgoParams
 
 #: Residual scale of the reflex's wrapper: ``clip(base + 2 * (desired - base) / 2) = desired``.
 REFLEX_SCALE = 2.0
@@ -148,14 +148,15 @@ class WallReflex:
     def from_env(cls, env: gym.Env[Any, Any]) -> WallReflex:
         """The reflex for a (wrapped) ``GRRSlam-v0`` env with the proximity ring on."""
         u: Any = env.unwrapped
-        n = int(u.config["egocentric"].get("n_proximity", 0))
+        params = EgoParams.from_dict(u.config["egocentric"])  # the defaults live there
+        n = params.n_proximity
         if u.config["observation"] != "egocentric" or n == 0:
             raise ValueError(
                 "the wall reflex needs the egocentric observation with the proximity ring "
                 "(config['observation'] = 'egocentric', config['egocentric']['n_proximity'] > 0)"
             )
         reflex = cls(u.drive_spec(), n)
-        reach = float(u.config["egocentric"].get("proximity_range", 2.0))
+        reach = float(params.proximity_range)
         radius = reflex.spec.sim.robot_radius
         if reach <= reflex.trigger + radius:
             raise ValueError(

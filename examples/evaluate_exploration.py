@@ -98,7 +98,7 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
     digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
     name = f"{label.replace('/', '_')}_{seed}_{episodes}_{digest[:12]}.json"
     cache = CACHE_DIR[0] / name  # one file per evaluation
-    if cache is not None and cache.is_file():
+    if cache.is_file():
         doc = json.loads(cache.read_text())
         if doc.get("key") == key:  # the same policy, env, episodes and seed: reuse it
             return dict(doc["result"])
@@ -110,11 +110,11 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
         "env_kwargs": rep.env_kwargs,
         "seconds": time.perf_counter() - t0,
     }
-    if cache is not None:  # written whole, then renamed: an interrupted run leaves no half file
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cache.with_suffix(".part")
-        tmp.write_text(json.dumps({"key": key, "result": result}, default=str))
-        tmp.replace(cache)
+    # written whole, then renamed: an interrupted run leaves no half file
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    tmp = cache.with_suffix(".part")
+    tmp.write_text(json.dumps({"key": key, "result": result}, default=str))
+    tmp.replace(cache)
     return result
 
 
