@@ -36,8 +36,10 @@ deterministic policy parks at the start (speed 0 for 1,952 steps, return 25.6, 5
 The only terms that are not potential-based shaping are then ``discovery`` (bounded by the
 landmark count) and ``collision``.
 
-:data:`EXPLORER` (``"explorer"``, the shipped policy's, ``agents/pretrained/exploration``) is
-:data:`EXPLORATION` with ``collision`` -5. With the egocentric observation
+:data:`EXPLORER` (``"explorer"``, the preset the shipped policy starts from,
+``agents/pretrained/exploration``, which overrides two weights through ``--env-config``:
+``collision`` -20 and ``accuracy`` 0.2, the reasons in its README) is :data:`EXPLORATION` with
+``collision`` -5. With the egocentric observation
 (:mod:`grr_env.observation`: wall ranges and a frontier direction) driving pays from the first
 rollouts, so the "stand still is safest" trap that argued for -1 is gone, while the goal is to
 crash no more often than the greedy explorer: measured on random worlds (20 dev episodes, seeds
@@ -96,8 +98,9 @@ EXPLORATION: Final[dict[str, float]] = {
     "step": 0.0,
 }
 
-#: Preset of the shipped learned explorer (``agents/pretrained/exploration``; see the module
-#: docstring): :data:`EXPLORATION` with a five-landmark collision penalty.
+#: Preset the shipped learned explorer starts from (``agents/pretrained/exploration``, with its
+#: own overrides; see the module docstring): :data:`EXPLORATION` with a five-landmark collision
+#: penalty.
 EXPLORER: Final[dict[str, float]] = {**EXPLORATION, "collision": -5.0}
 
 #: :data:`EXPLORER`'s env weights; the preset adds the ``clearance`` shaping term

@@ -2,17 +2,19 @@
 
 Run from the project root (the shipped policy by default)::
 
-    .venv/bin/python examples/evaluate_exploration.py --workers 2
+    .venv/bin/python examples/evaluate_exploration.py --workers 2 --reflex
+    .venv/bin/python examples/evaluate_exploration.py --workers 2 --reflex --seed 6000
     .venv/bin/python examples/evaluate_exploration.py --model runs/x --random-episodes 20
-    .venv/bin/python examples/evaluate_exploration.py --seed 2000 --out /tmp/seeds2000
+    .venv/bin/python examples/evaluate_exploration.py --seed 7000 --out /tmp/seeds7000
 
 Forty episodes do not separate a policy that is level with the explorer from one slightly better
-or worse (the paired spread is about 8 landmarks per episode): the README pools the default
-seeds with a second set (``--seed 2000``).
+or worse (the paired spread is about 8 landmarks per episode): the README pools two sets,
+``--seed 5000`` and ``--seed 6000`` (``examples/pool_exploration.py``).
 
 What it runs, all with the model's own env settings (filter, resampler, particles, reward) and
-episode seeds ``seed, seed + 1, ...`` (default 1000: never used in training, whose envs are
-seeded ``0, 1, ...`` once and then run on):
+episode seeds ``seed, seed + 1, ...`` (default 5000, the shipped policy's first fresh set; any
+seed below 100,000 is outside training, whose envs are seeded once and then run on, and
+validation, seeds 100,000+):
 
 1. the policy, greedy and random on random worlds (``--random-episodes``) and on the paper world
    (``--paper-episodes``), paired by seed (same world, same start, same noise stream);
@@ -26,7 +28,8 @@ is dropped), so every model is compared on the same worlds. Paired differences a
 Wilcoxon signed-rank p). The RMS pose error is also compared over equal driving time (the first
 ``K`` steps, ``K`` the shorter episode of the pair; :func:`agents.evaluate.equal_time_pose_rms`).
 
-Writes ``OUT/results.json`` and ``OUT/results.md`` (the tables). Every evaluation is cached in
+Writes ``OUT/results.json`` and ``OUT/results.md`` (the tables; ``OUT`` defaults to
+``docs/results/exploration/seeds<seed>``). Every evaluation is cached in
 ``--cache``, one file each, keyed by the policy (a baseline's name and behaviour version, a
 model's file contents), the env arguments, episodes and seed; the baselines do not depend on the
 model, so ``--only-baselines`` fills the cache while a model trains.
@@ -242,9 +245,10 @@ def main() -> None:
     ap.add_argument("--random-episodes", type=int, default=40)
     ap.add_argument("--paper-episodes", type=int, default=10)
     ap.add_argument("--filter-episodes", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=5000)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=Path("docs/results/exploration"))
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output directory (default docs/results/exploration/seeds<seed>)")
     ap.add_argument("--cache", default="runs/eval_cache",
                     help="baseline results are cached here (they do not depend on the model)")
     ap.add_argument("--only-baselines", action="store_true",
@@ -254,6 +258,8 @@ def main() -> None:
                          "proximity ring (agents/reflex.py), the baseline of a policy that "
                          "reads the ring")
     args = ap.parse_args()
+    if args.out is None:
+        args.out = Path("docs/results/exploration") / f"seeds{args.seed}"
 
     m = args.model
     jobs = [
