@@ -58,8 +58,14 @@ def _sample(rng: np.random.Generator, x: np.ndarray, p: np.ndarray) -> np.ndarra
     return x + chol @ rng.standard_normal(3)
 
 
-def run_bailey(trace: Trace, n: int, seed: int) -> float:
-    """Position RMSE [m] (weighted mean of the particles' poses at every control step)."""
+def run_bailey(trace: Trace, n: int, seed: int, steps: int | None = None) -> float:
+    """Position RMSE [m] (weighted mean of the particles' poses at every control step) over the
+    first ``steps`` control steps (default: all).
+
+    It draws from ``np.random.default_rng(seed)`` in the order ``fastslam2`` does (``N x 3``
+    standard normals at each step that samples, ``N`` uniforms at each stratified resampling),
+    so ``fastslam2`` with ``pose_floor=0`` and ``refine="sequential"`` (Bailey's choices) and the
+    same seed runs the same filter to rounding (``tests/test_fastslam_bailey.py``)."""
     rng = np.random.default_rng(seed)
     prm = trace.filter_params()
     q, r, wb = np.asarray(prm["control_cov"]), np.asarray(prm["obs_cov"]), prm["wheelbase"]
@@ -72,8 +78,9 @@ def run_bailey(trace: Trace, n: int, seed: int) -> float:
     seen = np.zeros(f, dtype=bool)
     assert trace.true_poses is not None
     truth = trace.true_poses[1:]
-    err2 = np.empty(len(trace))
-    for t in range(len(trace)):
+    t_n = len(trace) if steps is None else min(int(steps), len(trace))
+    err2 = np.empty(t_n)
+    for t in range(t_n):
         (v, g), dt = trace.controls[t], float(trace.dt[t])
         # predict: Pv <- Gv Pv Gv^T + Gu Q Gu^T (Jacobians at the pose before), mean noise-free
         a = g + xv[:, 2]
