@@ -65,15 +65,16 @@ def variant_params(spec: str) -> dict[str, Any]:
 
 
 def replay(trace: Trace, proposal: str, particles: int, resampler: str,
-           threshold: float | None, seed: int) -> dict[str, float]:
-    """One run's per-run figures (module docstring); ``proposal`` is a variant spec."""
+           threshold: float | None, seed: int, steps: int | None = None) -> dict[str, float]:
+    """One run's per-run figures (module docstring) over the first ``steps`` control steps
+    (default: all); ``proposal`` is a variant spec."""
     flt = filters.make("fastslam2", resampler=resampler,
                        n_particles=particles, seed=seed, resample_threshold=threshold,
                        **{**trace.filter_params(), **variant_params(proposal)})
     flt.reset(trace.initial_pose)
     assert trace.true_poses is not None
     truth = trace.true_poses[1:]
-    t_n = len(trace)
+    t_n = len(trace) if steps is None else min(int(steps), len(trace))
     est = np.empty((t_n, 3))
     ess, nees, times = [], [], np.empty(t_n)
     resamples = 0
@@ -92,6 +93,7 @@ def replay(trace: Trace, proposal: str, particles: int, resampler: str,
         if weighs:
             ess.append(b.ess)
             nees.append(float(metrics.pose_nees(b.pose_mean, b.pose_cov, truth[t])))
+    truth = truth[:t_n]
     err = np.hypot(est[:, 0] - truth[:, 0], est[:, 1] - truth[:, 1])
     head = wrap_angle(est[:, 2] - truth[:, 2])
     return {
