@@ -97,6 +97,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         validate_every=args.validate_every or None,
         validation_episodes=args.validation_episodes,
         validation_seed=args.validation_seed,
+        validation_select=args.validation_select,
     )
     res = train(cfg, args.out)
     print(f"saved {res.model_path} and {res.config_path}")
@@ -163,6 +164,13 @@ def register_train(subparsers: Any) -> None:
         type=non_negative_int,
         default=100_000,
         help="first validation episode seed (keep it apart from evaluation seeds)",
+    )
+    p.add_argument(
+        "--validation-select",
+        choices=("return", "goals"),  # agents.validation.SELECT_RULES (tested)
+        default="return",
+        help="model selection: the best mean return, or the exploration goals against the "
+        "greedy explorer on the same episodes, equal-time pose error first (agents.validation)",
     )
     p.add_argument("--tensorboard", action="store_true", help="log to OUT/tb")
     p.add_argument(

@@ -214,6 +214,17 @@ def baseline(name: str) -> PolicySpec:
     return PolicySpec(name=name, factory=_BASELINE_FACTORIES[name])
 
 
+def baseline_env_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """A model's env arguments for a scripted baseline on the same episodes: the same worlds,
+    noise and rewards, with the ``belief`` observation the baselines read (a deep copy; the
+    ``egocentric`` block is dropped)."""
+    kw = copy.deepcopy(env_kwargs)
+    cfg = kw.setdefault("config", {})
+    cfg["observation"] = "belief"
+    cfg.pop("egocentric", None)
+    return kw
+
+
 def model_policy(
     path: str | Path, algo: str | None = None, deterministic: bool = True
 ) -> PolicySpec:
@@ -506,6 +517,7 @@ __all__ = [
     "Policy",
     "PolicySpec",
     "baseline",
+    "baseline_env_kwargs",
     "equal_time_pose_rms",
     "evaluate",
     "evaluate_paired",

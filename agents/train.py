@@ -76,7 +76,7 @@ from agents.curve import LearningCurveCallback
 from agents.observations import WallRanges
 from agents.residual import BASE_POLICIES, residual_wrapper
 from agents.rewards import ClearanceShaping, reward_preset, shaping_weights, with_reward
-from agents.validation import ValidationCallback
+from agents.validation import SELECT_RULES, ValidationCallback
 from grr_env.registration import ENV_ID
 
 #: Algorithms by name.
@@ -200,6 +200,9 @@ class TrainConfig:
             final model).
         validation_episodes: episodes per validation.
         validation_seed: first validation episode seed (disjoint from the evaluation seeds).
+        validation_select: the model-selection rule (:data:`agents.validation.SELECT_RULES`):
+            ``"return"`` (the best mean return) or ``"goals"`` (the exploration goals against
+            the greedy explorer on the same episodes, the equal-time pose error first).
     """
 
     algo: str = "ppo"
@@ -224,6 +227,7 @@ class TrainConfig:
     validate_every: int | None = None
     validation_episodes: int = 20
     validation_seed: int = 100_000
+    validation_select: str = "return"
 
     def validate(self) -> None:
         """``ValueError``/``TypeError`` naming the bad field."""
@@ -299,6 +303,11 @@ class TrainConfig:
             if isinstance(v, bool) or not isinstance(v, int) or v < (1 if "ep" in name else 0):
                 bound = 1 if "ep" in name else 0
                 raise ValueError(f"{name}: expected an int >= {bound}, got {v!r}")
+        if self.validation_select not in SELECT_RULES:
+            raise ValueError(
+                f"validation_select: unknown {self.validation_select!r}; valid: "
+                f"{', '.join(SELECT_RULES)}"
+            )
         ve = self.validate_every
         if ve is not None and (isinstance(ve, bool) or not isinstance(ve, int) or ve < 1):
             raise ValueError(f"validate_every: expected None or an int >= 1, got {ve!r}")
@@ -625,7 +634,7 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
         check = (
             ValidationCallback(
                 config, out, config.validate_every, config.validation_episodes,
-                config.validation_seed,
+                config.validation_seed, select=config.validation_select,
             )
             if config.validate_every is not None
             else None
@@ -679,6 +688,16 @@ def _select_best(check: ValidationCallback, model: BaseAlgorithm, out: Path) -> 
         "validation_return": best.ret,
         "validation_landmarks": best.landmarks,
         "validation_collisions": best.collisions,
+        "validation_pose_rms": best.pose_rms,
+        "validation_select": check.select,
+        **(
+            {
+                "validation_equal_time_vs_greedy": best.equal_time_vs_greedy,
+                "validation_eligible": best.eligible,
+            }
+            if check.select == "goals"
+            else {}
+        ),
         "validation_episodes": check.episodes,
         "validation_seed": check.seed,
         "final_timesteps": final.timesteps,

@@ -70,7 +70,7 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
-    from agents.evaluate import evaluate, model_policy, resolve_policy
+    from agents.evaluate import baseline_env_kwargs, evaluate, model_policy, resolve_policy
 
     label, policy, world, episodes, seed, resampler = args
     t0 = time.perf_counter()
@@ -86,8 +86,7 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
             json.dumps(_model_env_kwargs(MODEL_PATH[0]) if baseline else spec.env_kwargs)
         )
     if policy in ("greedy", "random"):  # the same env and rewards, the belief observation
-        kw.setdefault("config", {})["observation"] = "belief"
-        kw["config"].pop("egocentric", None)
+        kw = baseline_env_kwargs(kw)
     kw["world"] = world
     # Evaluated on the env's default random worlds, whatever the training distribution was
     # (a model may train on wider worlds, ``config["random_world"]``): one table for all models.

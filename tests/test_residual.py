@@ -156,3 +156,87 @@ def test_validation_ships_the_best_validated_model(tmp_path: Path) -> None:
     assert (tmp_path / "final" / "model.zip").is_file()
     if best != len(rows) - 1:
         assert weights(tmp_path / "model.zip") != weights(tmp_path / "final" / "model.zip")
+
+
+def test_goals_selection_ranks_eligible_models_by_equal_time_error() -> None:
+    """``select="goals"``: a model meeting the other goals beats every one that does not, even
+    with a far lower return; eligible models rank by the equal-time pose error difference
+    (lower first); ineligible ones by return; ``"return"`` ignores eligibility."""
+    from agents.validation import ValidationScore
+
+    def s(ret: float, et: float, ok: bool) -> ValidationScore:
+        return ValidationScore(0, ret, 30.0, 5, 0.4, equal_time_vs_greedy=et, eligible=ok)
+
+    lax, strict, rich = s(100.0, 0.05, True), s(90.0, -0.02, True), s(500.0, -0.5, False)
+    poor = s(50.0, -0.9, False)
+    ranked = sorted([lax, strict, rich, poor], key=lambda v: v.rank("goals"), reverse=True)
+    assert ranked == [strict, lax, rich, poor]
+    by_return = sorted([lax, strict, rich, poor], key=lambda v: v.rank("return"), reverse=True)
+    assert by_return == [rich, lax, strict, poor]
+
+
+def test_goals_validation_scores_against_greedy_on_the_same_episodes(tmp_path: Path) -> None:
+    """With ``validation_select="goals"`` greedy runs once on the validation seeds; every row's
+    equal-time difference is the paired one recomputed from the two evaluations, eligibility
+    follows the goals, and the shipped model is the best under that rule."""
+    import csv
+    import json
+
+    from agents.evaluate import baseline, baseline_env_kwargs, equal_time_pose_rms, evaluate
+    from agents.validation import POSE_RATIO_GOAL
+
+    env_kwargs = {"world": "random", "n_particles": 5, "config": {**SHORT, "max_steps": 40}}
+    cfg = TrainConfig(
+        timesteps=256,
+        n_envs=1,
+        vec_env="dummy",
+        env_kwargs=env_kwargs,
+        reward="explorer",
+        wall_rays=0,
+        base_policy="greedy",
+        validate_every=128,
+        validation_episodes=3,
+        validation_seed=11,
+        validation_select="goals",
+        algo_kwargs={"n_steps": 128, "batch_size": 64, "n_epochs": 2, "learning_rate": 3e-3},
+    )
+    res = train(cfg, tmp_path)
+    with (tmp_path / "validation.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) >= 3
+    g = json.loads((tmp_path / "validation_greedy.json").read_text())
+    greedy = evaluate(baseline("greedy"), episodes=3, seed=11,
+                      env_kwargs=baseline_env_kwargs(cfg.resolved_env_kwargs()))
+    assert g["landmarks"] == pytest.approx(np.mean(greedy.values("landmarks")))
+    assert g["collisions"] == int(np.sum(greedy.values("collided")))
+    # the shipped model's own validation, recomputed from scratch
+    from agents.evaluate import model_policy
+
+    mine = evaluate(model_policy(res.model_path), episodes=3, seed=11)
+    ra, rb, _ = equal_time_pose_rms(mine, greedy)
+    selected = json.loads((tmp_path / "config.json").read_text())["selected"]
+    assert selected["validation_select"] == "goals"
+    assert selected["validation_equal_time_vs_greedy"] == pytest.approx(float(np.mean(ra - rb)))
+    for r in rows:
+        ok = (
+            float(r["landmarks"]) >= g["landmarks"]
+            and int(r["collisions"]) <= g["collisions"]
+            and float(r["pose_rms"]) <= POSE_RATIO_GOAL * g["pose_rms"]
+        )
+        assert int(r["eligible"]) == int(ok)
+
+    def key(r: dict[str, str]) -> tuple[float, float]:
+        if int(r["eligible"]):
+            return (1.0, -float(r["equal_time_vs_greedy"]))
+        return (0.0, float(r["return"]))
+
+    best = max(range(len(rows)), key=lambda i: (key(rows[i]), -i))  # ties: the earlier
+    assert selected["timesteps"] == int(rows[best]["timesteps"])
+
+
+def test_unknown_validation_select_is_refused() -> None:
+    from agents.validation import SELECT_RULES
+
+    assert SELECT_RULES == ("return", "goals")  # the CLI's choices
+    with pytest.raises(ValueError, match="validation_select: unknown 'best'"):
+        TrainConfig(validation_select="best").validate()
