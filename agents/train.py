@@ -674,9 +674,10 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
 
 
 def _select_best(check: ValidationCallback, model: BaseAlgorithm, out: Path) -> dict[str, Any]:
-    """Validate the final model too; ship the best validated one as ``model.zip`` (the final
-    one stays in ``final/model.zip``). Returns what was selected, for ``config.json``."""
-    final = check.validate_now()
+    """Validate the final model too (unless it is the last validated one); ship the best
+    validated one as ``model.zip`` (the final one stays in ``final/model.zip``). Returns what
+    was selected, for ``config.json``."""
+    final = check.validate_final()
     best = check.best
     assert best is not None
     (out / "final").mkdir(exist_ok=True)

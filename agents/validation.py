@@ -148,6 +148,7 @@ class ValidationCallback(BaseCallback):
         self.episodes = int(episodes)
         self.seed = int(seed)
         self.scores: list[ValidationScore] = []
+        self._updates_at_last: int | None = None  # the model's gradient updates at the last one
         self.best: ValidationScore | None = None
         self._next = self.every
 
@@ -216,6 +217,7 @@ class ValidationCallback(BaseCallback):
         rep = evaluate(self._spec(), episodes=self.episodes, seed=self.seed)
         score = self.score(rep, int(self.model.num_timesteps))
         self.scores.append(score)
+        self._updates_at_last = getattr(self.model, "_n_updates", None)
         if self.best is None or score.rank(self.select) > self.best.rank(self.select):
             self.best = score
             self.best_path.parent.mkdir(parents=True, exist_ok=True)
@@ -230,6 +232,14 @@ class ValidationCallback(BaseCallback):
                 flush=True,
             )
         return score
+
+    def validate_final(self) -> ValidationScore:
+        """The final model's score: the last validation's when no gradient update happened
+        since (a run stopped by its time limit just after a validation), else a new one."""
+        n = getattr(self.model, "_n_updates", None)
+        if self.scores and n is not None and n == self._updates_at_last:
+            return self.scores[-1]
+        return self.validate_now()
 
     def _write_csv(self) -> None:
         tmp = self.out_dir / (CSV_FILE + ".tmp")

@@ -240,3 +240,30 @@ def test_unknown_validation_select_is_refused() -> None:
     assert SELECT_RULES == ("return", "goals")  # the CLI's choices
     with pytest.raises(ValueError, match="validation_select: unknown 'best'"):
         TrainConfig(validation_select="best").validate()
+
+
+def test_final_validation_reuses_the_last_when_no_update_happened(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run stopped right after a validation (no gradient update since) does not validate the
+    same weights twice; after an update the final model is validated anew."""
+    from types import SimpleNamespace
+
+    from agents.validation import ValidationCallback, ValidationScore
+
+    cb = ValidationCallback(TrainConfig(), tmp_path, every=1, episodes=1, seed=0)
+    last = ValidationScore(10, 1.0, 2.0, 0, 0.3)
+    fresh = ValidationScore(12, 5.0, 2.0, 0, 0.3)
+    calls: list[int] = []
+
+    def fake_validate() -> ValidationScore:
+        calls.append(1)
+        return fresh
+
+    monkeypatch.setattr(cb, "validate_now", fake_validate)
+    cb.model = SimpleNamespace(_n_updates=7)
+    cb.scores.append(last)
+    cb._updates_at_last = 7
+    assert cb.validate_final() is last and not calls
+    cb.model = SimpleNamespace(_n_updates=8)
+    assert cb.validate_final() is fresh and calls == [1]
