@@ -3,17 +3,16 @@
 Run from the project root (the shipped policy by default)::
 
     .venv/bin/python examples/evaluate_exploration.py --workers 2 --reflex
-    .venv/bin/python examples/evaluate_exploration.py --workers 2 --reflex --seed 11000
-    .venv/bin/python examples/evaluate_exploration.py --workers 2 --reflex --seed 12000
+    .venv/bin/python examples/evaluate_exploration.py --workers 2 --reflex --seed 14000
     .venv/bin/python examples/evaluate_exploration.py --model runs/x --random-episodes 20
-    .venv/bin/python examples/evaluate_exploration.py --seed 13000 --out /tmp/seeds13000
+    .venv/bin/python examples/evaluate_exploration.py --seed 15000 --out /tmp/seeds15000
 
 Forty episodes do not separate a policy that is level with the explorer from one slightly better
-or worse (the paired spread is about 8 landmarks per episode): the README pools three sets,
-``--seed 10000``, ``11000`` and ``12000`` (``examples/pool_exploration.py``).
+or worse (the paired spread is about 8 landmarks per episode): the README pools several sets
+(``examples/pool_exploration.py``); sets 1000+ to 12000+ are in ``docs/results/exploration/``.
 
 What it runs, all with the model's own env settings (filter, resampler, particles, reward) and
-episode seeds ``seed, seed + 1, ...`` (default 10000, the shipped policy's first fresh set; any
+episode seeds ``seed, seed + 1, ...`` (default 13000, the first set no evaluation has used; any
 seed below 100,000 is outside training, whose envs are seeded once and then run on, and
 validation, seeds 100,000+):
 
@@ -245,7 +244,7 @@ def main() -> None:
     ap.add_argument("--random-episodes", type=int, default=40)
     ap.add_argument("--paper-episodes", type=int, default=10)
     ap.add_argument("--filter-episodes", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=10000)
+    ap.add_argument("--seed", type=int, default=13000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None,
                     help="output directory (default docs/results/exploration/seeds<seed>)")
