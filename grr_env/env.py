@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 import filters
 from filters.belief import Belief
 from filters.motion import wrap_angle
-from grr_env import metrics
+from grr_env import libm, metrics
 from grr_env import observation as ego
 from grr_env.render import HumanWindow, Renderer, Scene
 from grr_env.simulate import RobotSim, SimConfig, SimStep
@@ -384,7 +384,7 @@ class _Path:
 def _logdet2(a: FloatArray, b: FloatArray, d: FloatArray, eps2: float) -> FloatArray:
     """``0.5 * log det([[a, b], [b, d]] + eps2 I)``, elementwise over arrays."""
     det = (a + eps2) * (d + eps2) - b * b
-    return 0.5 * np.log(np.maximum(det, eps2 * eps2))
+    return 0.5 * libm.log(np.maximum(det, eps2 * eps2))
 
 
 class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):

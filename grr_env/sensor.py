@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from filters.motion import wrap_angle
 from grr_env.geometry import rays_blocked
+from grr_env.libm import atan2
 from grr_env.world import World
 
 FloatArray = NDArray[np.float64]
@@ -80,7 +81,7 @@ def true_range_bearing(true_pose: ArrayLike, landmarks: ArrayLike) -> tuple[Floa
     lm = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2)
     dx = lm[:, 0] - p[0]
     dy = lm[:, 1] - p[1]
-    return np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - p[2])
+    return np.hypot(dx, dy), wrap_angle(atan2(dy, dx) - p[2])
 
 
 def visible(true_pose: ArrayLike, world: World, params: SensorParams) -> BoolArray:

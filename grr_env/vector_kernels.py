@@ -14,8 +14,10 @@ Python, which keep every sub-env's generator stream):
   EEP, counts).
 
 Every kernel repeats the single env's floating-point operations in the single env's order
-(``+ - * /``, ``sqrt`` and comparisons are exact in IEEE arithmetic; ``sin``, ``cos``,
-``atan2``, ``hypot``, ``exp`` and ``log`` are the C library's in numpy and in numba), and sums
+(``+ - * /``, ``sqrt`` and comparisons are exact in IEEE arithmetic; ``sin``, ``cos`` and
+``hypot`` are the C library's in numpy and in numba, and where numpy's own SIMD loop may differ
+the single env calls the C library's through :mod:`grr_env.libm`, e.g. the sensor's ``atan2``),
+and sums
 are :func:`pairwise_sum`, numpy's summation order; so the kernels give the single env's bits.
 ``tests/test_vector_kernels.py`` checks them against the single env's numpy functions.
 """

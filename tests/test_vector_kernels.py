@@ -190,3 +190,36 @@ def test_wall_helpers_equal_numpy_geometry() -> None:
         assert segment_meets_walls(x, y, ends[i, 0], ends[i, 1], walls, walls.shape[0]) == c_ref[i]
     assert 0 < c_ref.sum() < c_ref.size
     assert wall_distance_1(0.0, 0.0, walls, 0) == np.inf
+
+
+def test_libm_atan2_is_the_c_library_bit_for_bit() -> None:
+    """``grr_env.libm.atan2`` (the sensor's bearing) is the C library's ``atan2`` — what the
+    compiled kernels call — on every argument, including signed zeros, infinities and NaN,
+    whatever numpy's own ``arctan2`` loop is on this CPU; it broadcasts like ``numpy.arctan2``."""
+    from grr_env.libm import atan2
+
+    rng = np.random.default_rng(0)
+    y = rng.normal(0, 10, 20_000)
+    x = rng.normal(0, 10, 20_000)
+    special = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 1e-300, -1e300])
+    y = np.concatenate([y, np.repeat(special, special.size)])
+    x = np.concatenate([x, np.tile(special, special.size)])
+    got = atan2(y, x)
+    ref = np.array([math.atan2(a, b) for a, b in zip(y, x, strict=True)])
+    assert got.dtype == np.float64 and got.shape == y.shape
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(ref))
+    np.testing.assert_array_equal(got, ref)  # NaN where NaN
+    assert atan2(np.ones((3, 1)), np.ones((1, 4))).shape == np.arctan2(
+        np.ones((3, 1)), np.ones((1, 4))
+    ).shape
+
+
+def test_libm_log_is_the_c_library_bit_for_bit() -> None:
+    """``grr_env.libm.log`` (the information rewards' log det) is the C library's ``log`` on
+    positive arguments, and like ``numpy.log`` at 0 (-inf), below 0 and at NaN (NaN)."""
+    from grr_env.libm import log
+
+    x = np.random.default_rng(1).lognormal(0, 8, 20_000)
+    np.testing.assert_array_equal(log(x), np.array([math.log(v) for v in x]))
+    out = log(np.array([0.0, -1.0, np.nan, np.inf]))
+    assert out[0] == -np.inf and np.isnan(out[1]) and np.isnan(out[2]) and out[3] == np.inf
