@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -117,6 +118,22 @@ def test_residual_run_saves_loads_safely_and_stops_on_its_time_limit(tmp_path: P
     assert env.action_space.contains(np.asarray(action, dtype=np.float32))
 
 
+def _validated_run(**overrides: Any) -> TrainConfig:
+    """A tiny residual run on short random-world episodes, validated every 128 timesteps."""
+    kw: dict[str, Any] = {
+        "n_envs": 1,
+        "vec_env": "dummy",
+        "env_kwargs": {"world": "random", "n_particles": 5, "config": {**SHORT, "max_steps": 40}},
+        "reward": "explorer",
+        "wall_rays": 0,
+        "base_policy": "greedy",
+        "validate_every": 128,
+        "algo_kwargs": {"n_steps": 128, "batch_size": 64, "n_epochs": 2, "learning_rate": 3e-3},
+        **overrides,
+    }
+    return TrainConfig(**kw)
+
+
 def test_validation_ships_the_best_validated_model(tmp_path: Path) -> None:
     """With ``validate_every`` the run validates during training and at the end, writes every
     score to validation.csv, and ships as model.zip the model with the best validation return
@@ -125,19 +142,7 @@ def test_validation_ships_the_best_validated_model(tmp_path: Path) -> None:
     import json
     import zipfile
 
-    cfg = TrainConfig(
-        timesteps=384,
-        n_envs=1,
-        vec_env="dummy",
-        env_kwargs={"world": "random", "n_particles": 5, "config": {**SHORT, "max_steps": 40}},
-        reward="explorer",
-        wall_rays=0,
-        base_policy="greedy",
-        validate_every=128,
-        validation_episodes=2,
-        validation_seed=7,
-        algo_kwargs={"n_steps": 128, "batch_size": 64, "n_epochs": 2, "learning_rate": 3e-3},
-    )
+    cfg = _validated_run(timesteps=384, validation_episodes=2, validation_seed=7)
     train(cfg, tmp_path)
     with (tmp_path / "validation.csv").open() as fh:
         rows = list(csv.DictReader(fh))
@@ -185,20 +190,8 @@ def test_goals_validation_scores_against_greedy_on_the_same_episodes(tmp_path: P
     from agents.evaluate import baseline, baseline_env_kwargs, equal_time_pose_rms, evaluate
     from agents.validation import POSE_RATIO_GOAL
 
-    env_kwargs = {"world": "random", "n_particles": 5, "config": {**SHORT, "max_steps": 40}}
-    cfg = TrainConfig(
-        timesteps=256,
-        n_envs=1,
-        vec_env="dummy",
-        env_kwargs=env_kwargs,
-        reward="explorer",
-        wall_rays=0,
-        base_policy="greedy",
-        validate_every=128,
-        validation_episodes=3,
-        validation_seed=11,
-        validation_select="goals",
-        algo_kwargs={"n_steps": 128, "batch_size": 64, "n_epochs": 2, "learning_rate": 3e-3},
+    cfg = _validated_run(
+        timesteps=256, validation_episodes=3, validation_seed=11, validation_select="goals"
     )
     res = train(cfg, tmp_path)
     with (tmp_path / "validation.csv").open() as fh:
