@@ -98,6 +98,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         validation_episodes=args.validation_episodes,
         validation_seed=args.validation_seed,
         validation_select=args.validation_select,
+        shaping=args.shaping or {},
     )
     res = train(cfg, args.out)
     print(f"saved {res.model_path} and {res.config_path}")
@@ -203,6 +204,13 @@ def register_train(subparsers: Any) -> None:
         choices=("none", "greedy"),
         help="none: the policy drives; greedy: it learns a residual on the greedy frontier "
         "explorer (agents.residual)",
+    )
+    p.add_argument(
+        "--shaping",
+        type=_json_object,
+        default=None,
+        help='training-only shaping weights over the preset\'s, e.g. \'{"residual": 0.5}\' '
+        "(clearance: egocentric observation; residual: with --base-policy, agents.residual)",
     )
     p.add_argument(
         "--residual-scale",

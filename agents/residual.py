@@ -30,6 +30,13 @@ SB3 model trained on it is an ordinary policy over a ``Box(-1, 1, (2,))`` action
 
 The wrapper is the run's (``TrainConfig.base_policy = "greedy"``): training and evaluation
 apply the same one, so a saved model is never run without its base.
+
+:class:`ResidualCost` is an L2 penalty on the correction: ``-mean(action^2)`` of the residual,
+in action units before ``scale``, added with a weight to the reward. It is a training-only shaping
+term (``TrainConfig.shaping = {"residual": w}``, :data:`agents.rewards.SHAPING_TERMS`), so an
+evaluation's return is the env's. Its purpose: a correction of the explorer must pay for itself
+in the env's terms (a crash avoided, landmarks, accuracy); without it, nothing holds a policy
+near the explorer where deviating neither helps nor hurts the return.
 """
 
 from __future__ import annotations
@@ -144,6 +151,45 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
         return self._with_base(obs), reward, terminated, truncated, info
 
 
+class ResidualCost(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, Any], Any]):
+    """Adds ``weight * residual`` to the reward, ``residual = -mean(clip(action, -1, 1)^2)`` of
+    the residual action (module docstring); also reported unweighted in
+    ``info["reward_terms"]["residual"]``.
+
+    Args:
+        env: a :class:`GreedyResidual`-wrapped env (its observation has ``base_action``).
+        weight: weight of the term (finite, >= 0).
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], weight: float) -> None:
+        super().__init__(env)
+        space = env.observation_space
+        if not isinstance(space, spaces.Dict) or BASE_KEY not in space.spaces:
+            raise ValueError(
+                "ResidualCost needs a residual policy's env (GreedyResidual: the observation "
+                f"has {BASE_KEY!r}); set base_policy"
+            )
+        if isinstance(weight, bool) or not (
+            isinstance(weight, int | float) and math.isfinite(weight) and weight >= 0
+        ):
+            raise ValueError(f"weight: expected a finite number >= 0, got {weight!r}")
+        self.weight = float(weight)
+
+    @staticmethod
+    def residual(action: Any) -> float:
+        """The unweighted term of a residual ``action`` ``(2,)`` (<= 0)."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        return -float(np.mean(a * a))
+
+    def step(self, action: Any) -> tuple[dict[str, Any], SupportsFloat, bool, bool, dict[str, Any]]:
+        """The wrapped step, its reward plus ``weight * residual(action)``."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        term = self.residual(action)
+        info = dict(info)
+        info["reward_terms"] = {**dict(info.get("reward_terms") or {}), "residual": term}
+        return obs, float(reward) + self.weight * term, terminated, truncated, info
+
+
 def residual_wrapper(
     base: str, scale: float = 1.0
 ) -> type[GreedyResidual] | Any:  # a callable env -> env
@@ -157,4 +203,4 @@ def residual_wrapper(
     return wrap
 
 
-__all__ = ["BASE_KEY", "BASE_POLICIES", "GreedyResidual", "residual_wrapper"]
+__all__ = ["BASE_KEY", "BASE_POLICIES", "GreedyResidual", "ResidualCost", "residual_wrapper"]

@@ -118,8 +118,10 @@ PRESETS: Final[dict[str, dict[str, float] | None]] = {
 #: Shaping terms that are not env terms (applied by a training wrapper), by preset name.
 SHAPING: Final[dict[str, dict[str, float]]] = {"careful": {"clearance": 0.1}}
 
-#: Names of the shaping terms :func:`shaping_weights` may return.
-SHAPING_TERMS: Final[tuple[str, ...]] = ("clearance",)
+#: Names of the training-only shaping terms (from a preset, :data:`SHAPING`, or
+#: ``TrainConfig.shaping``): ``clearance`` (:class:`ClearanceShaping`) and ``residual``
+#: (:class:`agents.residual.ResidualCost`, residual policies only).
+SHAPING_TERMS: Final[tuple[str, ...]] = ("clearance", "residual")
 
 assert set(EXPLORATION) == set(REWARD_TERMS), "the preset must weight every env reward term"
 

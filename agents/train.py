@@ -74,8 +74,14 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 import grr_env  # noqa: F401  (registers GRRSlam-v0 in this process)
 from agents.curve import LearningCurveCallback
 from agents.observations import WallRanges
-from agents.residual import BASE_POLICIES, residual_wrapper
-from agents.rewards import ClearanceShaping, reward_preset, shaping_weights, with_reward
+from agents.residual import BASE_POLICIES, ResidualCost, residual_wrapper
+from agents.rewards import (
+    SHAPING_TERMS,
+    ClearanceShaping,
+    reward_preset,
+    shaping_weights,
+    with_reward,
+)
 from agents.validation import SELECT_RULES, ValidationCallback
 from grr_env.registration import ENV_ID
 
@@ -203,6 +209,9 @@ class TrainConfig:
         validation_select: the model-selection rule (:data:`agents.validation.SELECT_RULES`):
             ``"return"`` (the best mean return) or ``"goals"`` (the exploration goals against
             the greedy explorer on the same episodes, the equal-time pose error first).
+        shaping: training-only shaping weights over the preset's
+            (:data:`agents.rewards.SHAPING_TERMS`: ``clearance`` needs the egocentric
+            observation, ``residual`` a ``base_policy``); evaluation never applies them.
     """
 
     algo: str = "ppo"
@@ -228,6 +237,7 @@ class TrainConfig:
     validation_episodes: int = 20
     validation_seed: int = 100_000
     validation_select: str = "return"
+    shaping: dict[str, float] = field(default_factory=dict)
 
     def validate(self) -> None:
         """``ValueError``/``TypeError`` naming the bad field."""
@@ -269,17 +279,30 @@ class TrainConfig:
                 f"as JSON), got {type(world).__name__}"
             )
         reward_preset(self.reward)  # ValueError listing the presets
-        if shaping_weights(self.reward):
-            if self.observation != "egocentric":
+        if not isinstance(self.shaping, dict):
+            raise TypeError(f"shaping: expected a dict, got {type(self.shaping).__name__}")
+        for term, w in self.shaping.items():
+            if term not in SHAPING_TERMS:
                 raise ValueError(
-                    f"reward: preset {self.reward!r} has a shaping term that reads the egocentric "
-                    "observation; set env_kwargs['config']['observation'] = 'egocentric'"
+                    f"shaping: unknown term {term!r}; valid: {', '.join(SHAPING_TERMS)}"
                 )
-            if self.vec_env == "native":
-                raise ValueError(
-                    f"reward: preset {self.reward!r} has a shaping term (a wrapper), which the "
-                    "native vector env does not support; use vec_env 'subproc' or 'auto'"
-                )
+            if isinstance(w, bool) or not (isinstance(w, int | float) and math.isfinite(w)
+                                           and w >= 0):  # fmt: skip
+                raise ValueError(f"shaping[{term!r}]: expected a finite number >= 0, got {w!r}")
+        if self.shaping.get("residual", 0.0) > 0 and self.base_policy is None:
+            raise ValueError("shaping['residual'] penalises a residual policy's correction: "
+                             "it needs base_policy")  # fmt: skip
+        where = f"reward preset {self.reward!r}" if shaping_weights(self.reward) else "shaping"
+        if self.shaping_weights().get("clearance", 0.0) > 0 and self.observation != "egocentric":
+            raise ValueError(
+                f"{where}: the clearance shaping term reads the egocentric observation; set "
+                "env_kwargs['config']['observation'] = 'egocentric'"
+            )
+        if any(w > 0 for w in self.shaping_weights().values()) and self.vec_env == "native":
+            raise ValueError(
+                f"{where}: a shaping term is a wrapper, which the native vector env does not "
+                "support; use vec_env 'subproc' or 'auto'"
+            )
         if self.base_policy is not None:
             if self.base_policy not in BASE_POLICIES:
                 raise ValueError(
@@ -360,8 +383,12 @@ class TrainConfig:
         shaping terms (:func:`agents.rewards.shaping_weights`; evaluation uses :meth:`wrapper`
         only, so its return is the env's)."""
         return training_wrapper(
-            self.wall_rays, shaping_weights(self.reward), self.base_policy, self.residual_scale
+            self.wall_rays, self.shaping_weights(), self.base_policy, self.residual_scale
         )
+
+    def shaping_weights(self) -> dict[str, float]:
+        """The training-only shaping weights: the preset's, then :attr:`shaping` over them."""
+        return {**shaping_weights(self.reward), **{k: float(v) for k, v in self.shaping.items()}}
 
     def make_single_env(self, **overrides: Any) -> gym.Env[Any, Any]:
         """One env as the run trained on (reward preset and observation wrapper applied);
@@ -453,6 +480,8 @@ def _wrap(
         env = residual_wrapper(base_policy, residual_scale)(env)
     if shaping.get("clearance", 0.0) > 0:
         env = ClearanceShaping(env, weight=shaping["clearance"])
+    if shaping.get("residual", 0.0) > 0:
+        env = ResidualCost(env, weight=shaping["residual"])
     return env
 
 
@@ -465,11 +494,12 @@ def training_wrapper(
     """The training env wrapper: :class:`~agents.observations.WallRanges` with
     ``wall_rays > 0``, then the residual base controller (:mod:`agents.residual`) with a
     ``base_policy``, then :class:`~agents.rewards.ClearanceShaping` with a ``clearance`` weight
-    in ``shaping``; ``None`` when none applies."""
+    and :class:`~agents.residual.ResidualCost` with a ``residual`` weight in ``shaping``;
+    ``None`` when none applies."""
     shaping = dict(shaping or {})
-    unknown = sorted(set(shaping) - {"clearance"})
+    unknown = sorted(set(shaping) - set(SHAPING_TERMS))
     if unknown:
-        raise ValueError(f"shaping: unknown term(s) {unknown}; valid: clearance")
+        raise ValueError(f"shaping: unknown term(s) {unknown}; valid: {', '.join(SHAPING_TERMS)}")
     if wall_rays == 0 and not shaping and base_policy is None:
         return None
     return functools.partial(
@@ -613,7 +643,7 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
         config.vec_env,
         config.start_method,
         config.wall_rays,
-        shaping_weights(config.reward),
+        config.shaping_weights(),
         config.base_policy,
         config.residual_scale,
     )

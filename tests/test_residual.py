@@ -12,7 +12,7 @@ import torch
 
 import grr_env  # noqa: F401
 from agents.greedy import GreedyExplorer
-from agents.residual import BASE_KEY, GreedyResidual
+from agents.residual import BASE_KEY, GreedyResidual, ResidualCost
 from agents.safe_load import safe_load
 from agents.train import TrainConfig, check_spaces, resolve_model_path, train
 
@@ -260,3 +260,64 @@ def test_final_validation_reuses_the_last_when_no_update_happened(
     assert cb.validate_final() is last and not calls
     cb.model = SimpleNamespace(_n_updates=8)
     assert cb.validate_final() is fresh and calls == [1]
+
+
+def test_residual_cost_subtracts_the_weighted_mean_square_residual() -> None:
+    """The shaping term is -mean(clip(a, -1, 1)^2) of the residual, times its weight, on top
+    of the wrapped env's reward (same seed, same actions), and reported unweighted."""
+    actions = [np.array([0.6, -0.2]), np.array([3.0, 0.0]), np.array([0.0, 0.0])]
+
+    def rollout(weight: float | None) -> tuple[list[float], list[dict[str, Any]]]:
+        env: gym.Env[Any, Any] = GreedyResidual(
+            gym.make("GRRSlam-v0", n_particles=5, config=SHORT), scale=0.5
+        )
+        if weight is not None:
+            env = ResidualCost(env, weight=weight)
+        env.reset(seed=3)
+        out, infos = [], []
+        for a in actions:
+            _, r, _, _, info = env.step(a.astype(np.float32))
+            out.append(float(r))
+            infos.append(info)
+        return out, infos
+
+    plain, _ = rollout(None)
+    shaped, infos = rollout(0.5)
+    want_terms = [-(0.36 + 0.04) / 2, -1.0 / 2, 0.0]  # the 3.0 is clipped to 1 first
+    for p, s, info, t in zip(plain, shaped, infos, want_terms, strict=True):
+        assert info["reward_terms"]["residual"] == pytest.approx(t, rel=1e-6)
+        assert s == pytest.approx(p + 0.5 * t, rel=1e-6, abs=1e-9)
+    assert shaped[0] < plain[0] and shaped[2] == plain[2]
+
+
+def test_residual_cost_and_shaping_config_refuse_bad_arguments() -> None:
+    with pytest.raises(ValueError, match="base_action"):
+        ResidualCost(gym.make("GRRSlam-v0", n_particles=5, config=SHORT), weight=0.1)
+    env = GreedyResidual(gym.make("GRRSlam-v0", n_particles=5, config=SHORT))
+    for bad in (-0.1, float("nan"), True):
+        with pytest.raises(ValueError, match="weight"):
+            ResidualCost(env, weight=bad)  # type: ignore[arg-type]
+    ego = {"config": {"observation": "egocentric"}}
+    with pytest.raises(ValueError, match="needs base_policy"):
+        TrainConfig(shaping={"residual": 0.5}, wall_rays=0, env_kwargs=ego).validate()
+    with pytest.raises(ValueError, match="unknown term 'nope'"):
+        TrainConfig(shaping={"nope": 1.0}).validate()
+    with pytest.raises(ValueError, match="finite number"):
+        TrainConfig(shaping={"residual": -1.0}, base_policy="greedy").validate()
+
+
+def test_residual_cost_is_applied_in_training_only() -> None:
+    """``train_wrapper`` adds the residual cost, ``wrapper`` (evaluation) does not, and the
+    term survives the config's JSON round trip."""
+    cfg = TrainConfig(
+        base_policy="greedy", residual_scale=0.5, wall_rays=0, shaping={"residual": 0.25},
+        env_kwargs={"n_particles": 5, "config": SHORT},
+    )  # fmt: skip
+    cfg.validate()
+    train_wrap, eval_wrap = cfg.train_wrapper(), cfg.wrapper()
+    assert train_wrap is not None and eval_wrap is not None
+    trained = train_wrap(gym.make("GRRSlam-v0", **cfg.resolved_env_kwargs()))
+    evaluated = eval_wrap(gym.make("GRRSlam-v0", **cfg.resolved_env_kwargs()))
+    assert isinstance(trained, ResidualCost) and trained.weight == 0.25
+    assert not isinstance(evaluated, ResidualCost) and isinstance(evaluated, GreedyResidual)
+    assert TrainConfig.from_dict(cfg.to_dict()).shaping == {"residual": 0.25}
