@@ -321,3 +321,18 @@ def test_residual_cost_is_applied_in_training_only() -> None:
     assert isinstance(trained, ResidualCost) and trained.weight == 0.25
     assert not isinstance(evaluated, ResidualCost) and isinstance(evaluated, GreedyResidual)
     assert TrainConfig.from_dict(cfg.to_dict()).shaping == {"residual": 0.25}
+
+
+def test_train_cli_passes_shaping_to_the_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``grr-slam train --shaping`` reaches TrainConfig: a residual cost without a residual
+    policy is refused before anything is trained."""
+    from grr_env.cli import main as cli_main
+
+    with pytest.raises(SystemExit) as exc:
+        cli_main(["train", "--shaping", '{"residual": 0.5}', "--timesteps", "10",
+                  "--out", str(tmp_path)])  # fmt: skip
+    assert exc.value.code == 2
+    assert "needs base_policy" in capsys.readouterr().err
+    assert not (tmp_path / "model.zip").exists()
