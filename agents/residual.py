@@ -36,7 +36,9 @@ in action units before ``scale``, added with a weight to the reward. It is a tra
 term (``TrainConfig.shaping = {"residual": w}``, :data:`agents.rewards.SHAPING_TERMS`), so an
 evaluation's return is the env's. Its purpose: a correction of the explorer must pay for itself
 in the env's terms (a crash avoided, landmarks, accuracy); without it, nothing holds a policy
-near the explorer where deviating neither helps nor hurts the return.
+near the explorer where deviating neither helps nor hurts the return. Measured once (round 9,
+weight 0.5, ``docs/results/exploration/residual_cost/``): it did not shrink the correction (mean
+square 0.075 against 0.04 without it) and the policy was not more accurate.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ Run from the project root (the shipped policy by default)::
 
 Forty episodes do not separate a policy that is level with the explorer from one slightly better
 or worse (the paired spread is about 8 landmarks per episode): the README pools several sets
-(``examples/pool_exploration.py``); sets 1000+ to 12000+ are in ``docs/results/exploration/``.
+(``examples/pool_exploration.py``); sets 1000+ to 18000+ are in ``docs/results/exploration/``.
 
 What it runs, all with the model's own env settings (filter, resampler, particles, reward) and
 episode seeds ``seed, seed + 1, ...`` (default 19000, the first set no evaluation has used; any
