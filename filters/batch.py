@@ -7,7 +7,7 @@ of landmark blocks), log-weights ``(K, N)``, seen flags ``(K, F)`` — and steps
 one call with the observations of every env padded to ``(K, M, 3)`` plus counts ``(K,)``.
 
 One implementation: the compiled per-env work is the single filter's own kernels
-(:func:`filters.kernels.fs2_proposal`, :func:`~filters.kernels.fs2_sample`,
+(:func:`filters.kernels.fs2_propose_sample`, :func:`~filters.kernels.fs2_carry`,
 :func:`~filters.kernels.fuse`, :func:`~filters.kernels.nonfinite_particles`,
 :func:`~filters.kernels.normalise_log_weights`, :func:`~filters.kernels.belief_moments`) called
 inside a compiled loop over envs, and the FastSLAM 1.0 motion step is the same numpy expression

@@ -127,7 +127,7 @@ def propose_and_fuse(
     (:func:`filters.kernels.fs2_carry`), and one with observations samples once from ``eps[k]``
     (drawn by the caller iff the env has observations or ``carry`` is off). ``sequential``:
     FastSLAM 2.0's ``refine="sequential"`` (the proposal refined one observation at a time,
-    :func:`filters.kernels._refine`); the default is ``refine="batch"``.
+    :func:`filters.kernels._refine_s`); the default is ``refine="batch"``.
 
     The maps are a :class:`filters.landmark_store.LandmarkStore`'s arrays (``table (K, N,
     F/B)``, ``lineage (K, N)``, the pool, its owners and free list, ``block`` = B): each env's
@@ -137,16 +137,28 @@ def propose_and_fuse(
     blocks per active env (:meth:`~filters.landmark_store.LandmarkStore.reserve`)."""
     n_env = poses.shape[0]
     n = poses.shape[1]
+    # work buffers for the largest scan, reused by every env (views of the first rows)
+    m_max = 0
+    for k in range(n_env):
+        if active[k] and counts[k] > m_max:
+            m_max = counts[k]
+    ids_buf = np.empty(m_max, dtype=np.intp)
+    uid_buf = np.empty(m_max, dtype=np.intp)
+    z_buf = np.empty((m_max, 2))
+    known_buf = np.empty(m_max, dtype=np.bool_)
+    wm_buf = np.empty(n * m_max * 2)
+    wc_buf = np.empty(n * m_max * 4)
+    corr = np.empty(n)
     for k in range(n_env):
         if not active[k]:
             continue
         m = counts[k]
         # ids[o]: the local index (into uid, the scan's distinct landmark ids) of row o
-        ids = np.empty(m, dtype=np.intp)
-        uid = np.empty(m, dtype=np.intp)
+        ids = ids_buf[:m]
+        uid = uid_buf[:m]
         nu = 0
-        z = np.empty((m, 2))
-        known = np.empty(m, dtype=np.bool_)
+        z = z_buf[:m]
+        known = known_buf[:m]
         n_known = 0
         for o in range(m):
             lid = np.intp(obs[k, o, 0])
@@ -165,11 +177,11 @@ def propose_and_fuse(
             if known[o]:
                 n_known += 1
         uid = uid[:nu]
-        wm = np.empty((n, nu, 2))
-        wc = np.empty((n, nu, 2, 2))
+        wm = wm_buf[: n * nu * 2].reshape((n, nu, 2))
+        wc = wc_buf[: n * nu * 4].reshape((n, nu, 2, 2))
         gather(table[k], pool_mean, pool_cov, uid, block, wm, wc)
         lw = logw[k]
-        corr = np.zeros(n)
+        corr[:] = 0.0
         if kind == FS2:
             if carry and n_known == 0:
                 kernels.fs2_carry(poses[k], pv[k], u[k], dt, wb, model, q, floor)
@@ -184,18 +196,10 @@ def propose_and_fuse(
                         kz[j, 0] = z[o, 0]
                         kz[j, 1] = z[o, 1]
                         j += 1
-                if pending[k]:
-                    x_pred, pv0, xv, pvp = kernels.fs2_carry_proposal(
-                        poses[k], pv[k], u[k], dt, wb, model, q, floor, wm, wc, kid, kz,
-                        r, sequential,
-                    )
-                else:
-                    x_pred, pv0, xv, pvp = kernels.fs2_proposal(
-                        poses[k], u[k], dt, wb, model, q, floor, wm, wc, kid, kz, r,
-                        sequential,
-                    )
-                xs, corr = kernels.fs2_sample(x_pred, pv0, xv, pvp, eps[k], n_known > 0)
-                poses[k] = xs
+                kernels.fs2_propose_sample(
+                    poses[k], pv[k], pending[k], u[k], dt, wb, model, q, floor, wm, wc, kid, kz,
+                    r, sequential, eps[k], corr,
+                )
                 _mark_far(poses[k])
                 if pending[k]:
                     pv[k] = 0.0

@@ -11,6 +11,16 @@ covariances ``(N, F, 2, 2)``; observations ``ids (k,)`` with ``z (k, 2)`` ``(ran
 [rad])``; ``R`` the ``(2, 2)`` observation covariance; motion ``model`` 0 = bicycle
 (``(V, G)``, wheelbase ``wb``), 1 = unicycle (``(v, omega)``), as in :mod:`filters.motion`.
 The math is spelled out in the :mod:`filters.fastslam` module docstring.
+
+Every per-particle formula is written once, on scalars (the ``_..._s`` helpers: a 3×3 matrix is
+nine floats, a pose three), and the loops over particles call those: a particle's state stays in
+registers and no array view is created per helper call, which had cost more than the arithmetic
+(issue 12: the FastSLAM 2.0 proposal of N = 50 particles with two observations went from about
+24 to 9 µs). The rewrite kept the order of every floating-point operation, so results equal the
+earlier array-based kernels' bit for bit (compared on random inputs when it was made; the
+recorded references of ``tests/data`` still reproduce). ``tests/test_kernels_scalar.py``
+checks the kernels against a plain matrix formulation and the fused
+:func:`fs2_propose_sample` against its parts.
 """
 
 from __future__ import annotations
@@ -40,88 +50,282 @@ def _wrap(a: float) -> float:
     return x % (2.0 * math.pi) - math.pi
 
 
+# ---------------------------------------------------------------------------------------------
+# Scalar forms. Every per-particle formula below is written once, on scalars: a 3×3 matrix is
+# nine (or, when symmetric, six) floats and a pose three, so the compiled loops keep a
+# particle's state in registers and create no array views (an array view per helper call
+# cost more than the arithmetic itself: issue 12). The array-argument helpers after them
+# (``_inv3``, ``landmark_terms``, ``add_information``, ...) are thin wrappers kept for the
+# ML-association kernels; they run the same scalar code, so every path does the same
+# arithmetic, operation for operation.
+
+
 @_jit
-def _predict(
+def _motion_angle(th: float, g: float, dt: float, model: int) -> float:
+    """The angle whose cosine and sine move the pose: ``g + th`` (bicycle: steering plus
+    heading) or ``th + g dt / 2`` (unicycle: the mid-step heading)."""
+    return g + th if model == BICYCLE else th + 0.5 * g * dt
+
+
+@_jit
+def _predict_s(
     x: float, y: float, th: float, v: float, g: float, dt: float, wb: float, model: int,
-    out: FloatArray, gu: FloatArray,
-) -> None:
-    """Next pose into ``out (3,)`` and the control Jacobian into ``gu (3, 2)``."""
+    ca: float, sa: float, sg: float, cg: float,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """Next pose and the control Jacobian ``Gu (3, 2)``, row by row:
+    ``(x', y', th', gu00, gu01, gu10, gu11, gu20, gu21)``, given ``(ca, sa)``, the cosine and
+    sine of :func:`_motion_angle`, and (bicycle) ``(sg, cg)`` those of the steering angle
+    ``g`` (the same for every particle, so the caller computes them once)."""
     if model == BICYCLE:
-        a = g + th
-        ca, sa = math.cos(a), math.sin(a)
-        out[0] = x + v * dt * ca
-        out[1] = y + v * dt * sa
-        out[2] = _wrap(th + v * dt * math.sin(g) / wb)
-        gu[0, 0] = dt * ca
-        gu[0, 1] = -v * dt * sa
-        gu[1, 0] = dt * sa
-        gu[1, 1] = v * dt * ca
-        gu[2, 0] = dt * math.sin(g) / wb
-        gu[2, 1] = v * dt * math.cos(g) / wb
-    else:
-        mid = th + 0.5 * g * dt
-        cm, sm = math.cos(mid), math.sin(mid)
-        out[0] = x + v * dt * cm
-        out[1] = y + v * dt * sm
-        out[2] = _wrap(th + g * dt)
-        gu[0, 0] = dt * cm
-        gu[0, 1] = -0.5 * v * dt * dt * sm
-        gu[1, 0] = dt * sm
-        gu[1, 1] = 0.5 * v * dt * dt * cm
-        gu[2, 0] = 0.0
-        gu[2, 1] = dt
+        return (
+            x + v * dt * ca, y + v * dt * sa, _wrap(th + v * dt * sg / wb),
+            dt * ca, -v * dt * sa, dt * sa, v * dt * ca, dt * sg / wb, v * dt * cg / wb,
+        )
+    return (
+        x + v * dt * ca, y + v * dt * sa, _wrap(th + g * dt),
+        dt * ca, -0.5 * v * dt * dt * sa, dt * sa, 0.5 * v * dt * dt * ca, 0.0, dt,
+    )
 
 
 @_jit
-def _inv3(m: FloatArray, out: FloatArray) -> None:
-    """Inverse of a symmetric 3×3 matrix by the adjugate; all NaN if it is singular (a zero
-    determinant, e.g. a pose prior whose ``Gu Q Gu^T`` dwarfs the floor), so that the particle
-    is dropped as non-finite rather than the step failing."""
-    a, b, c = m[0, 0], 0.5 * (m[0, 1] + m[1, 0]), 0.5 * (m[0, 2] + m[2, 0])
-    d, e, f = m[1, 1], 0.5 * (m[1, 2] + m[2, 1]), m[2, 2]
+def _gqg(
+    acc: float, gi0: float, gi1: float, gj0: float, gj1: float, q: FloatArray
+) -> float:
+    """``acc + sum_ab Gu[i, a] Q[a, b] Gu[j, b]``, the terms added one by one (a, b in order)."""
+    acc += gi0 * q[0, 0] * gj0
+    acc += gi0 * q[0, 1] * gj1
+    acc += gi1 * q[1, 0] * gj0
+    acc += gi1 * q[1, 1] * gj1
+    return acc
+
+
+@_jit
+def _prior_s(
+    x: float, y: float, th: float, carry: bool, pv_prev: FloatArray, p: int, v: float,
+    g: float, dt: float, wb: float, model: int, q: FloatArray, floor: FloatArray, sg: float,
+    cg: float,
+) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float]:
+    """One control step of a particle's Gaussian pose prior: ``(x', y', th', P00, P01, P02,
+    P10, ..., P22)`` with ``(x', y', th') = f(pose, u)`` and ``P = [Gx pv_prev Gx^T] + Gu Q
+    Gu^T + floor`` (Jacobians at the pose; the bracket, symmetrised, only if ``carry``,
+    with ``pv_prev = pv_prev[p]`` of an ``(N, 3, 3)`` array, not read otherwise). With
+    ``pv_prev = 0`` the result equals ``carry=False`` bit for bit (adding exact zeros).
+    ``(sg, cg)``: ``sin g``, ``cos g`` of the control (:func:`_predict_s`)."""
+    a = _motion_angle(th, g, dt, model)
+    ca, sa = math.cos(a), math.sin(a)
+    xn, yn, tn, u00, u01, u10, u11, u20, u21 = _predict_s(
+        x, y, th, v, g, dt, wb, model, ca, sa, sg, cg
+    )
+    c00 = c01 = c02 = c10 = c11 = c12 = c20 = c21 = c22 = 0.0
+    if carry:
+        # the pose Jacobian Gx: the identity but d x' / d th and d y' / d th
+        g02, g12 = -v * dt * sa, v * dt * ca
+        p00, p01, p02 = pv_prev[p, 0, 0], pv_prev[p, 0, 1], pv_prev[p, 0, 2]
+        p10, p11, p12 = pv_prev[p, 1, 0], pv_prev[p, 1, 1], pv_prev[p, 1, 2]
+        p20, p21, p22 = pv_prev[p, 2, 0], pv_prev[p, 2, 1], pv_prev[p, 2, 2]
+        # A = Gx P: rows 0, 1 of P gain g * row 2
+        a00, a01, a02 = p00 + g02 * p20, p01 + g02 * p21, p02 + g02 * p22
+        a10, a11, a12 = p10 + g12 * p20, p11 + g12 * p21, p12 + g12 * p22
+        # C = A Gx^T: columns 0, 1 gain g * column 2
+        c00, c01, c02 = a00 + g02 * a02, a01 + g12 * a02, a02
+        c10, c11, c12 = a10 + g02 * a12, a11 + g12 * a12, a12
+        c20, c21, c22 = p20 + g02 * p22, p21 + g12 * p22, p22
+    b00, b01, b02 = floor[0, 0], floor[0, 1], floor[0, 2]
+    b10, b11, b12 = floor[1, 0], floor[1, 1], floor[1, 2]
+    b20, b21, b22 = floor[2, 0], floor[2, 1], floor[2, 2]
+    if carry:
+        b00 += 0.5 * (c00 + c00)
+        b01 += 0.5 * (c01 + c10)
+        b02 += 0.5 * (c02 + c20)
+        b10 += 0.5 * (c10 + c01)
+        b11 += 0.5 * (c11 + c11)
+        b12 += 0.5 * (c12 + c21)
+        b20 += 0.5 * (c20 + c02)
+        b21 += 0.5 * (c21 + c12)
+        b22 += 0.5 * (c22 + c22)
+    return (
+        xn, yn, tn,
+        _gqg(b00, u00, u01, u00, u01, q), _gqg(b01, u00, u01, u10, u11, q),
+        _gqg(b02, u00, u01, u20, u21, q),
+        _gqg(b10, u10, u11, u00, u01, q), _gqg(b11, u10, u11, u10, u11, q),
+        _gqg(b12, u10, u11, u20, u21, q),
+        _gqg(b20, u20, u21, u00, u01, q), _gqg(b21, u20, u21, u10, u11, q),
+        _gqg(b22, u20, u21, u20, u21, q),
+    )  # fmt: skip
+
+
+@_jit
+def _inv3s(
+    m00: float, m01: float, m02: float, m10: float, m11: float, m12: float, m20: float,
+    m21: float, m22: float,
+) -> tuple[float, float, float, float, float, float]:
+    """Inverse of a 3×3 matrix (symmetrised first) by the adjugate: ``(i00, i01, i02, i11,
+    i12, i22)`` of the symmetric result; all NaN if it is singular (a zero determinant, e.g.
+    a pose prior whose ``Gu Q Gu^T`` dwarfs the floor), so that the particle is dropped as
+    non-finite rather than the step failing."""
+    a, b, c = m00, 0.5 * (m01 + m10), 0.5 * (m02 + m20)
+    d, e, f = m11, 0.5 * (m12 + m21), m22
     c00 = d * f - e * e
     c01 = c * e - b * f
     c02 = b * e - c * d
     det = a * c00 + b * c01 + c * c02
     if det == 0.0:
-        out[:] = math.nan
-        return
-    out[0, 0] = c00 / det
-    out[0, 1] = out[1, 0] = c01 / det
-    out[0, 2] = out[2, 0] = c02 / det
-    out[1, 1] = (a * f - c * c) / det
-    out[1, 2] = out[2, 1] = (b * c - a * e) / det
-    out[2, 2] = (a * d - b * b) / det
-
-
-@_jit
-def _chol3(m: FloatArray, out: FloatArray) -> None:
-    """Lower Cholesky factor of a symmetric 3×3 matrix (NaN where not positive definite)."""
-    l00 = math.sqrt(m[0, 0]) if m[0, 0] > 0 else math.nan
-    l10 = m[0, 1] / l00
-    l20 = m[0, 2] / l00
-    r = m[1, 1] - l10 * l10
-    l11 = math.sqrt(r) if r > 0 else math.nan
-    l21 = (m[1, 2] - l20 * l10) / l11
-    r = m[2, 2] - l20 * l20 - l21 * l21
-    l22 = math.sqrt(r) if r > 0 else math.nan
-    out[0, 0] = l00
-    out[1, 0] = l10
-    out[2, 0] = l20
-    out[1, 1] = l11
-    out[2, 1] = l21
-    out[2, 2] = l22
-    out[0, 1] = out[0, 2] = out[1, 2] = 0.0
-
-
-@_jit
-def _chol3_logpdf(l: FloatArray, d0: float, d1: float, d2: float) -> float:
-    y0 = d0 / l[0, 0]
-    y1 = (d1 - l[1, 0] * y0) / l[1, 1]
-    y2 = (d2 - l[2, 0] * y0 - l[2, 1] * y1) / l[2, 2]
-    return -0.5 * (y0 * y0 + y1 * y1 + y2 * y2) - math.log(l[0, 0] * l[1, 1] * l[2, 2]) - (
-        1.5 * _LOG_2PI
+        nan = math.nan
+        return nan, nan, nan, nan, nan, nan
+    return (
+        c00 / det, c01 / det, c02 / det, (a * f - c * c) / det, (b * c - a * e) / det,
+        (a * d - b * b) / det,
     )
+
+
+@_jit
+def _chol3s(
+    m00: float, m01: float, m02: float, m11: float, m12: float, m22: float
+) -> tuple[float, float, float, float, float, float]:
+    """Lower Cholesky factor ``(l00, l10, l20, l11, l21, l22)`` of a symmetric 3×3 matrix
+    given by its upper triangle (NaN where not positive definite)."""
+    l00 = math.sqrt(m00) if m00 > 0 else math.nan
+    l10 = m01 / l00
+    l20 = m02 / l00
+    r = m11 - l10 * l10
+    l11 = math.sqrt(r) if r > 0 else math.nan
+    l21 = (m12 - l20 * l10) / l11
+    r = m22 - l20 * l20 - l21 * l21
+    l22 = math.sqrt(r) if r > 0 else math.nan
+    return l00, l10, l20, l11, l21, l22
+
+
+@_jit
+def _chol3_logpdf_s(
+    l00: float, l10: float, l20: float, l11: float, l21: float, l22: float, d0: float,
+    d1: float, d2: float,
+) -> float:
+    """``log N(d; 0, L L^T)`` from the lower factor ``L`` (:func:`_chol3s`)."""
+    y0 = d0 / l00
+    y1 = (d1 - l10 * y0) / l11
+    y2 = (d2 - l20 * y0 - l21 * y1) / l22
+    return -0.5 * (y0 * y0 + y1 * y1 + y2 * y2) - math.log(l00 * l11 * l22) - 1.5 * _LOG_2PI
+
+
+@_jit
+def _terms_s(
+    mx: float, my: float, pa: float, pb: float, pc: float, x: float, y: float, th: float,
+    z0: float, z1: float, r00: float, r01: float, r11: float,
+) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float,
+           float]:
+    """:func:`landmark_terms` on scalars: the landmark covariance ``(pa, pb, pc)`` (``pb`` the
+    symmetrised off-diagonal) and ``R`` as ``(r00, r01, r11)`` likewise."""
+    dx = mx - x
+    dy = my - y
+    d2 = dx * dx + dy * dy
+    d = math.sqrt(d2)
+    f00, f01, f10, f11 = dx / d, dy / d, -dy / d2, dx / d2
+    v0 = z0 - d
+    v1 = _wrap(z1 - _wrap(math.atan2(dy, dx) - th))
+    m00 = pa * f00 + pb * f01
+    m01 = pa * f10 + pb * f11
+    m10 = pb * f00 + pc * f01
+    m11 = pb * f10 + pc * f11
+    s00 = f00 * m00 + f01 * m10 + r00
+    s01 = f00 * m01 + f01 * m11 + r01
+    s11 = f10 * m01 + f11 * m11 + r11
+    return v0, v1, f00, f01, f10, f11, m00, m01, m10, m11, s00, s01, s11
+
+
+@_jit
+def _information_s(
+    v0: float, v1: float, f00: float, f01: float, f10: float, f11: float, s00: float,
+    s01: float, s11: float,
+) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float]:
+    """One observation's ``Hv^T S^-1 Hv`` (row by row, 9 entries) and ``Hv^T S^-1 v`` (3):
+    the terms :func:`add_information` adds, with ``Hv = [-Hf | (0, -1)^T]``."""
+    det = s00 * s11 - s01 * s01
+    g00, g01, g11 = s11 / det, -s01 / det, s00 / det
+    h00, h01, h02 = -f00, -f01, 0.0
+    h10, h11, h12 = -f10, -f11, -1.0
+    w0 = g00 * v0 + g01 * v1
+    w1 = g01 * v0 + g11 * v1
+    a0, b0 = g00 * h00 + g01 * h10, g01 * h00 + g11 * h10
+    a1, b1 = g00 * h01 + g01 * h11, g01 * h01 + g11 * h11
+    a2, b2 = g00 * h02 + g01 * h12, g01 * h02 + g11 * h12
+    return (
+        a0 * h00 + b0 * h10, a0 * h01 + b0 * h11, a0 * h02 + b0 * h12,
+        a1 * h00 + b1 * h10, a1 * h01 + b1 * h11, a1 * h02 + b1 * h12,
+        a2 * h00 + b2 * h10, a2 * h01 + b2 * h11, a2 * h02 + b2 * h12,
+        h00 * w0 + h10 * w1, h01 * w0 + h11 * w1, h02 * w0 + h12 * w1,
+    )  # fmt: skip
+
+
+@_jit
+def _solve_s(
+    n00: float, n01: float, n02: float, n10: float, n11: float, n12: float, n20: float,
+    n21: float, n22: float, e0: float, e1: float, e2: float, x0: float, x1: float, x2: float,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """``Pv = info^-1`` and ``xv = x_pred + Pv eta`` (heading wrapped): ``(p00, p01, p02,
+    p11, p12, p22, xv0, xv1, xv2)``."""
+    j00, j01, j02, j11, j12, j22 = _inv3s(n00, n01, n02, n10, n11, n12, n20, n21, n22)
+    xv0 = x0 + j00 * e0 + j01 * e1 + j02 * e2
+    xv1 = x1 + j01 * e0 + j11 * e1 + j12 * e2
+    xv2 = _wrap(x2 + j02 * e0 + j12 * e1 + j22 * e2)
+    return j00, j01, j02, j11, j12, j22, xv0, xv1, xv2
+
+
+@_jit
+def _ekf_s(
+    m0: float, m1: float, pa: float, pb: float, pc: float, v0: float, v1: float, m00: float,
+    m01: float, m10: float, m11: float, s00: float, s01: float, s11: float,
+) -> tuple[float, float, float, float, float, float]:
+    """:func:`ekf_apply` on scalars: ``(mean0, mean1, c00, c01, c11, log N(v; 0, S))`` after
+    the update of the mean ``(m0, m1)`` and covariance ``(pa, pb, pc)``."""
+    det = s00 * s11 - s01 * s01
+    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+    k00 = m00 * i00 + m01 * i01
+    k01 = m00 * i01 + m01 * i11
+    k10 = m10 * i00 + m11 * i01
+    k11 = m10 * i01 + m11 * i11
+    mean0 = m0 + (k00 * v0 + k01 * v1)
+    mean1 = m1 + (k10 * v0 + k11 * v1)
+    n01 = pb - (k00 * m10 + k01 * m11)
+    c00 = pa - (k00 * m00 + k01 * m01)
+    c11 = pc - (k10 * m10 + k11 * m11)
+    maha = i00 * v0 * v0 + 2.0 * i01 * v0 * v1 + i11 * v1 * v1
+    return mean0, mean1, c00, n01, c11, -0.5 * maha - 0.5 * math.log(det) - _LOG_2PI
+
+
+@_jit
+def _init_s(
+    x: float, y: float, th: float, z0: float, z1: float, r00: float, r01: float, r11: float
+) -> tuple[float, float, float, float, float]:
+    """:func:`init_landmark` on scalars: ``(mean0, mean1, c00, c01, c11)``."""
+    a = th + z1
+    ca, sa = math.cos(a), math.sin(a)
+    g00, g01, g10, g11 = ca, -z0 * sa, sa, z0 * ca
+    t00 = r00 * g00 + r01 * g01
+    t01 = r00 * g10 + r01 * g11
+    t10 = r01 * g00 + r11 * g01
+    t11 = r01 * g10 + r11 * g11
+    return (
+        x + z0 * ca, y + z0 * sa, g00 * t00 + g01 * t10, g00 * t01 + g01 * t11,
+        g10 * t01 + g11 * t11,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Array-argument forms (the ML-association kernels and tests use them).
+
+
+@_jit
+def _inv3(m: FloatArray, out: FloatArray) -> None:
+    """:func:`_inv3s` of ``m (3, 3)`` into ``out (3, 3)`` (symmetric; all NaN if singular)."""
+    i00, i01, i02, i11, i12, i22 = _inv3s(
+        m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2], m[2, 0], m[2, 1], m[2, 2]
+    )
+    out[0, 0] = i00
+    out[0, 1] = out[1, 0] = i01
+    out[0, 2] = out[2, 0] = i02
+    out[1, 1] = i11
+    out[1, 2] = out[2, 1] = i12
+    out[2, 2] = i22
 
 
 @_jit
@@ -137,22 +341,10 @@ def landmark_terms(
     (bearing wrapped), ``Hf`` (d z / d landmark), ``M = P Hf^T`` and ``S = Hf P Hf^T + R``.
     The pose Jacobian is ``Hv = [-Hf | (0, -1)^T]``.
     """
-    dx = mx - x
-    dy = my - y
-    d2 = dx * dx + dy * dy
-    d = math.sqrt(d2)
-    f00, f01, f10, f11 = dx / d, dy / d, -dy / d2, dx / d2
-    v0 = z0 - d
-    v1 = _wrap(z1 - _wrap(math.atan2(dy, dx) - th))
-    pa, pb, pc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
-    m00 = pa * f00 + pb * f01
-    m01 = pa * f10 + pb * f11
-    m10 = pb * f00 + pc * f01
-    m11 = pb * f10 + pc * f11
-    s00 = f00 * m00 + f01 * m10 + r[0, 0]
-    s01 = f00 * m01 + f01 * m11 + 0.5 * (r[0, 1] + r[1, 0])
-    s11 = f10 * m01 + f11 * m11 + r[1, 1]
-    return v0, v1, f00, f01, f10, f11, m00, m01, m10, m11, s00, s01, s11
+    return _terms_s(
+        mx, my, c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1], x, y, th, z0, z1, r[0, 0],
+        0.5 * (r[0, 1] + r[1, 0]), r[1, 1],
+    )
 
 
 @_jit
@@ -161,18 +353,11 @@ def add_information(
     f10: float, f11: float, s00: float, s01: float, s11: float,
 ) -> None:
     """``info += Hv^T S^-1 Hv`` and ``eta += Hv^T S^-1 v`` (the FastSLAM 2.0 refinement)."""
-    det = s00 * s11 - s01 * s01
-    g00, g01, g11 = s11 / det, -s01 / det, s00 / det
-    h0 = (-f00, -f01, 0.0)
-    h1 = (-f10, -f11, -1.0)
-    w0 = g00 * v0 + g01 * v1
-    w1 = g01 * v0 + g11 * v1
+    d = _information_s(v0, v1, f00, f01, f10, f11, s00, s01, s11)
     for i in range(3):
-        gi0 = g00 * h0[i] + g01 * h1[i]
-        gi1 = g01 * h0[i] + g11 * h1[i]
         for j in range(3):
-            info[i, j] += gi0 * h0[j] + gi1 * h1[j]
-        eta[i] += h0[i] * w0 + h1[i] * w1
+            info[i, j] += d[3 * i + j]
+        eta[i] += d[9 + i]
 
 
 @_jit
@@ -182,22 +367,15 @@ def ekf_apply(
 ) -> float:
     """EKF update in place of ``mean (2,)`` and ``c (2, 2)`` (``K = M S^-1``, ``mu += K v``,
     ``P -= K M^T``); returns ``log N(v; 0, S)``."""
-    det = s00 * s11 - s01 * s01
-    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-    k00 = m00 * i00 + m01 * i01
-    k01 = m00 * i01 + m01 * i11
-    k10 = m10 * i00 + m11 * i01
-    k11 = m10 * i01 + m11 * i11
-    mean[0] += k00 * v0 + k01 * v1
-    mean[1] += k10 * v0 + k11 * v1
-    pa, pb, pc = c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1]
-    n01 = pb - (k00 * m10 + k01 * m11)
-    c[0, 0] = pa - (k00 * m00 + k01 * m01)
-    c[0, 1] = n01
-    c[1, 0] = n01
-    c[1, 1] = pc - (k10 * m10 + k11 * m11)
-    maha = i00 * v0 * v0 + 2.0 * i01 * v0 * v1 + i11 * v1 * v1
-    return -0.5 * maha - 0.5 * math.log(det) - _LOG_2PI
+    mean[0], mean[1], c00, c01, c11, ll = _ekf_s(
+        mean[0], mean[1], c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1], v0, v1, m00, m01, m10,
+        m11, s00, s01, s11,
+    )
+    c[0, 0] = c00
+    c[0, 1] = c01
+    c[1, 0] = c01
+    c[1, 1] = c11
+    return ll
 
 
 @_jit
@@ -206,120 +384,104 @@ def init_landmark(
     r: FloatArray,
 ) -> None:
     """First sighting: ``mean = pose + z0 (cos, sin)(th + z1)``, ``c = Gz R Gz^T``."""
-    a = th + z1
-    ca, sa = math.cos(a), math.sin(a)
-    mean[0] = x + z0 * ca
-    mean[1] = y + z0 * sa
-    r01 = 0.5 * (r[0, 1] + r[1, 0])
-    g00, g01, g10, g11 = ca, -z0 * sa, sa, z0 * ca
-    t00 = r[0, 0] * g00 + r01 * g01
-    t01 = r[0, 0] * g10 + r01 * g11
-    t10 = r01 * g00 + r[1, 1] * g01
-    t11 = r01 * g10 + r[1, 1] * g11
-    c[0, 0] = g00 * t00 + g01 * t10
-    c[0, 1] = g00 * t01 + g01 * t11
-    c[1, 0] = c[0, 1]
-    c[1, 1] = g10 * t01 + g11 * t11
+    mean[0], mean[1], c00, c01, c11 = _init_s(
+        x, y, th, z0, z1, r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
+    )
+    c[0, 0] = c00
+    c[0, 1] = c01
+    c[1, 0] = c01
+    c[1, 1] = c11
 
 
 @_jit
 def solve_proposal(
     info: FloatArray, eta: FloatArray, x_pred: FloatArray, pv: FloatArray, xv: FloatArray
 ) -> None:
-    """``Pv = info^-1`` and ``xv = x_pred + Pv eta`` (heading wrapped), into ``pv``, ``xv``."""
-    _inv3(info, pv)
-    for i in range(3):
-        acc = x_pred[i]
-        for j in range(3):
-            acc += pv[i, j] * eta[j]
-        xv[i] = acc
-    xv[2] = _wrap(xv[2])
+    """``Pv = info^-1`` and ``xv = x_pred + Pv eta`` (heading wrapped), into ``pv``, ``xv``
+    (``xv`` may be ``x_pred``)."""
+    j00, j01, j02, j11, j12, j22, x0, x1, x2 = _solve_s(
+        info[0, 0], info[0, 1], info[0, 2], info[1, 0], info[1, 1], info[1, 2], info[2, 0],
+        info[2, 1], info[2, 2], eta[0], eta[1], eta[2], x_pred[0], x_pred[1], x_pred[2],
+    )
+    _store_sym(pv, j00, j01, j02, j11, j12, j22)
+    xv[0] = x0
+    xv[1] = x1
+    xv[2] = x2
 
 
 @_jit
-def _pose_jacobian(th: float, v: float, g: float, dt: float, model: int) -> tuple[float, float]:
-    """``(Gx[0, 2], Gx[1, 2])``: the off-identity entries of the pose Jacobian ``Gx`` of the
-    motion model at heading ``th`` (``Gx = I`` except ``d x' / d th`` and ``d y' / d th``)."""
-    a = g + th if model == BICYCLE else th + 0.5 * g * dt
-    return -v * dt * math.sin(a), v * dt * math.cos(a)
-
-
-@_jit
-def _prior(
-    pose: FloatArray, pv_prev: FloatArray, carry: bool, u: FloatArray, dt: float, wb: float,
-    model: int, q: FloatArray, floor: FloatArray, x_out: FloatArray, pv_out: FloatArray,
-    gu: FloatArray, gpg: FloatArray,
+def _store_sym(
+    out: FloatArray, a00: float, a01: float, a02: float, a11: float, a12: float, a22: float
 ) -> None:
-    """One control step of a particle's Gaussian pose prior: ``x_out = f(pose, u)`` and
-    ``pv_out = [Gx pv_prev Gx^T] + Gu Q Gu^T + floor`` (Jacobians at ``pose``; the bracket only
-    if ``carry``; ``gu (3,2)`` and ``gpg (3,3)`` are scratch). ``pv_out`` may be ``pv_prev``.
-    With ``pv_prev = 0`` the result is bit-identical to ``carry=False`` (adding exact zeros)."""
-    if carry:
-        g02, g12 = _pose_jacobian(pose[2], u[0], u[1], dt, model)
-        # Gx P Gx^T into gpg: rows 0, 1 of P gain g * row 2, then columns 0, 1 gain g * column 2
-        for j in range(3):
-            gpg[0, j] = pv_prev[0, j] + g02 * pv_prev[2, j]
-            gpg[1, j] = pv_prev[1, j] + g12 * pv_prev[2, j]
-            gpg[2, j] = pv_prev[2, j]
-        for i in range(3):
-            gpg[i, 0] += g02 * gpg[i, 2]
-            gpg[i, 1] += g12 * gpg[i, 2]
-    _predict(pose[0], pose[1], pose[2], u[0], u[1], dt, wb, model, x_out, gu)
-    for i in range(3):
-        for j in range(3):
-            acc = floor[i, j]
-            if carry:
-                acc += 0.5 * (gpg[i, j] + gpg[j, i])
-            for a in range(2):
-                for b in range(2):
-                    acc += gu[i, a] * q[a, b] * gu[j, b]
-            pv_out[i, j] = acc
+    """Write a symmetric 3×3 matrix given by its upper triangle into ``out (3, 3)``."""
+    out[0, 0] = a00
+    out[0, 1] = out[1, 0] = a01
+    out[0, 2] = out[2, 0] = a02
+    out[1, 1] = a11
+    out[1, 2] = out[2, 1] = a12
+    out[2, 2] = a22
+
+
+# ---------------------------------------------------------------------------------------------
+# The FastSLAM 2.0 proposal and the map update over all particles.
 
 
 @_jit
-def _refine(
-    x_pred: FloatArray, pv0: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray,
-    z: FloatArray, r: FloatArray, info: FloatArray, eta: FloatArray, xv: FloatArray,
-    pv: FloatArray, sequential: bool,
-) -> None:
-    """One particle's FastSLAM 2.0 proposal ``(xv (3,), pv (3,3))`` from its prior
-    ``N(x_pred, pv0)`` and the observations ``ids``/``z`` of its mapped landmarks
-    ``lm_mean (F,2)``, ``lm_cov (F,2,2)``; with no observation the proposal is the prior.
+def _refine_s(
+    n00: float, n01: float, n02: float, n10: float, n11: float, n12: float, n20: float,
+    n21: float, n22: float, x0: float, x1: float, x2: float, lm_mean: FloatArray,
+    lm_cov: FloatArray, p: int, ids: IntArray, z: FloatArray, r00: float, r01: float,
+    r11: float, sequential: bool,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """One particle's FastSLAM 2.0 proposal ``(p00, p01, p02, p11, p12, p22, xv0, xv1, xv2)``
+    from its prior ``N(x, P)`` (``P`` the nine ``n..``) and the observations ``ids``/``z`` of
+    its mapped landmarks ``lm_mean[p] (F, 2)``, ``lm_cov[p] (F, 2, 2)`` (at least one).
 
     ``sequential=False`` (``refine="batch"``): information form, every Jacobian and innovation
-    at ``x_pred``. ``sequential=True`` (``refine="sequential"``, Bailey's ``sample_proposal``):
-    one observation at a time, each linearised at the mean the previous ones refined,
-    ``Pv <- (Pv^-1 + Hv^T Sf^-1 Hv)^-1``, ``xv <- xv + Pv Hv^T Sf^-1 v`` (heading wrapped after
-    each). For one observation the two are the same arithmetic, bit for bit."""
+    at the prior mean. ``sequential=True`` (``refine="sequential"``, Bailey's
+    ``sample_proposal``): one observation at a time, each linearised at the mean the previous
+    ones refined, ``Pv <- (Pv^-1 + Hv^T Sf^-1 Hv)^-1``, ``xv <- xv + Pv Hv^T Sf^-1 v``
+    (heading wrapped after each). For one observation the two are the same arithmetic."""
     k = ids.shape[0]
-    if k == 0:
-        xv[:] = x_pred
-        pv[:] = pv0
-        return
-    if sequential:
-        xv[:] = x_pred
-        pv[:] = pv0
-        for o in range(k):
-            lid = ids[o]
-            _inv3(pv, info)
-            eta[:] = 0.0
-            v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = landmark_terms(
-                lm_mean[lid, 0], lm_mean[lid, 1], lm_cov[lid], xv[0], xv[1], xv[2], z[o, 0],
-                z[o, 1], r,
-            )
-            add_information(info, eta, v0, v1, f00, f01, f10, f11, s00, s01, s11)
-            solve_proposal(info, eta, xv, pv, xv)  # reads xv[i] before writing it
-        return
-    _inv3(pv0, info)
-    eta[:] = 0.0
-    xp, yp, tp = x_pred[0], x_pred[1], x_pred[2]
+    p00, p01, p02, p11, p12, p22 = n00, n01, n02, n11, n12, n22
+    i00, i01, i02, i11, i12, i22 = _inv3s(n00, n01, n02, n10, n11, n12, n20, n21, n22)
+    e0 = e1 = e2 = 0.0
+    a00, a01, a02, a10, a11, a12 = i00, i01, i02, i01, i11, i12
+    a20, a21, a22 = i02, i12, i22
     for o in range(k):
         lid = ids[o]
-        v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = landmark_terms(
-            lm_mean[lid, 0], lm_mean[lid, 1], lm_cov[lid], xp, yp, tp, z[o, 0], z[o, 1], r,
+        pb = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
+        v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = _terms_s(
+            lm_mean[p, lid, 0], lm_mean[p, lid, 1], lm_cov[p, lid, 0, 0], pb,
+            lm_cov[p, lid, 1, 1], x0, x1, x2, z[o, 0], z[o, 1], r00, r01, r11,
         )
-        add_information(info, eta, v0, v1, f00, f01, f10, f11, s00, s01, s11)
-    solve_proposal(info, eta, x_pred, pv, xv)
+        d = _information_s(v0, v1, f00, f01, f10, f11, s00, s01, s11)
+        a00 += d[0]
+        a01 += d[1]
+        a02 += d[2]
+        a10 += d[3]
+        a11 += d[4]
+        a12 += d[5]
+        a20 += d[6]
+        a21 += d[7]
+        a22 += d[8]
+        e0 += d[9]
+        e1 += d[10]
+        e2 += d[11]
+        if sequential:
+            p00, p01, p02, p11, p12, p22, x0, x1, x2 = _solve_s(
+                a00, a01, a02, a10, a11, a12, a20, a21, a22, e0, e1, e2, x0, x1, x2
+            )
+            if o + 1 < k:
+                i00, i01, i02, i11, i12, i22 = _inv3s(
+                    p00, p01, p02, p01, p11, p12, p02, p12, p22
+                )
+                a00, a01, a02, a10, a11, a12 = i00, i01, i02, i01, i11, i12
+                a20, a21, a22 = i02, i12, i22
+                e0 = e1 = e2 = 0.0
+    if sequential:
+        return p00, p01, p02, p11, p12, p22, x0, x1, x2
+    return _solve_s(a00, a01, a02, a10, a11, a12, a20, a21, a22, e0, e1, e2, x0, x1, x2)
 
 
 @_jit
@@ -344,48 +506,20 @@ def fs2_carry(
     """Carry every particle's pose prior one control step, in place: the mean
     ``poses (N,3) <- f(poses, u)`` (noise-free) and the accumulated covariance
     ``pv (N,3,3) <- Gx pv Gx^T + Gu Q Gu^T + floor`` (Jacobians at the pose before the step;
-    the same arithmetic as :func:`fs2_carry_proposal`'s prior, written out in scalars for the
-    silent steps' speed). A particle whose covariance is no longer finite gets a NaN pose, so
-    the filter's finiteness check drops it."""
-    n = poses.shape[0]
-    gu = np.empty((3, 2))
-    x = np.empty(3)
-    q00, q01, q10, q11 = q[0, 0], q[0, 1], q[1, 0], q[1, 1]
-    v, g = u[0], u[1]
-    for p in range(n):
-        th = poses[p, 2]
-        g02, g12 = _pose_jacobian(th, v, g, dt, model)
-        _predict(poses[p, 0], poses[p, 1], th, v, g, dt, wb, model, x, gu)
-        p00, p01, p02 = pv[p, 0, 0], pv[p, 0, 1], pv[p, 0, 2]
-        p10, p11, p12 = pv[p, 1, 0], pv[p, 1, 1], pv[p, 1, 2]
-        p20, p21, p22 = pv[p, 2, 0], pv[p, 2, 1], pv[p, 2, 2]
-        # A = Gx P
-        a00, a01, a02 = p00 + g02 * p20, p01 + g02 * p21, p02 + g02 * p22
-        a10, a11, a12 = p10 + g12 * p20, p11 + g12 * p21, p12 + g12 * p22
-        # C = A Gx^T
-        c00, c01, c02 = a00 + g02 * a02, a01 + g12 * a02, a02
-        c10, c11, c12 = a10 + g02 * a12, a11 + g12 * a12, a12
-        c20, c21, c22 = p20 + g02 * p22, p21 + g12 * p22, p22
-        gpg = ((c00, c01, c02), (c10, c11, c12), (c20, c21, c22))
+    :func:`fs2_carry_proposal`'s prior). A particle whose covariance is no longer finite gets a
+    NaN pose, so the filter's finiteness check drops it."""
+    sg, cg = math.sin(u[1]), math.cos(u[1])
+    for p in range(poses.shape[0]):
+        s = _prior_s(poses[p, 0], poses[p, 1], poses[p, 2], True, pv, p, u[0], u[1], dt, wb,
+                     model, q, floor, sg, cg)  # fmt: skip
         ok = True
         for i in range(3):
             for j in range(3):
-                acc = floor[i, j]
-                acc += 0.5 * (gpg[i][j] + gpg[j][i])
-                acc += gu[i, 0] * q00 * gu[j, 0]
-                acc += gu[i, 0] * q01 * gu[j, 1]
-                acc += gu[i, 1] * q10 * gu[j, 0]
-                acc += gu[i, 1] * q11 * gu[j, 1]
+                acc = s[3 + 3 * i + j]
                 pv[p, i, j] = acc
                 ok = ok and math.isfinite(acc)
-        if ok:
-            poses[p, 0] = x[0]
-            poses[p, 1] = x[1]
-            poses[p, 2] = x[2]
-        else:
-            poses[p, 0] = math.nan
-            poses[p, 1] = math.nan
-            poses[p, 2] = math.nan
+        for i in range(3):
+            poses[p, i] = s[i] if ok else math.nan
 
 
 @_jit
@@ -410,23 +544,73 @@ def _proposal(
     ids: IntArray, z: FloatArray, r: FloatArray, sequential: bool,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """The body of :func:`fs2_proposal` (``carry`` False: ``pv_acc`` unused) and
-    :func:`fs2_carry_proposal` (``carry`` True): per particle the prior (:func:`_prior`), then
-    its refinement by the observations (:func:`_refine`)."""
+    :func:`fs2_carry_proposal` (``carry`` True): per particle the prior (:func:`_prior_s`),
+    then its refinement by the observations (:func:`_refine_s`; none: the prior)."""
     n = poses.shape[0]
+    k = ids.shape[0]
     x_pred = np.empty((n, 3))
     pv0 = np.empty((n, 3, 3))
     xv = np.empty((n, 3))
     pv = np.empty((n, 3, 3))
-    gu = np.empty((3, 2))
-    tmp = np.empty((3, 3))
-    info = np.empty((3, 3))
-    eta = np.empty(3)
+    r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
+    sg, cg = math.sin(u[1]), math.cos(u[1])
     for p in range(n):
-        prev = pv_acc[p] if carry else pv0[p]
-        _prior(poses[p], prev, carry, u, dt, wb, model, q, floor, x_pred[p], pv0[p], gu, tmp)
-        _refine(x_pred[p], pv0[p], lm_mean[p], lm_cov[p], ids, z, r, info, eta, xv[p], pv[p],
-                sequential)
+        s = _prior_s(poses[p, 0], poses[p, 1], poses[p, 2], carry, pv_acc, p, u[0], u[1], dt,
+                     wb, model, q, floor, sg, cg)  # fmt: skip
+        for i in range(3):
+            x_pred[p, i] = s[i]
+            for j in range(3):
+                pv0[p, i, j] = s[3 + 3 * i + j]
+        if k == 0:
+            for i in range(3):
+                xv[p, i] = s[i]
+                for j in range(3):
+                    pv[p, i, j] = s[3 + 3 * i + j]
+            continue
+        j00, j01, j02, j11, j12, j22, x0, x1, x2 = _refine_s(
+            s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[0], s[1], s[2], lm_mean,
+            lm_cov, p, ids, z, r00, r01, r11, sequential,
+        )
+        pv[p, 0, 0] = j00
+        pv[p, 0, 1] = pv[p, 1, 0] = j01
+        pv[p, 0, 2] = pv[p, 2, 0] = j02
+        pv[p, 1, 1] = j11
+        pv[p, 1, 2] = pv[p, 2, 1] = j12
+        pv[p, 2, 2] = j22
+        xv[p, 0] = x0
+        xv[p, 1] = x1
+        xv[p, 2] = x2
     return x_pred, pv0, xv, pv
+
+
+@_jit
+def _sample_s(
+    x0: float, x1: float, x2: float, p00: float, p01: float, p02: float, p11: float,
+    p12: float, p22: float, e0: float, e1: float, e2: float,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """``xs = xv + chol(Pv) eps`` (heading wrapped) of one particle, ``Pv`` by its upper
+    triangle: ``(xs0, xs1, xs2, l00, l10, l20, l11, l21, l22)`` with the factor."""
+    l00, l10, l20, l11, l21, l22 = _chol3s(p00, p01, p02, p11, p12, p22)
+    return (
+        x0 + l00 * e0, x1 + l10 * e0 + l11 * e1, _wrap(x2 + l20 * e0 + l21 * e1 + l22 * e2),
+        l00, l10, l20, l11, l21, l22,
+    )
+
+
+@_jit
+def _log_ratio_s(
+    s0: float, s1: float, s2: float, xp0: float, xp1: float, xp2: float, q00: float,
+    q01: float, q02: float, q11: float, q12: float, q22: float, xv0: float, xv1: float,
+    xv2: float, l00: float, l10: float, l20: float, l11: float, l21: float, l22: float,
+) -> float:
+    """``log N(xs; x_pred, Pv0) - log N(xs; xv, Pv)`` of one sample ``xs = (s0, s1, s2)``:
+    the prior ``Pv0`` by its upper triangle ``q..``, the proposal by its factor ``l..``."""
+    k00, k10, k20, k11, k21, k22 = _chol3s(q00, q01, q02, q11, q12, q22)
+    log_prior = _chol3_logpdf_s(
+        k00, k10, k20, k11, k21, k22, s0 - xp0, s1 - xp1, _wrap(s2 - xp2)
+    )
+    log_prop = _chol3_logpdf_s(l00, l10, l20, l11, l21, l22, s0 - xv0, s1 - xv1, _wrap(s2 - xv2))
+    return log_prior - log_prop
 
 
 @_jit
@@ -434,31 +618,68 @@ def fs2_sample(
     x_pred: FloatArray, pv0: FloatArray, xv: FloatArray, pv: FloatArray, eps: FloatArray,
     weigh: bool,
 ) -> tuple[FloatArray, FloatArray]:
-    """Sample ``xs = xv + chol(Pv) eps`` and, if ``weigh``, the log of ``prior / proposal``."""
+    """Sample ``xs = xv + chol(Pv) eps`` and, if ``weigh``, the log of ``prior / proposal``
+    (``xs (N, 3)``, ``corr (N,)``; the factors read the upper triangles of ``Pv`` and ``Pv0``)."""
     n = xv.shape[0]
     xs = np.empty((n, 3))
     corr = np.zeros(n)
-    lp = np.empty((3, 3))
-    l0 = np.empty((3, 3))
     for p in range(n):
-        _chol3(pv[p], lp)
-        for i in range(3):
-            acc = xv[p, i]
-            for j in range(i + 1):
-                acc += lp[i, j] * eps[p, j]
-            xs[p, i] = acc
-        xs[p, 2] = _wrap(xs[p, 2])
+        s0, s1, s2, l00, l10, l20, l11, l21, l22 = _sample_s(
+            xv[p, 0], xv[p, 1], xv[p, 2], pv[p, 0, 0], pv[p, 0, 1], pv[p, 0, 2], pv[p, 1, 1],
+            pv[p, 1, 2], pv[p, 2, 2], eps[p, 0], eps[p, 1], eps[p, 2],
+        )
+        xs[p, 0] = s0
+        xs[p, 1] = s1
+        xs[p, 2] = s2
         if weigh:
-            _chol3(pv0[p], l0)
-            log_prior = _chol3_logpdf(
-                l0, xs[p, 0] - x_pred[p, 0], xs[p, 1] - x_pred[p, 1],
-                _wrap(xs[p, 2] - x_pred[p, 2]),
+            corr[p] = _log_ratio_s(
+                s0, s1, s2, x_pred[p, 0], x_pred[p, 1], x_pred[p, 2], pv0[p, 0, 0],
+                pv0[p, 0, 1], pv0[p, 0, 2], pv0[p, 1, 1], pv0[p, 1, 2], pv0[p, 2, 2], xv[p, 0],
+                xv[p, 1], xv[p, 2], l00, l10, l20, l11, l21, l22,
             )
-            log_prop = _chol3_logpdf(
-                lp, xs[p, 0] - xv[p, 0], xs[p, 1] - xv[p, 1], _wrap(xs[p, 2] - xv[p, 2])
-            )
-            corr[p] = log_prior - log_prop
     return xs, corr
+
+
+@_jit
+def fs2_propose_sample(
+    poses: FloatArray, pv_acc: FloatArray, carry: bool, u: FloatArray, dt: float, wb: float,
+    model: int, q: FloatArray, floor: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray,
+    ids: IntArray, z: FloatArray, r: FloatArray, sequential: bool, eps: FloatArray,
+    corr: FloatArray,
+) -> None:
+    """:func:`fs2_proposal` (``carry`` False) or :func:`fs2_carry_proposal` (``carry``:
+    ``pv_acc (N, 3, 3)`` the carried priors), then :func:`fs2_sample` with ``eps (N, 3)``,
+    fused per particle and in place: ``poses (N, 3)`` become the samples and ``corr[p]`` is
+    set to ``log prior / proposal`` when ``ids`` is not empty (left as is otherwise). The
+    same arithmetic as those three, bit for bit, without their ``(N, 3, 3)`` intermediates
+    (the filter's hot path)."""
+    n = poses.shape[0]
+    k = ids.shape[0]
+    r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
+    sg, cg = math.sin(u[1]), math.cos(u[1])
+    for p in range(n):
+        s = _prior_s(poses[p, 0], poses[p, 1], poses[p, 2], carry, pv_acc, p, u[0], u[1], dt,
+                     wb, model, q, floor, sg, cg)  # fmt: skip
+        e0, e1, e2 = eps[p, 0], eps[p, 1], eps[p, 2]
+        if k == 0:  # no mapped landmark observed: sample from the prior (full Pv0)
+            x0, x1, x2, _, _, _, _, _, _ = _sample_s(
+                s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8], s[11], e0, e1, e2
+            )
+        else:
+            j00, j01, j02, j11, j12, j22, v0, v1, v2 = _refine_s(
+                s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[0], s[1], s[2],
+                lm_mean, lm_cov, p, ids, z, r00, r01, r11, sequential,
+            )
+            x0, x1, x2, l00, l10, l20, l11, l21, l22 = _sample_s(
+                v0, v1, v2, j00, j01, j02, j11, j12, j22, e0, e1, e2
+            )
+            corr[p] = _log_ratio_s(
+                x0, x1, x2, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8], s[11], v0, v1, v2,
+                l00, l10, l20, l11, l21, l22,
+            )
+        poses[p, 0] = x0
+        poses[p, 1] = x1
+        poses[p, 2] = x2
 
 
 @_jit
@@ -476,21 +697,31 @@ def fuse(
     n = poses.shape[0]
     k = ids.shape[0]
     loglik = np.zeros(n)
+    r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
     for p in range(n):
         x, y, th = poses[p, 0], poses[p, 1], poses[p, 2]
         acc = 0.0
         for o in range(k):
             lid = ids[o]
             if known[o]:
-                v0, v1, _, _, _, _, m00, m01, m10, m11, s00, s01, s11 = landmark_terms(
-                    lm_mean[p, lid, 0], lm_mean[p, lid, 1], lm_cov[p, lid], x, y, th, z[o, 0],
-                    z[o, 1], r,
+                mx, my = lm_mean[p, lid, 0], lm_mean[p, lid, 1]
+                pa, pc = lm_cov[p, lid, 0, 0], lm_cov[p, lid, 1, 1]
+                pb = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
+                v0, v1, _, _, _, _, m00, m01, m10, m11, s00, s01, s11 = _terms_s(
+                    mx, my, pa, pb, pc, x, y, th, z[o, 0], z[o, 1], r00, r01, r11
                 )
-                acc += ekf_apply(
-                    lm_mean[p, lid], lm_cov[p, lid], v0, v1, m00, m01, m10, m11, s00, s01, s11
+                m0, m1, c00, c01, c11, ll = _ekf_s(
+                    mx, my, pa, pb, pc, v0, v1, m00, m01, m10, m11, s00, s01, s11
                 )
+                acc += ll
             else:
-                init_landmark(lm_mean[p, lid], lm_cov[p, lid], x, y, th, z[o, 0], z[o, 1], r)
+                m0, m1, c00, c01, c11 = _init_s(x, y, th, z[o, 0], z[o, 1], r00, r01, r11)
+            lm_mean[p, lid, 0] = m0
+            lm_mean[p, lid, 1] = m1
+            lm_cov[p, lid, 0, 0] = c00
+            lm_cov[p, lid, 0, 1] = c01
+            lm_cov[p, lid, 1, 0] = c01
+            lm_cov[p, lid, 1, 1] = c11
         loglik[p] = acc
     return loglik
 
