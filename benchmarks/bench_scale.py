@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/bench_scale.py               # grid + GRR/RSR, writes docs/
     .venv/bin/python benchmarks/bench_scale.py --quick       # fewer steps (smoke run)
     .venv/bin/python benchmarks/bench_scale.py --blocks      # only the block sweep, B = 1 ... 64
+    .venv/bin/python benchmarks/bench_scale.py --blocks-by-size  # B = 4, 8, 16 against F
     .venv/bin/python benchmarks/bench_scale.py --plot-only   # redraw docs/scale.png
     .venv/bin/python benchmarks/bench_scale.py --ml          # ML association, store vs dense
 
@@ -93,15 +94,16 @@ def grid_landmarks(f: int, rng: np.random.Generator) -> np.ndarray:
 
 
 class Scenario:
-    """Landmarks, the mapping scans and ``steps`` timed scans of ``N_OBS`` observations
+    """Landmarks, the mapping scans and ``steps`` timed scans of ``n_obs`` observations
     (``layout="ring"``: ``f`` landmarks on a ring of 1-5 m; ``"grid"``: :func:`grid_landmarks`),
     observed with noise standard deviations ``sigma`` (range [m], bearing [rad]); the timed
     scans draw from all landmarks, or with ``sensor_range`` from those within it of the pose
-    (the ``N_OBS`` nearest if fewer)."""
+    (the ``n_obs`` nearest if fewer)."""
 
     def __init__(
         self, f: int, steps: int, seed: int = 0, layout: str = "ring",
         sigma: tuple[float, float] = (0.05, 0.017), sensor_range: float | None = None,
+        n_obs: int = N_OBS,
     ) -> None:
         rng = np.random.default_rng(seed)
         self.sigma = sigma
@@ -120,7 +122,7 @@ class Scenario:
         lag = layout != "grid"
         for i in range(0, f, MAP_CHUNK):
             new = np.arange(i, min(i + MAP_CHUNK, f))
-            old = rng.choice(i, min(N_OBS, i), replace=False) if i else new[:0]
+            old = rng.choice(i, min(n_obs, i), replace=False) if i else new[:0]
             if not lag:
                 pose = bicycle_step(pose, self.u, 0.1, 0.5)
             self.mapping.append(self._scan(np.concatenate([old, new]), pose, rng))
@@ -133,9 +135,9 @@ class Scenario:
             if sensor_range is not None:
                 dist = np.hypot(*(self.lms - pose[:2]).T)
                 pool = np.flatnonzero(dist <= sensor_range)
-                if pool.size < N_OBS:
-                    pool = np.argsort(dist)[:N_OBS]
-            self.scans.append(self._scan(rng.choice(pool, N_OBS, replace=False), pose, rng))
+                if pool.size < n_obs:
+                    pool = np.argsort(dist)[:n_obs]
+            self.scans.append(self._scan(rng.choice(pool, n_obs, replace=False), pose, rng))
 
     def _scan(self, ids: np.ndarray, pose: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         d = self.lms[ids] - pose[:2]
@@ -343,6 +345,17 @@ def _table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _blocks_by_size_table(rows: list[dict[str, Any]]) -> str:
+    """Markdown: step median per (observed, F) and B, the fastest in bold."""
+    lines = ["| observed | F | B = 4 [µs] | B = 8 [µs] | B = 16 [µs] |", "|---|---|---|---|---|"]
+    for m, f in sorted({(r["observed"], r["F"]) for r in rows}):
+        by = {r["block"]: r["median_ms"] * 1e3 for r in rows if (r["observed"], r["F"]) == (m, f)}
+        best = min(by.values())
+        cells = [f"**{by[b]:.1f}**" if by[b] == best else f"{by[b]:.1f}" for b in (4, 8, 16)]
+        lines.append(f"| {m} | {f:,} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     import matplotlib
 
@@ -381,6 +394,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--blocks", action="store_true", help="only the block-size sweep")
+    ap.add_argument("--blocks-by-size", action="store_true",
+                    help="only the block grid N = 50, 2 / 10 observed, B = 4 / 8 / 16")
     ap.add_argument("--out", default="docs", help="directory for scale.json / scale.png")
     ap.add_argument("--max-n-f", type=float, default=5e7, help="skip cases with N*F above this")
     ap.add_argument("--plot-only", action="store_true", help="redraw scale.png from scale.json")
@@ -414,6 +429,21 @@ def main() -> None:
         print(json.dumps(ratios, indent=1))
         out.mkdir(parents=True, exist_ok=True)
         (out / "scale_ml.json").write_text(json.dumps({"rows": rows, "ratios": ratios}, indent=1))
+        return
+    if args.blocks_by_size:
+        grid = []
+        for n_obs in (2, 10):
+            for f in (50, 500, 5000, 50000):
+                sc = Scenario(f, rounds * per_round, n_obs=n_obs)
+                grid += [
+                    Case("fastslam2", 50, f, 0, block=b, scenario=sc, label={"observed": n_obs})
+                    for b in (4, 8, 16)
+                ]
+        interleaved(grid, rounds, per_round)
+        rows = [c.row() for c in grid]
+        print(_blocks_by_size_table(rows))
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "scale_blocks_by_size.json").write_text(json.dumps(rows, indent=1))
         return
     if args.blocks:
         sweep = []

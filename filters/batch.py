@@ -60,7 +60,7 @@ from filters.fastslam import (
 )
 from filters.grr import _ABOVE_MEAN, GrrResampler
 from filters.kdtree import _leaf_level
-from filters.landmark_store import LandmarkStore
+from filters.landmark_store import LandmarkStore, batch_block
 from filters.resampling import Resampler, RsrResampler, _counts_to_indices, _rsr_counts
 from filters.validation import MAX_COORDINATE
 
@@ -145,7 +145,8 @@ class FilterBatch:
         self.poses = np.zeros((k, n, 3))
         #: the maps of every env's particles (copy-on-write blocks; :attr:`lm_mean` and
         #: :attr:`lm_cov` materialise them densely)
-        self.store = LandmarkStore(k, n, f, template.landmark_block)
+        block = batch_block(f) if template.landmark_block_default else template.landmark_block
+        self.store = LandmarkStore(k, n, f, block)
         self.logw = np.full((k, n), -np.log(n))
         self.seen = np.zeros((k, f), dtype=bool)
         self.pv = np.zeros((k, n, 3, 3))

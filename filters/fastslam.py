@@ -266,8 +266,10 @@ class FastSLAMBase:
             (:class:`filters.association.AssociationParams` fields, e.g. ``gate``,
             ``new_landmark_likelihood``, ``prune``, ``max_range``, ``fov``).
         landmark_block: landmarks per copy-on-write block of the shared map storage
-            (:class:`filters.landmark_store.LandmarkStore`; known association). Changes speed
-            and memory only, never a result.
+            (:class:`filters.landmark_store.LandmarkStore`); default
+            :data:`~filters.landmark_store.DEFAULT_BLOCK` (16), and in a
+            :class:`filters.batch.FilterBatch` :func:`~filters.landmark_store.batch_block`.
+            Changes speed and memory only, never a result.
     """
 
     name = "fastslam"
@@ -305,9 +307,13 @@ class FastSLAMBase:
         pose_floor: ArrayLike = 1e-4,
         association: str = "known",
         association_params: Mapping[str, Any] | None = None,
-        landmark_block: int = DEFAULT_BLOCK,
+        landmark_block: int | None = None,
     ) -> None:
-        self.landmark_block = check_positive_int("landmark_block", landmark_block)
+        #: whether ``landmark_block`` was left to the default (a batch then picks its own)
+        self.landmark_block_default = landmark_block is None
+        self.landmark_block = check_positive_int(
+            "landmark_block", DEFAULT_BLOCK if landmark_block is None else landmark_block
+        )
         if association != "known" and not self._handles_association:
             raise ValueError(
                 f"unknown association {association!r}; valid: 'known', 'ml' "

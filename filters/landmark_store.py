@@ -31,9 +31,10 @@ the scan), runs the per-filter kernels of :mod:`filters.kernels` on it unchanged
 it back (:func:`scatter`): the arithmetic is the dense filter's, bit for bit, and nothing per
 step is ``O(N * F)`` except the row copies of resampling, ``O(N * F / B)`` ints.
 
-The block size ``B`` (:data:`DEFAULT_BLOCK`) was chosen by measurement
-(``benchmarks/bench_scale.py --blocks``, ``docs/scale.md``): smaller blocks make a copy on
-write cheaper and the table rows longer.
+The block size ``B`` was chosen by measurement (``benchmarks/bench_scale.py --blocks``,
+``docs/scale.md``): smaller blocks make a copy on write cheaper, the pool's bytes (sized in
+blocks) smaller and the table rows longer. A filter uses :data:`DEFAULT_BLOCK`; a batch of
+filters over small maps uses smaller blocks (:func:`batch_block`).
 """
 
 from __future__ import annotations
@@ -50,8 +51,25 @@ BoolArray = NDArray[np.bool_]
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
-#: Landmarks per block (``docs/scale.md``: the step time against ``B`` at F = 50 ... 50,000).
+#: Landmarks per block of a filter's maps (``docs/scale.md``: the step time against ``B`` at
+#: F = 50 ... 50,000).
 DEFAULT_BLOCK = 16
+
+
+def batch_block(n_landmarks: int) -> int:
+    """The block size ``B`` of a :class:`filters.batch.FilterBatch` (``K`` filters in one store)
+    whose filters did not set one: 4 for maps of up to 1,000 landmarks, else
+    :data:`DEFAULT_BLOCK`.
+
+    The pool is sized in blocks (the live ones plus a worst-case step's copies, for all ``K``
+    filters), so smaller blocks keep a batch's store in cache. Measured
+    (``benchmarks/bench_vector_env.py``, K = 32, N = 50, F = 50, about 2.4 landmarks observed
+    per step): B = 4 against 16 is about 12% faster (20,400-20,800 against 18,200-18,300
+    env-steps/s in two interleaved pairs) with 0.10 instead of 0.43 MB of state per env. A
+    single filter keeps :data:`DEFAULT_BLOCK`: there B = 4 is 4-10% slower at F = 50 and
+    about as fast at F = 500 (``bench_scale.py --blocks-by-size``, ``docs/scale.md``). Speed
+    and memory only: results never depend on ``B``."""
+    return 4 if int(n_landmarks) <= 1000 else DEFAULT_BLOCK
 
 
 @_jit
@@ -515,6 +533,7 @@ class LandmarkStore:
 __all__ = [
     "DEFAULT_BLOCK",
     "LandmarkStore",
+    "batch_block",
     "compact",
     "copy_row",
     "gather",

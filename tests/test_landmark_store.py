@@ -9,8 +9,17 @@ import pytest
 
 import filters
 from filters import kernels
+from filters.batch import FilterBatch
 from filters.fastslam import FilterDivergedError
-from filters.landmark_store import LandmarkStore, copy_row, gather, scatter
+from filters.landmark_store import (
+    DEFAULT_BLOCK,
+    LandmarkStore,
+    batch_block,
+    copy_row,
+    gather,
+    scatter,
+)
+from filters.registry import get_resampler
 
 
 def _write(st: LandmarkStore, ids: np.ndarray, wm: np.ndarray, wc: np.ndarray,
@@ -165,13 +174,18 @@ def test_bad_landmark_block_is_a_clear_error() -> None:
         LandmarkStore(1, 4, 10, 0)
 
 
-@pytest.mark.parametrize("block", [1, 7, 64])
-def test_results_do_not_depend_on_the_block_size(block: int) -> None:
+@pytest.mark.parametrize(
+    ("name", "scheme", "block"),
+    [("fastslam1", "systematic", 1), ("fastslam1", "systematic", 7),
+     ("fastslam1", "systematic", 64), ("fastslam2", "grr", 4), ("fastslam2", "rsr", 3)],
+)
+def test_results_do_not_depend_on_the_block_size(name: str, scheme: str, block: int) -> None:
     """The block size changes only speed and memory: every belief equals the default's."""
     rng = np.random.default_rng(5)
-    a = filters.make("fastslam1", resampler="systematic", n_particles=15, n_landmarks=90, seed=2)
-    b = filters.make("fastslam1", resampler="systematic", n_particles=15, n_landmarks=90, seed=2,
+    a = filters.make(name, resampler=scheme, n_particles=15, n_landmarks=90, seed=2)
+    b = filters.make(name, resampler=scheme, n_particles=15, n_landmarks=90, seed=2,
                      landmark_block=block)
+    assert a.landmark_block != block
     for flt in (a, b):
         flt.reset(np.zeros(3))
     for _ in range(60):
@@ -184,3 +198,16 @@ def test_results_do_not_depend_on_the_block_size(block: int) -> None:
         assert np.array_equal(ba.pose_mean, bb.pose_mean)
         assert np.array_equal(ba.landmark_covs, bb.landmark_covs, equal_nan=True)
     assert np.array_equal(a._lm_mean, b._lm_mean)
+
+
+def test_a_batch_of_small_maps_uses_small_blocks_unless_the_filter_chose_one() -> None:
+    """A filter's default block is :data:`DEFAULT_BLOCK`; a :class:`FilterBatch` of filters
+    that left it to the default uses :func:`batch_block` of the map size (small blocks for
+    small maps, the default beyond); an explicit ``landmark_block`` is kept by both."""
+    assert batch_block(50) < DEFAULT_BLOCK and batch_block(50_000) == DEFAULT_BLOCK
+    for f in (50, 50_000):
+        flt = filters.make("fastslam2", n_particles=4, n_landmarks=f)
+        assert flt.landmark_block == DEFAULT_BLOCK
+        assert FilterBatch(flt, 3, lambda: get_resampler("rsr")).store.block == batch_block(f)
+    own = filters.make("fastslam2", n_particles=4, n_landmarks=50, landmark_block=7)
+    assert FilterBatch(own, 2, lambda: get_resampler("rsr")).store.block == 7
