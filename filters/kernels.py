@@ -315,17 +315,24 @@ def _init_s(
 
 
 @_jit
+def _store_sym(
+    out: FloatArray, a00: float, a01: float, a02: float, a11: float, a12: float, a22: float
+) -> None:
+    """Write a symmetric 3×3 matrix given by its upper triangle into ``out (3, 3)``."""
+    out[0, 0] = a00
+    out[0, 1] = out[1, 0] = a01
+    out[0, 2] = out[2, 0] = a02
+    out[1, 1] = a11
+    out[1, 2] = out[2, 1] = a12
+    out[2, 2] = a22
+
+
+@_jit
 def _inv3(m: FloatArray, out: FloatArray) -> None:
     """:func:`_inv3s` of ``m (3, 3)`` into ``out (3, 3)`` (symmetric; all NaN if singular)."""
-    i00, i01, i02, i11, i12, i22 = _inv3s(
+    _store_sym(out, *_inv3s(
         m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2], m[2, 0], m[2, 1], m[2, 2]
-    )
-    out[0, 0] = i00
-    out[0, 1] = out[1, 0] = i01
-    out[0, 2] = out[2, 0] = i02
-    out[1, 1] = i11
-    out[1, 2] = out[2, 1] = i12
-    out[2, 2] = i22
+    ))  # fmt: skip
 
 
 @_jit
@@ -409,19 +416,6 @@ def solve_proposal(
     xv[2] = x2
 
 
-@_jit
-def _store_sym(
-    out: FloatArray, a00: float, a01: float, a02: float, a11: float, a12: float, a22: float
-) -> None:
-    """Write a symmetric 3×3 matrix given by its upper triangle into ``out (3, 3)``."""
-    out[0, 0] = a00
-    out[0, 1] = out[1, 0] = a01
-    out[0, 2] = out[2, 0] = a02
-    out[1, 1] = a11
-    out[1, 2] = out[2, 1] = a12
-    out[2, 2] = a22
-
-
 # ---------------------------------------------------------------------------------------------
 # The FastSLAM 2.0 proposal and the map update over all particles.
 
@@ -456,18 +450,10 @@ def _refine_s(
             lm_cov[p, lid, 1, 1], x0, x1, x2, z[o, 0], z[o, 1], r00, r01, r11,
         )
         d = _information_s(v0, v1, f00, f01, f10, f11, s00, s01, s11)
-        a00 += d[0]
-        a01 += d[1]
-        a02 += d[2]
-        a10 += d[3]
-        a11 += d[4]
-        a12 += d[5]
-        a20 += d[6]
-        a21 += d[7]
-        a22 += d[8]
-        e0 += d[9]
-        e1 += d[10]
-        e2 += d[11]
+        a00, a01, a02 = a00 + d[0], a01 + d[1], a02 + d[2]
+        a10, a11, a12 = a10 + d[3], a11 + d[4], a12 + d[5]
+        a20, a21, a22 = a20 + d[6], a21 + d[7], a22 + d[8]
+        e0, e1, e2 = e0 + d[9], e1 + d[10], e2 + d[11]
         if sequential:
             p00, p01, p02, p11, p12, p22, x0, x1, x2 = _solve_s(
                 a00, a01, a02, a10, a11, a12, a20, a21, a22, e0, e1, e2, x0, x1, x2

@@ -11,6 +11,7 @@ from scipy.stats import multivariate_normal
 from filters import kernels
 from filters.motion import step as motion_step
 from filters.motion import wrap_angle
+from tests.test_fastslam_refine import _state as refine_state
 
 DT, WB = 0.1, 0.5
 Q = np.array([[0.04, 0.002], [0.002, 0.003]])
@@ -20,15 +21,10 @@ MODELS = {0: "bicycle", 1: "unicycle"}
 
 
 def _state(seed: int, n: int, k: int, f: int = 6):
-    rng = np.random.default_rng(seed)
-    poses = np.column_stack(
-        [rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-np.pi, np.pi, n)]
-    )
-    lms = rng.uniform(-6, 6, (n, f, 2)) + np.array([8.0, 0.0])
-    a = rng.normal(size=(n, f, 2, 2)) * 0.2
-    covs = a @ np.swapaxes(a, -1, -2) + 0.01 * np.eye(2)
-    b = rng.normal(size=(n, 3, 3)) * 0.05
-    carried = b @ np.swapaxes(b, -1, -2)
+    """:func:`tests.test_fastslam_refine._state` (poses, maps, carried priors) plus ``k``
+    observations of distinct landmarks, a control and the pose noise."""
+    poses, lms, covs, carried = refine_state(seed, n, f)
+    rng = np.random.default_rng(seed + 1000)
     ids = rng.permutation(f)[:k].astype(np.intp)
     z = np.column_stack([rng.uniform(1, 9, k), rng.uniform(-np.pi, np.pi, k)])
     u = np.array([rng.uniform(0.2, 1.5), rng.uniform(-0.4, 0.4)])
