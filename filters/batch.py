@@ -145,7 +145,9 @@ class FilterBatch:
         self.poses = np.zeros((k, n, 3))
         #: the maps of every env's particles (copy-on-write blocks; :attr:`lm_mean` and
         #: :attr:`lm_cov` materialise them densely)
-        block = batch_block(f) if template.landmark_block_default else template.landmark_block
+        # a filter that left its block to the default gets the batch's (older pickles: kept)
+        chosen = not getattr(template, "landmark_block_default", False)
+        block = template.landmark_block if chosen else batch_block(f)
         self.store = LandmarkStore(k, n, f, block)
         self.logw = np.full((k, n), -np.log(n))
         self.seen = np.zeros((k, f), dtype=bool)
