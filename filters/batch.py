@@ -48,6 +48,7 @@ from filters.batch_kernels import (
     grr_batch,
     normalise,
     propose_and_fuse,
+    reset_rows,
     rsr_batch,
 )
 from filters.belief import GrrSelection
@@ -180,29 +181,22 @@ class FilterBatch:
     def reset_env(self, k: int, seed: int, pose: FloatArray) -> None:
         """Restart env ``k``: a fresh generator ``default_rng(seed)`` and resampler, every
         particle at ``pose (3,)``, an empty map (the single filter's construction + reset)."""
-        n = self.n_particles
-        self.rngs[k] = self._rng_list[k] = np.random.default_rng(seed)
+        rng = self.rngs[k]
+        # the generator object stays (it is in the compiled draws' typed list, whose item
+        # assignment is slow); its state becomes default_rng(seed)'s, the same stream
+        rng.bit_generator.state = type(rng.bit_generator)(seed).state
         rs = self._make_resampler()
         self.resamplers[k] = rs
         # built-in schemes skip re-validating what the filter guarantees (as the single filter)
         self._resample_fns[k] = getattr(rs, "resample_unchecked", rs.resample)
-        self.poses[k] = pose
-        self.store.reset_env(k)
-        self.seen[k] = False
-        self.pv[k] = 0.0
-        self.pending[k] = False
-        self.logw[k] = -np.log(n)
-        self.ess[k] = float(n)
-        self.weights_reset[k] = False
-        self.resampled[k] = False
-        self.ancestors[k] = np.arange(n)
-        self.distinct[k] = n
-        self.pre_w[k] = 1.0 / n
-        self.pre_poses[k] = self.poses[k]
+        st = self.store
+        reset_rows(
+            k, np.asarray(pose, dtype=np.float64), self.poses, st.table, st.lineage,
+            st.next_lineage, self.seen, self.pv, self.pending, self.logw, self.ess,
+            self.weights_reset, self.resampled, self.ancestors, self.distinct, self.pre_w,
+            self.pre_poses, self._grr_kind, self.grr_selected, self.steps, self._uniform_logw,
+        )
         self._grr_obj[k] = None
-        self._grr_kind[k] = 0
-        self.grr_selected[k] = 0
-        self.steps[k] = 0
 
     def step(
         self, active: BoolArray, controls: FloatArray, obs: FloatArray, counts: IntArray,

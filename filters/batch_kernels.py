@@ -272,6 +272,45 @@ def propose_and_fuse(
 
 
 @_jit
+def reset_rows(
+    k: int, pose: FloatArray, poses: FloatArray, table: Int32Array, lineage: Int64Array,
+    next_lineage: Int64Array, seen: BoolArray, pv: FloatArray, pending: BoolArray,
+    logw: FloatArray, ess: FloatArray, weights_reset: BoolArray, resampled: BoolArray,
+    ancestors: IntArray, distinct: IntArray, pre_w: FloatArray, pre_poses: FloatArray,
+    grr_kind: NDArray[np.int8], grr_selected: Int64Array, steps: Int64Array,
+    uniform_logw: float,
+) -> None:
+    """Env ``k``'s state rows as a fresh filter's (:meth:`filters.batch.FilterBatch.reset_env`):
+    every particle at ``pose (3,)`` with log-weight ``uniform_logw`` (``-log N``, computed by
+    the caller as the single filter does), an empty map (block-table row ``-1``,
+    fresh lineages), no carried prior, no resampling record, step 0."""
+    n = poses.shape[1]
+    start = next_lineage[0]
+    for p in range(n):
+        for i in range(3):
+            poses[k, p, i] = pose[i]
+            pre_poses[k, p, i] = pose[i]
+        for i in range(3):
+            for j in range(3):
+                pv[k, p, i, j] = 0.0
+        table[k, p, :] = -1
+        lineage[k, p] = start + p
+        logw[k, p] = uniform_logw
+        ancestors[k, p] = p
+        pre_w[k, p] = 1.0 / n
+    next_lineage[0] = start + n
+    seen[k, :] = False
+    pending[k] = False
+    ess[k] = float(n)
+    weights_reset[k] = False
+    resampled[k] = False
+    distinct[k] = n
+    grr_kind[k] = 0
+    grr_selected[k] = 0
+    steps[k] = 0
+
+
+@_jit
 def normalise(
     active: BoolArray, logw: FloatArray, w: FloatArray, ok: BoolArray, ess: FloatArray,
     log_evidence: FloatArray,
@@ -373,6 +412,7 @@ __all__ = [
     "normalise",
     "propose_and_fuse",
     "resample_batch",
+    "reset_rows",
     "rsr_batch",
 ]
 

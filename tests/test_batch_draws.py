@@ -48,3 +48,45 @@ def test_resampling_uniform_is_one_minus_each_generators_random() -> None:
     for k, ref in enumerate(refs):
         assert v[k] == (1.0 - ref.random() if due[k] else 7.0)
     assert [g.standard_normal() for g in gens] == [r.standard_normal() for r in refs]
+
+
+def test_reset_env_restarts_an_env_as_a_fresh_batch_does() -> None:
+    """After steps (maps, weights, resampling, a carried state), ``reset_env`` leaves env ``k``
+    exactly as a freshly built batch's ``reset_env``: every state array, the generator's stream
+    (``default_rng(seed)``'s, also inside the compiled draws) and the other envs untouched."""
+    import filters
+    from filters.batch import FilterBatch
+    from filters.resampling import RsrResampler
+
+    template = filters.make("fastslam2", resampler="rsr", n_particles=6, n_landmarks=5, seed=0)
+    used, fresh = (FilterBatch(template, 3, RsrResampler) for _ in range(2))
+    pose0 = np.array([0.5, -1.0, 0.2])
+    for b in (used, fresh):
+        for k in range(3):
+            b.reset_env(k, 10 + k, pose0)
+    obs = np.zeros((3, 2, 3))
+    obs[:, 0] = (1.0, 2.0, 0.1)
+    obs[:, 1] = (3.0, 1.5, -0.4)
+    counts = np.array([2, 2, 2], dtype=np.intp)
+    for _ in range(4):
+        used.step(np.ones(3, dtype=bool), np.tile([0.5, 0.05], (3, 1)), obs, counts, 0.1)
+    other = (used.poses[0].copy(), used.logw[0].copy(), used.store.table[0].copy())
+    pose = np.array([2.0, 3.0, -1.0], dtype=np.float32)  # any float dtype is taken
+    used.reset_env(1, 99, pose)
+    fresh.reset_env(1, 99, pose)
+    for name in ("poses", "pre_poses", "logw", "pre_w", "seen", "pv", "pending", "ess",
+                 "weights_reset", "resampled", "ancestors", "distinct", "grr_selected", "steps"):
+        np.testing.assert_array_equal(getattr(used, name)[1], getattr(fresh, name)[1], err_msg=name)
+    np.testing.assert_array_equal(used.poses[1], np.tile(pose.astype(np.float64), (6, 1)))
+    assert np.all(used.store.table[1] == -1)
+    # fresh lineages: no block of the old maps is owned by the restarted particles
+    assert not np.isin(used.store.lineage[1], used.store.owner).any()
+    assert len(set(used.store.lineage[1].tolist())) == 6
+    np.testing.assert_array_equal(used.poses[0], other[0])
+    np.testing.assert_array_equal(used.logw[0], other[1])
+    np.testing.assert_array_equal(used.store.table[0], other[2])
+    ref = np.random.default_rng(99)
+    assert used.rngs[1].standard_normal() == ref.standard_normal()
+    eps = np.zeros((3, 6, 3))
+    draw_pose_noise_batch(used._rng_list, np.array([False, True, False]), FS2, False, counts, eps)
+    np.testing.assert_array_equal(eps[1], ref.standard_normal((6, 3)))
