@@ -150,3 +150,35 @@ def test_replay_with_noise_self_caches_the_calibration(tmp_path: Path) -> None:
     vicon = tmp_path / "vicon"
     assert grr_env.cli.main([*args[:4], str(vicon), *args[5:], "--noise", "vicon"]) == 0
     assert "**(oracle: fitted to ground truth)**" in (vicon / "summary.md").read_text()
+
+
+def test_windowed_velocities_see_a_known_odometry_gain() -> None:
+    """Ground truth that moves at 0.9 of the logged speed and 0.8 of the logged turn rate (an
+    exact unicycle, 50 Hz odometry): the 1-s windows' true velocities are those fractions of
+    the commanded ones (the chord of a 0.08-rad arc differs from the arc by < 0.03 %)."""
+    from grr_env.replay.log import Log, Table
+    from grr_env.replay.noise import windowed_velocities
+
+    dt, n = 0.02, 1500
+    t = np.arange(n + 1) * dt
+    v = 0.3 + 0.1 * np.sin(0.5 * t)
+    w = 0.1 * np.cos(0.3 * t)
+    pose = np.zeros(3)
+    truth = [pose]
+    for i in range(n):
+        pose = unicycle_step(pose[None], np.array([0.9 * v[i], 0.8 * w[i]]), dt)[0]
+        truth.append(pose)
+    gt = np.column_stack([t, np.array(truth)])
+
+    def table(rows: np.ndarray) -> Table:
+        return Table(Path("synthetic"), rows, np.arange(rows.shape[0]))
+
+    log = Log(table(np.column_stack([t, v, w])), table(np.zeros((0, 4))), table(gt), None, 0)
+    commanded, v_true, w_true = windowed_velocities(log, 1.0)
+    assert commanded.shape == (30, 2) and v_true.shape == w_true.shape == (30,)
+    np.testing.assert_allclose(v_true, 0.9 * commanded[:, 0], rtol=1e-3)
+    np.testing.assert_allclose(w_true, 0.8 * commanded[:, 1], rtol=1e-6, atol=1e-9)
+    with pytest.raises(ValueError, match="positive number of seconds"):
+        windowed_velocities(log, 0.0)
+    with pytest.raises(ValueError, match="ground truth"):
+        windowed_velocities(Log(log.odometry, log.sightings, None, None, 0), 1.0)

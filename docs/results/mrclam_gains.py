@@ -1,8 +1,8 @@
 """Odometry gains of MRCLAM Dataset 7 against Vicon (an oracle; round 11's check).
 
 Run from the project root: ``python docs/results/mrclam_gains.py [DATASET_DIR]``. Per robot,
-over consecutive 1-s windows of the cleaned log (the windows of
-:func:`grr_env.replay.noise.fit_vicon`): the least-squares gain of the true forward speed on the
+over consecutive 1-s windows of the cleaned log
+(:func:`grr_env.replay.noise.windowed_velocities`, as :func:`~grr_env.replay.noise.fit_vicon`): the least-squares gain of the true forward speed on the
 commanded one (through the origin, windows with ``|v| > 0.02`` m/s) and of the true turn rate on
 the commanded one (with an offset), and the residual standard deviations before and after the
 gain. A gain below 1: the commands overstate the motion. ``docs/results/mrclam.md`` ("Odometry
@@ -15,9 +15,9 @@ import argparse
 
 import numpy as np
 
-from filters.motion import wrap_angle
-from grr_env.replay.log import Log, clean_log, interpolate_poses
+from grr_env.replay.log import Log, clean_log
 from grr_env.replay.mrclam import find_dataset, read_log
+from grr_env.replay.noise import windowed_velocities
 
 WINDOW_S: float = 1.0
 
@@ -25,22 +25,8 @@ WINDOW_S: float = 1.0
 def gains(log: Log, window: float = WINDOW_S) -> dict[str, float]:
     """``v_gain``, ``omega_gain``, ``omega_offset`` [rad/s] and the residual sigmas
     ``v_resid``/``v_resid_gain`` [m/s], ``omega_resid``/``omega_resid_gain`` [rad/s]."""
-    if log.groundtruth is None:
-        raise ValueError("the gains are measured against ground truth: the log has none")
-    odo, gt = log.odometry.rows, log.groundtruth.rows
-    lo, hi = max(odo[0, 0], gt[0, 0]), min(odo[-1, 0], gt[-1, 0])
-    n = int(np.floor((hi - lo) / window))
-    edges = lo + window * np.arange(n + 1)
-    cum = np.zeros((odo.shape[0], 2))
-    cum[1:] = np.cumsum(odo[:-1, 1:3] * np.diff(odo[:, 0])[:, None], axis=0)
-    cmd = np.column_stack(
-        [np.diff(np.interp(edges, odo[:, 0], cum[:, k])) / window for k in range(2)]
-    )
-    p = interpolate_poses(gt, edges)
-    dth = wrap_angle(np.diff(p[:, 2]))
-    mid = p[:-1, 2] + 0.5 * dth
-    v_true = (np.diff(p[:, 0]) * np.cos(mid) + np.diff(p[:, 1]) * np.sin(mid)) / window
-    w_true = dth / window
+    cmd, v_true, w_true = windowed_velocities(log, window)
+    n = cmd.shape[0]
     moving = np.abs(cmd[:, 0]) > 0.02
     gv = float(np.sum(v_true[moving] * cmd[moving, 0]) / np.sum(cmd[moving, 0] ** 2))
     design = np.column_stack([cmd[:, 1], np.ones(n)])

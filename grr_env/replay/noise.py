@@ -198,27 +198,19 @@ def _robust(residual: FloatArray) -> tuple[float, float, float]:
     return med, sigma, outliers
 
 
-def fit_vicon(log: Log, window: float = NOISE_WINDOW_S) -> dict[str, float]:
-    """Odometry and range/bearing noise of one robot against its ground truth (an oracle).
-
-    Odometry: the log's overlap with ground truth is cut into consecutive windows of ``window``
-    seconds; the commanded average ``(v, omega)`` over each window (the zero-order-hold integral of
-    the commands) is compared with the velocities that explain the ground-truth motion under the
-    filter's mid-point unicycle model (``v = (dx cos m + dy sin m) / window``, ``omega =
-    dtheta / window``, ``m`` the mid heading). Sightings: each landmark sighting is compared with
-    the range and bearing from the interpolated ground-truth pose at its time to the landmark's
-    ground truth. All statistics are robust: bias = median residual (measured - truth),
-    sigma = 1.4826 * MAD, outlier fraction = share beyond :data:`OUTLIER_SIGMAS` sigmas.
-
-    Returns a dict with ``window``, ``n_windows``, ``v_bias``, ``v_sigma`` [m/s], ``omega_bias``,
-    ``omega_sigma`` [rad/s], ``v_psd`` [(m/s)^2 s], ``omega_psd`` [(rad/s)^2 s] (``sigma^2 *
-    window``), ``n_sightings``, ``range_bias``, ``range_sigma`` [m], ``bearing_bias``,
-    ``bearing_sigma`` [rad] and the ``*_outliers`` fractions.
-    """
+def windowed_velocities(
+    log: Log, window: float = NOISE_WINDOW_S
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Commanded and true velocities over consecutive windows of ``window`` seconds of the log's
+    overlap with its ground truth (an oracle): ``(commanded (W, 2) [m/s, rad/s], v_true (W,)
+    [m/s], omega_true (W,) [rad/s])``. Commanded: the zero-order-hold integral of the odometry
+    over each window / ``window``; true: the velocities that explain the ground-truth motion
+    under the filter's mid-point unicycle model (``v = (dx cos m + dy sin m) / window``,
+    ``omega = dtheta / window``, ``m`` the mid heading)."""
     if not np.isfinite(window) or window <= 0:
         raise ValueError(f"window must be a positive number of seconds, got {window!r}")
-    if log.groundtruth is None or log.landmarks is None:
-        raise ValueError("the Vicon fit needs ground truth of the robot and the landmarks")
+    if log.groundtruth is None:
+        raise ValueError("windowed velocities need the robot's ground truth")
     odo, gt = log.odometry.rows, log.groundtruth.rows
     lo = max(odo[0, 0], gt[0, 0])
     hi = min(odo[-1, 0], gt[-1, 0])
@@ -236,8 +228,31 @@ def fit_vicon(log: Log, window: float = NOISE_WINDOW_S) -> dict[str, float]:
     dy = np.diff(poses[:, 1])
     dth = wrap_angle(np.diff(poses[:, 2]))
     mid = poses[:-1, 2] + 0.5 * dth
-    v_true = (dx * np.cos(mid) + dy * np.sin(mid)) / window
-    w_true = dth / window
+    return commanded, (dx * np.cos(mid) + dy * np.sin(mid)) / window, dth / window
+
+
+def fit_vicon(log: Log, window: float = NOISE_WINDOW_S) -> dict[str, float]:
+    """Odometry and range/bearing noise of one robot against its ground truth (an oracle).
+
+    Odometry: the log's overlap with ground truth is cut into consecutive windows of ``window``
+    seconds; the commanded average ``(v, omega)`` over each window (the zero-order-hold integral of
+    the commands) is compared with the velocities that explain the ground-truth motion under the
+    filter's mid-point unicycle model (``v = (dx cos m + dy sin m) / window``, ``omega =
+    dtheta / window``, ``m`` the mid heading). Sightings: each landmark sighting is compared with
+    the range and bearing from the interpolated ground-truth pose at its time to the landmark's
+    ground truth. All statistics are robust: bias = median residual (measured - truth),
+    sigma = 1.4826 * MAD, outlier fraction = share beyond :data:`OUTLIER_SIGMAS` sigmas.
+
+    Returns a dict with ``window``, ``n_windows``, ``v_bias``, ``v_sigma`` [m/s], ``omega_bias``,
+    ``omega_sigma`` [rad/s], ``v_psd`` [(m/s)^2 s], ``omega_psd`` [(rad/s)^2 s] (``sigma^2 *
+    window``), ``n_sightings``, ``range_bias``, ``range_sigma`` [m], ``bearing_bias``,
+    ``bearing_sigma`` [rad] and the ``*_outliers`` fractions.
+    """
+    if log.groundtruth is None or log.landmarks is None:
+        raise ValueError("the Vicon fit needs ground truth of the robot and the landmarks")
+    commanded, v_true, w_true = windowed_velocities(log, window)
+    n_windows = commanded.shape[0]
+    gt = log.groundtruth.rows
     v_bias, v_sigma, v_out = _robust(commanded[:, 0] - v_true)
     w_bias, w_sigma, w_out = _robust(commanded[:, 1] - w_true)
 
