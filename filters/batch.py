@@ -181,6 +181,11 @@ class FilterBatch:
     def reset_env(self, k: int, seed: int, pose: FloatArray) -> None:
         """Restart env ``k``: a fresh generator ``default_rng(seed)`` and resampler, every
         particle at ``pose (3,)``, an empty map (the single filter's construction + reset)."""
+        if not 0 <= int(k) < self.n_envs:
+            raise IndexError(f"env {k!r} out of range for {self.n_envs} envs")
+        p = np.asarray(pose, dtype=np.float64)
+        if p.shape != (3,):
+            raise ValueError(f"pose: expected shape (3,), got {p.shape}")
         rng = self.rngs[k]
         # the generator object stays (it is in the compiled draws' typed list, whose item
         # assignment is slow); its state becomes default_rng(seed)'s, the same stream
@@ -191,10 +196,10 @@ class FilterBatch:
         self._resample_fns[k] = getattr(rs, "resample_unchecked", rs.resample)
         st = self.store
         reset_rows(
-            k, np.asarray(pose, dtype=np.float64), self.poses, st.table, st.lineage,
-            st.next_lineage, self.seen, self.pv, self.pending, self.logw, self.ess,
-            self.weights_reset, self.resampled, self.ancestors, self.distinct, self.pre_w,
-            self.pre_poses, self._grr_kind, self.grr_selected, self.steps, self._uniform_logw,
+            int(k), p, self.poses, st.table, st.lineage, st.next_lineage, self.seen, self.pv,
+            self.pending, self.logw, self.ess, self.weights_reset, self.resampled,
+            self.ancestors, self.distinct, self.pre_w, self.pre_poses, self._grr_kind,
+            self.grr_selected, self.steps, self._uniform_logw,
         )
         self._grr_obj[k] = None
 

@@ -90,3 +90,9 @@ def test_reset_env_restarts_an_env_as_a_fresh_batch_does() -> None:
     eps = np.zeros((3, 6, 3))
     draw_pose_noise_batch(used._rng_list, np.array([False, True, False]), FS2, False, counts, eps)
     np.testing.assert_array_equal(eps[1], ref.standard_normal((6, 3)))
+    # the compiled reset writes unchecked: bad arguments are refused before it
+    with pytest.raises(ValueError, match=r"pose: expected shape \(3,\)"):
+        used.reset_env(0, 1, np.zeros(2))
+    with pytest.raises(IndexError, match="out of range"):
+        used.reset_env(3, 1, pose)
+    np.testing.assert_array_equal(used.poses[0], other[0])
