@@ -23,7 +23,14 @@ from numpy.typing import NDArray
 
 from filters import kernels
 from filters.grr import _grr_kernel
-from filters.landmark_store import copy_row, gather, landmark_moments, resample_rows, scatter
+from filters.landmark_store import (
+    copy_row,
+    empty_maps,
+    gather,
+    landmark_moments,
+    resample_rows,
+    scatter,
+)
 from filters.motion import step as motion_step
 from filters.resampling import _rsr_counts
 from filters.validation import MAX_COORDINATE
@@ -282,10 +289,10 @@ def reset_rows(
 ) -> None:
     """Env ``k``'s state rows as a fresh filter's (:meth:`filters.batch.FilterBatch.reset_env`):
     every particle at ``pose (3,)`` with log-weight ``uniform_logw`` (``-log N``, computed by
-    the caller as the single filter does), an empty map (block-table row ``-1``,
-    fresh lineages), no carried prior, no resampling record, step 0."""
+    the caller as the single filter does), an empty map
+    (:func:`filters.landmark_store.empty_maps`), no carried prior, no resampling record, step 0."""
     n = poses.shape[1]
-    start = next_lineage[0]
+    empty_maps(table[k], lineage[k], next_lineage)
     for p in range(n):
         for i in range(3):
             poses[k, p, i] = pose[i]
@@ -293,12 +300,9 @@ def reset_rows(
         for i in range(3):
             for j in range(3):
                 pv[k, p, i, j] = 0.0
-        table[k, p, :] = -1
-        lineage[k, p] = start + p
         logw[k, p] = uniform_logw
         ancestors[k, p] = p
         pre_w[k, p] = 1.0 / n
-    next_lineage[0] = start + n
     seen[k, :] = False
     pending[k] = False
     ess[k] = float(n)

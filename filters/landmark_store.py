@@ -193,6 +193,17 @@ def resample_rows(
 
 
 @_jit
+def empty_maps(table: Int32Array, lineage: Int64Array, next_lineage: Int64Array) -> None:
+    """Empty one filter's maps: every particle's block-table row ``-1`` (``table (N, F/B)``)
+    and fresh lineages from ``next_lineage`` (so no particle owns any block of the pool)."""
+    start = next_lineage[0]
+    for p in range(table.shape[0]):
+        table[p, :] = -1
+        lineage[p] = start + p
+    next_lineage[0] = start + table.shape[0]
+
+
+@_jit
 def copy_row(
     table: Int32Array, lineage: Int64Array, next_lineage: Int64Array, dst: int, src: int
 ) -> None:
@@ -391,11 +402,7 @@ class LandmarkStore:
 
     def reset_env(self, k: int) -> None:
         """Empty env ``k``'s maps (every particle's row ``-1``, fresh lineages)."""
-        self.table[k] = -1
-        n = self.n_particles
-        start = int(self.next_lineage[0])
-        self.lineage[k] = np.arange(start, start + n)
-        self.next_lineage[0] = start + n
+        empty_maps(self.table[k], self.lineage[k], self.next_lineage)
 
     def reserve(self, needed: int) -> None:
         """Make sure the free list holds ``needed`` blocks (the most a step may take:

@@ -2,11 +2,12 @@
 
 Run from the project root: ``python docs/results/mrclam_gains.py [DATASET_DIR]``. Per robot,
 over consecutive 1-s windows of the cleaned log
-(:func:`grr_env.replay.noise.windowed_velocities`, as :func:`~grr_env.replay.noise.fit_vicon`): the least-squares gain of the true forward speed on the
-commanded one (through the origin, windows with ``|v| > 0.02`` m/s) and of the true turn rate on
-the commanded one (with an offset), and the residual standard deviations before and after the
-gain. A gain below 1: the commands overstate the motion. ``docs/results/mrclam.md`` ("Odometry
-gains estimated from the log") reports them beside what the self-calibration found.
+(:func:`grr_env.replay.noise.windowed_velocities`, those of
+:func:`~grr_env.replay.noise.fit_vicon`): the least-squares gain of the true forward speed on
+the commanded one (through the origin, windows with ``|v| > 0.02`` m/s) and of the true turn
+rate on the commanded one (with an offset), and the residual standard deviations before and
+after the gain. A gain below 1: the commands overstate the motion. ``docs/results/mrclam.md``
+("Odometry gains estimated from the log") reports them beside what the self-calibration found.
 """
 
 from __future__ import annotations
