@@ -24,8 +24,10 @@ process's resident-set growth when a K = 128 vector env is built, reset and step
 ``--ppo``: stable-baselines3 PPO (``MultiInputPolicy``, default hyper-parameters but
 ``n_steps=256``, one torch thread) trained for ``--ppo-steps`` timesteps on the native vector
 env (SB3 adapter, ``agents.native_vec``) and on today's ``SubprocVecEnv`` with the same number of
-envs; printed: timesteps/s of ``model.learn`` (the first 1,024 timesteps, which include numba
-and torch warm-up, are not timed).
+envs; printed: the median, interquartile range and extremes of the timesteps/s of
+``model.learn`` over ``--ppo-rounds`` rounds (the two cases interleaved, so load changes hit
+both), and the per-round ratio. The first 1,024 timesteps, which include numba and torch
+warm-up, are not timed.
 """
 
 from __future__ import annotations
@@ -245,14 +247,14 @@ def _wrap_phases(pt: PhaseTimer, v: GRRSlamVectorEnv) -> None:
     pt.wrap(v, "_info", "env Python: _info (copies, dict, masks)")
     pt.wrap(v, "_reset_env", "env Python: autoreset (_reset_env)")
     pt.wrap(v, "_after_reset", "env Python: autoreset (_after_reset)")
-    for name in ("propose_and_fuse", "normalise", "grr_batch", "rsr_batch", "gather_particles",
+    for name in ("propose_and_fuse", "weigh_and_resample", "gather_particles",
                  "distinct_batch", "belief_moments_batch", "draw_pose_noise_batch",
                  "draw_resampling_uniforms"):
         if hasattr(fbm, name):
             pt.wrap(fbm, name, f"filter kernel: {name}")
     fb = v.filter_batch
     pt.wrap(fb, "step", "filter Python: step (chunks, store reserve, checks)")
-    pt.wrap(fb, "_resample", "filter Python: _resample (due masks, GRR report)")
+    pt.wrap(fb, "_weigh_and_resample", "filter Python: _weigh_and_resample (capped GRR etc.)")
     pt.wrap(fb, "moments", "filter Python: moments")
     pt.wrap(fb, "reset_env", "filter Python: reset_env (generator, resampler)")
     pt.wrap(v, "step", "env Python: step (checks, flags, autoreset bookkeeping)")
@@ -276,17 +278,32 @@ def bench_ppo(args: argparse.Namespace) -> None:
         ),
     }
     print(f"PPO (MultiInputPolicy, n_steps=256, {n} envs, one torch thread), "
-          f"{args.ppo_steps} timesteps after a 1,024-step warm-up")
+          f"{args.ppo_rounds} interleaved rounds of {args.ppo_steps} timesteps after a "
+          "1,024-step warm-up")
+    models = {}
     for name, make in cases.items():
         venv = make()
         model = PPO("MultiInputPolicy", venv, n_steps=256, batch_size=256, seed=0, verbose=0,
                     device="cpu")
         model.learn(1024)
-        t0 = time.perf_counter()
-        model.learn(args.ppo_steps, reset_num_timesteps=False)
-        dt = time.perf_counter() - t0
-        print(f"  {name:<8s} {args.ppo_steps / dt:8,.0f} timesteps/s  ({dt:.1f} s)")
-        venv.close()
+        models[name] = model
+    rates: dict[str, list[float]] = {name: [] for name in cases}
+    for _ in range(args.ppo_rounds):
+        for name, model in models.items():
+            t0 = time.perf_counter()
+            model.learn(args.ppo_steps, reset_num_timesteps=False)
+            rates[name].append(args.ppo_steps / (time.perf_counter() - t0))
+    for name, r in rates.items():
+        q1, med, q3 = np.percentile(r, [25, 50, 75])
+        print(f"  {name:<8s} {med:8,.0f} timesteps/s  [IQR {q1:,.0f}, {q3:,.0f}; "
+              f"min {min(r):,.0f}, max {max(r):,.0f}]")
+    ratio = [a / b for a, b in zip(rates["native"], rates["subproc"], strict=True)]
+    print(f"  native / subproc, per round: median {float(np.median(ratio)):.2f}x "
+          f"[min {min(ratio):.2f}, max {max(ratio):.2f}]")
+    for model in models.values():
+        env = model.get_env()
+        if env is not None:
+            env.close()
 
 
 def main() -> None:
@@ -303,6 +320,8 @@ def main() -> None:
     p.add_argument("--ppo", action="store_true", help="also time PPO training")
     p.add_argument("--ppo-envs", type=int, default=8)
     p.add_argument("--ppo-steps", type=int, default=4096)
+    p.add_argument("--ppo-rounds", type=int, default=5,
+                   help="interleaved timed rounds per PPO case (median and spread printed)")
     p.add_argument("--ppo-only", action="store_true", help="only the PPO comparison")
     p.add_argument("--breakdown", type=int, default=0, metavar="K",
                    help="only the per env-step CPU time of every part of a step at this K")

@@ -39,17 +39,17 @@ from numpy.typing import NDArray
 from filters.batch_kernels import (
     FS1,
     FS2,
+    RESAMPLE_GRR,
+    RESAMPLE_PYTHON,
+    RESAMPLE_RSR,
     belief_moments_batch,
     distinct_batch,
     draw_pose_noise_batch,
-    draw_resampling_uniforms,
     fs1_move,
     gather_particles,
-    grr_batch,
-    normalise,
     propose_and_fuse,
     reset_rows,
-    rsr_batch,
+    weigh_and_resample,
 )
 from filters.belief import GrrSelection
 from filters.fastslam import (
@@ -133,6 +133,20 @@ class FilterBatch:
             self._fast = "grr"
             self._grr_depth = rs0.depth_for(n)
             self._grr_levels = _leaf_level(n, self._grr_depth)
+        self._fast_code = {None: RESAMPLE_PYTHON, "rsr": RESAMPLE_RSR, "grr": RESAMPLE_GRR}[
+            self._fast
+        ]
+        # GRR's parameters for the compiled call (placeholders for other schemes: unused)
+        self._grr_floor, self._grr_evenness, self._grr_min_size, self._grr_extra = 0.0, 0.0, 0, 0
+        if self._fast == "grr":
+            assert isinstance(rs0, GrrResampler)
+            self._grr_floor = rs0.weight_floor / n * _ABOVE_MEAN
+            self._grr_evenness = float(rs0.evenness)
+            self._grr_min_size = int(rs0.min_group_size)
+            self._grr_extra = int(rs0.extra_copies)
+        else:
+            self._grr_depth = self._grr_levels = 0
+        self._due = np.zeros(k, dtype=bool)
         self._v = np.zeros(k)
         self._cells = np.zeros((k, n), dtype=np.intp)
         self._selected = np.zeros((k, n), dtype=bool)
@@ -251,12 +265,7 @@ class FilterBatch:
                     f"state became non-finite or left |x|, |y| <= {MAX_COORDINATE:g} m (check "
                     "controls, dt and noise covariances)"
                 )
-            ok = np.ones(self.n_envs, dtype=bool)
-            normalise(mask, self.logw, self.pre_w, ok, self.ess, self.log_evidence)
-            self.weights_reset[part] = ~ok[part]
-            self.steps[part] += 1
-            self.pre_poses[part] = self.poses[part]
-            self._resample(part, mask)
+            self._weigh_and_resample(part, mask)
             if moments:
                 self.moments(mask)
 
@@ -276,72 +285,73 @@ class FilterBatch:
             reserved=int(self._reserved[k]),
         )
 
-    def _resample(self, act: IntArray, mask: BoolArray) -> None:
+    def _weigh_and_resample(self, act: IntArray, mask: BoolArray) -> None:
+        """Normalise, decide, resample and gather the envs ``act`` (``mask`` the same as a
+        ``(K,)`` mask): one compiled call (:func:`~filters.batch_kernels.weigh_and_resample`)
+        for RSR and GRR, then the rare capped GRR envs here; other resamplers per env here."""
         n = self.n_particles
         thr = self.resample_threshold
-        due = np.zeros(self.n_envs, dtype=bool)
-        due[act] = True if thr is None else self.ess[act] < thr * n
-        self.resampled[act] = due[act]
-        self._grr_kind[act] = 0
-        self.grr_selected[act] = 0
-        self.ancestors[act[~due[act]]] = self._ident
-        due_idx = act[due[act]]
+        st = self.store
+        due = self._due
+        n_capped = weigh_and_resample(
+            mask, self.logw, self.pre_w, self.ess, self.log_evidence, self.weights_reset,
+            self.steps, self.poses, self.pre_poses, -1.0 if thr is None else float(thr),
+            self._fast_code, self._rng_list, self._v, self.ancestors, self.resampled, due,
+            self._grr_kind, self.grr_selected, self._grr_levels,
+            self._grr_depth - self._grr_levels, self._grr_floor, self._grr_evenness,
+            self._grr_min_size, self._grr_extra, self._cells, self._selected, self._qual,
+            self._n_qual, self._reserved, self._capped, self._uniform_logw, self._pv_flat,
+            st.table, st.lineage, st.next_lineage, st._scratch, st._children, self.distinct,
+        )
         if self._fast is not None:
-            # the one uniform RSR / GRR draw per env (1 - U in float64, as the resamplers)
-            draw_resampling_uniforms(self._rng_list, due, self._v)
-        if self._fast == "rsr":
-            rsr_batch(due, self.pre_w, self._v, self.ancestors)
-        elif self._fast == "grr":
-            rs = self.resamplers[0]
-            assert isinstance(rs, GrrResampler)
-            grr_batch(
-                due, self.poses, self.pre_w, self._v, self._grr_levels,
-                self._grr_depth - self._grr_levels, rs.weight_floor / n * _ABOVE_MEAN,
-                float(rs.evenness), int(rs.min_group_size), int(rs.extra_copies),
-                self.ancestors, self._cells, self._selected, self._qual, self._n_qual,
-                self._reserved, self._capped,
-            )
-            self._grr_kind[due_idx] = 1
-            self.grr_selected[due_idx] = self._selected[due_idx].sum(axis=1)
-            for k in due_idx[self._capped[due_idx]]:
-                # GrrResampler.resample_unchecked's capped path, with the same uniform
-                w, p = self.pre_w[k], self.poses[k]
-                selection, extra = self.resamplers[k]._select(w, p)
-                counts = _rsr_counts(w, n - selection.reserved, float(self._v[k]))
-                if extra is not None:
-                    counts += extra
-                self.ancestors[k] = _counts_to_indices(counts)
-                self._grr_obj[k] = selection
-                self._grr_kind[k] = 2
-                self.grr_selected[k] = selection.n_selected
-        else:
-            for k in due_idx:
-                result = self._resample_fns[k](self.pre_w[k], self.rngs[k], self.poses[k])
-                idx = np.asarray(result.indices, dtype=np.intp)
-                if idx.shape != (n,):
-                    raise ValueError(
-                        f"resampler {self.resamplers[k].name!r} returned invalid indices "
-                        f"(shape {idx.shape}, expected ({n},) in [0, {n}))"
-                    )
-                self.ancestors[k] = idx
-                if result.grr is not None:
-                    self._grr_obj[k] = result.grr
+            if n_capped:
+                capped = due & self._capped
+                for k in np.flatnonzero(capped):
+                    # GrrResampler.resample_unchecked's capped path, with the same uniform
+                    w, p = self.pre_w[k], self.poses[k]
+                    rs = self.resamplers[k]
+                    assert isinstance(rs, GrrResampler)
+                    selection, extra = rs._select(w, p)
+                    counts = _rsr_counts(w, n - selection.reserved, float(self._v[k]))
+                    if extra is not None:
+                        counts += extra
+                    self.ancestors[k] = _counts_to_indices(counts)
+                    self._grr_obj[k] = selection
                     self._grr_kind[k] = 2
-                    self.grr_selected[k] = result.grr.n_selected
-        if self._fast is None:  # compiled RSR / GRR give valid indices by construction
-            anc = self.ancestors[act]
-            if anc.size and (anc.min() < 0 or anc.max() >= n):
-                bad = int(act[np.flatnonzero((anc < 0).any(axis=1) | (anc >= n).any(axis=1))[0]])
+                    self.grr_selected[k] = selection.n_selected
+                self._gather(capped, capped)
+            return
+        for k in np.flatnonzero(due):
+            result = self._resample_fns[k](self.pre_w[k], self.rngs[k], self.poses[k])
+            idx = np.asarray(result.indices, dtype=np.intp)
+            if idx.shape != (n,):
                 raise ValueError(
-                    f"resampler {self.resamplers[bad].name!r} returned invalid indices "
-                    f"(expected values in [0, {n}))"
+                    f"resampler {self.resamplers[k].name!r} returned invalid indices "
+                    f"(shape {idx.shape}, expected ({n},) in [0, {n}))"
                 )
+            self.ancestors[k] = idx
+            if result.grr is not None:
+                self._grr_obj[k] = result.grr
+                self._grr_kind[k] = 2
+                self.grr_selected[k] = result.grr.n_selected
+        anc = self.ancestors[act]
+        if anc.size and (anc.min() < 0 or anc.max() >= n):
+            bad = int(act[np.flatnonzero((anc < 0).any(axis=1) | (anc >= n).any(axis=1))[0]])
+            raise ValueError(
+                f"resampler {self.resamplers[bad].name!r} returned invalid indices "
+                f"(expected values in [0, {n}))"
+            )
+        self._gather(due, mask)
+
+    def _gather(self, due: BoolArray, counted: BoolArray) -> None:
+        """Copy the particles of the envs in ``due (K,)`` from their ancestors
+        (:attr:`ancestors`) and count the distinct ancestors of the envs in ``counted``."""
         st = self.store
         gather_particles(
             due, self.ancestors, self.poses, self.logw, self._uniform_logw, self._pv_flat,
             st.table, st.lineage, st.next_lineage, st._scratch, st._children,
         )
-        distinct_batch(mask, self.ancestors, self.distinct)
+        distinct_batch(counted, self.ancestors, self.distinct)
 
     def moments(self, active: BoolArray) -> None:
         """The belief moments of every active env (``weights``, ``pose_mean``, ``pose_cov``,

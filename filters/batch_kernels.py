@@ -9,8 +9,11 @@ env's results equal the single filter's bit for bit.
 
 Shapes: poses ``(K, N, 3)``, the maps in a :class:`filters.landmark_store.LandmarkStore` (block
 table ``(K, N, F/B)`` into a shared pool), log-weights ``(K, N)``, seen ``(K, F)``, FastSLAM 2.0
-carried covariances ``(K, N, 3, 3)``, ``active (K,)`` the envs to step. Randomness never enters a
-kernel: the caller draws ``eps`` from each env's generator (see :func:`draws_pose_noise`).
+carried covariances ``(K, N, 3, 3)``, ``active (K,)`` the envs to step. Randomness enters only
+through each env's own ``numpy.random.Generator`` (``gens[k]``: numba shares its state and
+algorithms), in the single filter's order: the pose noise first
+(:func:`draw_pose_noise_batch`, :func:`draws_pose_noise`), then the resampler's uniform
+(:func:`draw_resampling_uniforms`, inside :func:`weigh_and_resample`).
 """
 
 from __future__ import annotations
@@ -407,6 +410,9 @@ def belief_moments_batch(
 __all__ = [
     "FS1",
     "FS2",
+    "RESAMPLE_GRR",
+    "RESAMPLE_PYTHON",
+    "RESAMPLE_RSR",
     "belief_moments_batch",
     "distinct_batch",
     "draws_pose_noise",
@@ -418,6 +424,7 @@ __all__ = [
     "resample_batch",
     "reset_rows",
     "rsr_batch",
+    "weigh_and_resample",
 ]
 
 
@@ -500,3 +507,90 @@ def resample_batch(
         )
     else:
         rsr_batch(due, w, v, idx)
+
+
+#: ``fast`` codes of :func:`weigh_and_resample`: the resampler runs in Python per env, or
+#: compiled RSR, or compiled GRR with the RSR base.
+RESAMPLE_PYTHON = 0
+RESAMPLE_RSR = 1
+RESAMPLE_GRR = 2
+
+
+@_jit
+def weigh_and_resample(
+    active: BoolArray, logw: FloatArray, pre_w: FloatArray, ess: FloatArray,
+    log_evidence: FloatArray, weights_reset: BoolArray, steps: Int64Array, poses: FloatArray,
+    pre_poses: FloatArray, threshold: float, fast: int, gens: list[np.random.Generator],
+    v: FloatArray, idx: IntArray, resampled: BoolArray, due: BoolArray, grr_kind: NDArray[np.int8],
+    grr_selected: Int64Array, levels: int, shift: int, w_floor: float, evenness: float,
+    min_size: int, k_extra: int, cells: IntArray, selected: BoolArray, qualifying: IntArray,
+    n_qual: IntArray, reserved: IntArray, capped: BoolArray, uniform_logw: float,
+    pv: FloatArray, table: Int32Array, lineage: Int64Array, next_lineage: Int64Array,
+    scratch: Int32Array, children: IntArray, distinct: IntArray,
+) -> int:
+    """The rest of a batched step after :func:`propose_and_fuse`, for every active env, in
+    place: :func:`normalise` (``pre_w``, ``ess``, ``log_evidence``; ``weights_reset[k]``
+    when the weights had to be reset), ``steps[k] += 1``, ``pre_poses[k] = poses[k]``, and
+    the resampling decision ``due[k]`` (``ess[k] < threshold * N``; every step when
+    ``threshold < 0``), copied to ``resampled``; an env not due keeps its particles
+    (``idx[k]`` the identity), and ``grr_kind``, ``grr_selected`` are cleared.
+
+    With ``fast`` = :data:`RESAMPLE_RSR` or :data:`RESAMPLE_GRR` the due envs are also
+    resampled: one ``1 - U`` draw each from ``gens[k]`` (:func:`draw_resampling_uniforms`),
+    :func:`resample_batch`, then (GRR) ``grr_kind[k] = 1`` and ``grr_selected[k]`` the
+    selected count, and :func:`gather_particles` and :func:`distinct_batch` of every env but
+    the ``capped`` ones, whose indices the caller's capped GRR path computes (it gathers them
+    itself). Returns how many due envs are capped. With :data:`RESAMPLE_PYTHON` it stops
+    after the decision (the caller resamples the due envs and gathers).
+
+    One call instead of about ten, with their Python bookkeeping between them; every value
+    is computed by the same kernels, so the results are the separate calls', bit for bit.
+    """
+    n_env, n = logw.shape
+    ok = np.ones(n_env, dtype=np.bool_)
+    normalise(active, logw, pre_w, ok, ess, log_evidence)
+    for k in range(n_env):
+        due[k] = False
+        if not active[k]:
+            continue
+        weights_reset[k] = not ok[k]
+        steps[k] += 1
+        pre_poses[k] = poses[k]
+        d = threshold < 0.0 or ess[k] < threshold * n
+        due[k] = d
+        resampled[k] = d
+        grr_kind[k] = 0
+        grr_selected[k] = 0
+        if not d:
+            for p in range(n):
+                idx[k, p] = p
+    if fast == RESAMPLE_PYTHON:
+        return 0
+    draw_resampling_uniforms(gens, due, v)
+    resample_batch(
+        fast == RESAMPLE_GRR, due, poses, pre_w, v, levels, shift, w_floor, evenness, min_size,
+        k_extra, idx, cells, selected, qualifying, n_qual, reserved, capped,
+    )
+    n_capped = 0
+    gather_mask = np.empty(n_env, dtype=np.bool_)
+    distinct_mask = np.empty(n_env, dtype=np.bool_)
+    for k in range(n_env):
+        gather_mask[k] = due[k]
+        distinct_mask[k] = active[k]
+        if due[k] and fast == RESAMPLE_GRR:
+            grr_kind[k] = 1
+            c = 0
+            for p in range(n):
+                if selected[k, p]:
+                    c += 1
+            grr_selected[k] = c
+            if capped[k]:
+                gather_mask[k] = False
+                distinct_mask[k] = False
+                n_capped += 1
+    gather_particles(
+        gather_mask, idx, poses, logw, uniform_logw, pv, table, lineage, next_lineage, scratch,
+        children,
+    )
+    distinct_batch(distinct_mask, idx, distinct)
+    return n_capped

@@ -408,16 +408,20 @@ class LandmarkStore:
         """Make sure the free list holds ``needed`` blocks (the most a step may take:
         ``N`` × distinct observed blocks per env). When it does not: sweep the garbage;
         then, if less than half of the pool (or fewer than ``needed``) is free, grow it to
-        twice the live blocks plus ``needed``, and if more than three quarters is garbage,
-        compact it to that size (live blocks moved to the front, tables renumbered) — so the
-        pool stays within a small factor of the live blocks and sweeps stay rare."""
+        twice the live blocks plus ``needed``, and if more than three quarters is garbage and
+        that size is at most half the pool, compact it to that size (live blocks moved to the
+        front, tables renumbered) — so the pool stays within a small factor of the live blocks
+        and sweeps stay rare. (Compacting only when it at least halves the pool: a compaction
+        moves every live block, and one that trims a few percent, as a pool whose live blocks
+        drift down by a few percent invites at nearly every sweep, costs far more than it
+        frees.)"""
         if self.n_free[0] >= needed:
             return
         live = int(sweep(self.table, self.owner, self.free, self.n_free))
         self.sweeps += 1
         p_old = self.n_blocks
         target = max(self._p_min, 2 * (live + needed))
-        if 4 * live < p_old and target < p_old:
+        if 4 * live < p_old and 2 * target <= p_old:
             mean, cov, owner, free, nf = compact(
                 self.table, self.owner, self.pool_mean, self.pool_cov, target
             )

@@ -113,6 +113,30 @@ def test_the_pool_stays_near_the_live_blocks() -> None:
     assert worst <= 8.0, worst
 
 
+def test_a_compaction_at_least_halves_the_pool() -> None:
+    """Scans whose size drifts (3 to 18 landmarks): the live blocks drift too, and the store
+    compacts — but only when that at least halves the pool (a compaction moves every live
+    block; trimming a few percent at a time cost more than it freed), and the pool still
+    stays within a small multiple of what is live plus one step's need."""
+    rng = np.random.default_rng(3)
+    n, f = 40, 2000
+    st = LandmarkStore(1, n, f, 16)
+    worst = 0.0
+    shrink = []  # pool size after / before every compaction
+    for t in range(400):
+        m = int(10 + 8 * np.sin(t / 15))
+        ids = rng.choice(f, m, replace=False).astype(np.intp)
+        before, compactions = st.n_blocks, st.compactions
+        _write(st, ids, rng.normal(size=(n, m, 2)), rng.normal(size=(n, m, 2, 2)))
+        st.resample(0, np.sort(rng.integers(0, n, n)).astype(np.intp))
+        if st.compactions > compactions:
+            shrink.append(st.n_blocks / before)
+        worst = max(worst, st.n_blocks / (st.live_blocks() + n * 18))
+    assert len(shrink) >= 2
+    assert max(shrink) <= 0.5, shrink
+    assert worst <= 8.0, worst
+
+
 def test_filter_maps_share_blocks_and_the_belief_equals_the_dense_moments() -> None:
     """FastSLAM 2.0 with a 3,000-landmark map, 10 observed per step: the particles share
     most blocks (live blocks far below N × F / B), and the belief's landmark moments equal
