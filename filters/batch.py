@@ -251,15 +251,15 @@ class FilterBatch:
             mask[part] = True
             st = self.store
             st.reserve(n * int(np.minimum(counts[part], st.n_cols).sum()))
-            propose_and_fuse(
+            diverged = propose_and_fuse(
                 self.kind, mask, self.poses, controls, dt, self.wheelbase, self._model_code,
                 self.control_cov, self._floor_cov, st.table, st.lineage, st.next_lineage,
                 st.owner, st.pool_mean, st.pool_cov, st.free, st.n_free, st.block, obs,
                 counts, self.seen, self.obs_cov, eps, self.logw, self.n_bad, self.carry,
                 self.pv, self.pending, self.sequential,
             )
-            if np.any(self.n_bad[part] == n):
-                bad_env = int(part[np.flatnonzero(self.n_bad[part] == n)[0]])
+            if diverged >= 0:
+                bad_env = int(diverged)
                 raise FilterDivergedError(
                     f"env {bad_env}, step {int(self.steps[bad_env]) + 1}: every particle's "
                     f"state became non-finite or left |x|, |y| <= {MAX_COORDINATE:g} m (check "

@@ -122,14 +122,15 @@ def propose_and_fuse(
     obs: FloatArray, counts: IntArray, seen: BoolArray, r: FloatArray, eps: FloatArray,
     logw: FloatArray, n_bad: IntArray, carry: bool, pv: FloatArray, pending: BoolArray,
     sequential: bool = False,
-) -> None:
+) -> int:
     """Pose sampling (FastSLAM 2.0 proposal; FastSLAM 1.0 poses are already moved), weighting
     and map update of every active env, in place: the known-association FastSLAM step before
     normalisation (:meth:`filters.fastslam.FastSLAMBase.step` calls it with ``K = 1``).
     ``obs (K, M, 3)`` rows ``(id, range, bearing)``, ``counts (K,)`` rows used per env;
     ``logw (K, N)`` gains the proposal correction and the log-likelihoods.
     ``n_bad[k]``: particles found non-finite, given zero weight and a healthy particle's state
-    (``N``: every particle, the env diverged and is left as is).
+    (``N``: every particle, the env diverged and is left as is). Returns the first env that
+    diverged so, or -1.
 
     FastSLAM 2.0 with ``carry`` (``proposal="interval"``): ``pv (K, N, 3, 3)`` are the carried
     prior covariances and ``pending[k]`` whether env ``k`` carries one (the poses are then the
@@ -159,6 +160,7 @@ def propose_and_fuse(
     wm_buf = np.empty(n * m_max * 2)
     wc_buf = np.empty(n * m_max * 4)
     corr = np.empty(n)
+    diverged = -1
     for k in range(n_env):
         if not active[k]:
             continue
@@ -269,6 +271,8 @@ def propose_and_fuse(
             table[k], lineage[k], owner, pool_mean, pool_cov, free, n_free, uid, block, wm, wc,
             bad,
         )
+        if nb == n and diverged < 0:
+            diverged = k
         if nb == 0 or nb == n:
             continue
         # zero weight and a healthy particle's state (its whole map: the table row)
@@ -279,6 +283,7 @@ def propose_and_fuse(
                 copy_row(table[k], lineage[k], next_lineage, p, good)
                 if kind == FS2:
                     pv[k, p] = pv[k, good]
+    return diverged
 
 
 @_jit

@@ -96,3 +96,27 @@ def test_reset_env_restarts_an_env_as_a_fresh_batch_does() -> None:
     with pytest.raises(IndexError, match="out of range"):
         used.reset_env(3, 1, pose)
     np.testing.assert_array_equal(used.poses[0], other[0])
+
+
+@pytest.mark.parametrize("name", ["fastslam1", "fastslam2"])
+def test_an_env_whose_particles_all_diverge_is_named(name: str) -> None:
+    """One env of three driven beyond the coordinate bound: the batch refuses the step with
+    ``FilterDivergedError`` naming that env and its step, as the single filter does."""
+    import filters
+    from filters.batch import FilterBatch
+    from filters.fastslam import FilterDivergedError
+    from filters.resampling import RsrResampler
+
+    template = filters.make(name, resampler="rsr", n_particles=5, n_landmarks=4, seed=0)
+    batch = FilterBatch(template, 3, RsrResampler)
+    for k in range(3):
+        batch.reset_env(k, k, np.zeros(3))
+    obs = np.zeros((3, 1, 3))
+    obs[:, 0] = (1.0, 2.0, 0.1)
+    counts = np.ones(3, dtype=np.intp)
+    u = np.tile([0.5, 0.0], (3, 1))
+    batch.step(np.ones(3, dtype=bool), u, obs, counts, 0.1)
+    u[2, 0] = 1e100
+    with pytest.raises(FilterDivergedError, match=r"env 2, step 2: every particle"):
+        batch.step(np.ones(3, dtype=bool), u, obs, counts, 0.1)
+    assert np.isfinite(batch.poses[:2]).all()  # the other envs' particles stay finite
