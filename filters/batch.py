@@ -288,15 +288,17 @@ class FilterBatch:
     def _weigh_and_resample(self, act: IntArray, mask: BoolArray) -> None:
         """Normalise, decide, resample and gather the envs ``act`` (``mask`` the same as a
         ``(K,)`` mask): one compiled call (:func:`~filters.batch_kernels.weigh_and_resample`)
-        for RSR and GRR, then the rare capped GRR envs here; other resamplers per env here."""
+        for RSR and GRR (in a step with a capped GRR env, that env's indices are computed here
+        and every due env is gathered here); other resamplers per env here."""
         n = self.n_particles
         thr = self.resample_threshold
         st = self.store
         due = self._due
         n_capped = weigh_and_resample(
             mask, self.logw, self.pre_w, self.ess, self.log_evidence, self.weights_reset,
-            self.steps, self.poses, self.pre_poses, -1.0 if thr is None else float(thr),
-            self._fast_code, self._rng_list, self._v, self.ancestors, self.resampled, due,
+            self.steps, self.poses, self.pre_poses, thr is None,
+            0.0 if thr is None else float(thr), self._fast_code, self._rng_list, self._v,
+            self.ancestors, self.resampled, due,
             self._grr_kind, self.grr_selected, self._grr_levels,
             self._grr_depth - self._grr_levels, self._grr_floor, self._grr_evenness,
             self._grr_min_size, self._grr_extra, self._cells, self._selected, self._qual,
@@ -319,7 +321,7 @@ class FilterBatch:
                     self._grr_obj[k] = selection
                     self._grr_kind[k] = 2
                     self.grr_selected[k] = selection.n_selected
-                self._gather(capped, capped)
+                self._gather(due, mask)
             return
         for k in np.flatnonzero(due):
             result = self._resample_fns[k](self.pre_w[k], self.rngs[k], self.poses[k])

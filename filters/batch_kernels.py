@@ -525,7 +525,8 @@ RESAMPLE_GRR = 2
 def weigh_and_resample(
     active: BoolArray, logw: FloatArray, pre_w: FloatArray, ess: FloatArray,
     log_evidence: FloatArray, weights_reset: BoolArray, steps: Int64Array, poses: FloatArray,
-    pre_poses: FloatArray, threshold: float, fast: int, gens: list[np.random.Generator],
+    pre_poses: FloatArray, every_step: bool, threshold: float, fast: int,
+    gens: list[np.random.Generator],
     v: FloatArray, idx: IntArray, resampled: BoolArray, due: BoolArray, grr_kind: NDArray[np.int8],
     grr_selected: Int64Array, levels: int, shift: int, w_floor: float, evenness: float,
     min_size: int, k_extra: int, cells: IntArray, selected: BoolArray, qualifying: IntArray,
@@ -536,17 +537,19 @@ def weigh_and_resample(
     """The rest of a batched step after :func:`propose_and_fuse`, for every active env, in
     place: :func:`normalise` (``pre_w``, ``ess``, ``log_evidence``; ``weights_reset[k]``
     when the weights had to be reset), ``steps[k] += 1``, ``pre_poses[k] = poses[k]``, and
-    the resampling decision ``due[k]`` (``ess[k] < threshold * N``; every step when
-    ``threshold < 0``), copied to ``resampled``; an env not due keeps its particles
-    (``idx[k]`` the identity), and ``grr_kind``, ``grr_selected`` are cleared.
+    the resampling decision ``due[k]`` (``ess[k] < threshold * N``, or every step with
+    ``every_step``: the filter's ``resample_threshold=None``), copied to ``resampled``; an
+    env not due keeps its particles (``idx[k]`` the identity), and ``grr_kind``,
+    ``grr_selected`` are cleared.
 
     With ``fast`` = :data:`RESAMPLE_RSR` or :data:`RESAMPLE_GRR` the due envs are also
     resampled: one ``1 - U`` draw each from ``gens[k]`` (:func:`draw_resampling_uniforms`),
     :func:`resample_batch`, then (GRR) ``grr_kind[k] = 1`` and ``grr_selected[k]`` the
-    selected count, and :func:`gather_particles` and :func:`distinct_batch` of every env but
-    the ``capped`` ones, whose indices the caller's capped GRR path computes (it gathers them
-    itself). Returns how many due envs are capped. With :data:`RESAMPLE_PYTHON` it stops
-    after the decision (the caller resamples the due envs and gathers).
+    selected count, and :func:`gather_particles` and :func:`distinct_batch`. Returns how many
+    due envs are ``capped``: if any, it stops before the gather, and the caller computes
+    their indices (the capped GRR path) and gathers every due env, as before, in env order.
+    With :data:`RESAMPLE_PYTHON` it stops after the decision (the caller resamples the due
+    envs and gathers).
 
     One call instead of about ten, with their Python bookkeeping between them; every value
     is computed by the same kernels, so the results are the separate calls', bit for bit.
@@ -561,7 +564,7 @@ def weigh_and_resample(
         weights_reset[k] = not ok[k]
         steps[k] += 1
         pre_poses[k] = poses[k]
-        d = threshold < 0.0 or ess[k] < threshold * n
+        d = every_step or ess[k] < threshold * n
         due[k] = d
         resampled[k] = d
         grr_kind[k] = 0
@@ -577,11 +580,7 @@ def weigh_and_resample(
         k_extra, idx, cells, selected, qualifying, n_qual, reserved, capped,
     )
     n_capped = 0
-    gather_mask = np.empty(n_env, dtype=np.bool_)
-    distinct_mask = np.empty(n_env, dtype=np.bool_)
     for k in range(n_env):
-        gather_mask[k] = due[k]
-        distinct_mask[k] = active[k]
         if due[k] and fast == RESAMPLE_GRR:
             grr_kind[k] = 1
             c = 0
@@ -590,12 +589,11 @@ def weigh_and_resample(
                     c += 1
             grr_selected[k] = c
             if capped[k]:
-                gather_mask[k] = False
-                distinct_mask[k] = False
                 n_capped += 1
+    if n_capped:
+        return n_capped  # the caller computes the capped envs' indices, then gathers
     gather_particles(
-        gather_mask, idx, poses, logw, uniform_logw, pv, table, lineage, next_lineage, scratch,
-        children,
+        due, idx, poses, logw, uniform_logw, pv, table, lineage, next_lineage, scratch, children
     )
-    distinct_batch(distinct_mask, idx, distinct)
-    return n_capped
+    distinct_batch(active, idx, distinct)
+    return 0
