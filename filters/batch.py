@@ -122,7 +122,6 @@ class FilterBatch:
         self._resample_fns: list[Any] = [
             getattr(rs, "resample_unchecked", rs.resample) for rs in self.resamplers
         ]
-        self._ident = np.arange(n, dtype=np.intp)
         # RSR and GRR (RSR base) run compiled over all envs: one uniform per env from its
         # generator (as theirs), then one kernel call; other schemes are called per env
         rs0 = self.resamplers[0]
