@@ -362,19 +362,19 @@ class FilterBatch:
         else:
             act = np.flatnonzero(active)
             self.weights[act] = np.exp(self.logw[act])
-        finite = np.ones(self.n_envs, dtype=bool)
         st = self.store
-        belief_moments_batch(
+        k = belief_moments_batch(
             active, self.weights, self.poses, st.table, st.pool_mean, st.pool_cov, st.block,
-            self.seen, self.pose_mean, self.pose_cov, self.mu, self.cov, finite,
+            self.seen, self.pose_mean, self.pose_cov, self.mu, self.cov,
         )
-        if not finite.all():
-            k = int(np.flatnonzero(~finite)[0])
+        if k >= 0:
             # FastSLAMBase._checked_moments
             raise FilterDivergedError(
                 f"env {k}, step {int(self.steps[k])}: the belief's moments overflowed "
                 "(particles or landmarks spread beyond float64's range)"
             )
+        if not self.carry:  # only a carried prior (FastSLAM 2.0 "interval") leaves envs pending
+            return
         carried = np.flatnonzero(active & self.pending)
         if carried.size:
             # FastSLAM2.belief: the mixture covariance adds sum_n w_n Pv_n

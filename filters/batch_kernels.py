@@ -382,14 +382,14 @@ def belief_moments_batch(
     active: BoolArray, w: FloatArray, poses: FloatArray, table: Int32Array,
     pool_mean: FloatArray, pool_cov: FloatArray, block: int, seen: BoolArray,
     pose_mean: FloatArray, pose_cov: FloatArray, mu: FloatArray, cov: FloatArray,
-    finite: BoolArray,
-) -> None:
+) -> int:
     """:func:`filters.kernels.belief_moments` of every active env into ``pose_mean (K, 3)``,
     ``pose_cov (K, 3, 3)``, ``mu (K, F, 2)`` and ``cov (K, F, 2, 2)`` (NaN where unseen), the
-    maps read through the landmark store; ``finite[k]``: every pose moment and every seen
-    landmark's moments are finite (the single filter's check)."""
+    maps read through the landmark store. Returns the first env some of whose pose moments or
+    seen landmarks' moments are not finite (the single filter's check), or -1."""
     f = seen.shape[1]
     qs = np.empty(f, dtype=np.intp)
+    first_bad = -1
     for k in range(poses.shape[0]):
         if not active[k]:
             continue
@@ -409,7 +409,9 @@ def belief_moments_batch(
             ok = ok and math.isfinite(pm[i])
             for j in range(3):
                 ok = ok and math.isfinite(pc[i, j])
-        finite[k] = ok
+        if not ok and first_bad < 0:
+            first_bad = k
+    return first_bad
 
 
 __all__ = [

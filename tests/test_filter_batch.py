@@ -82,3 +82,21 @@ def test_batch_equals_single_filters_with_masks_chunks_and_capped_grr(
                 np.testing.assert_array_equal(g.selected, b.grr.selected, err_msg=msg)
                 assert g.reserved == b.grr.reserved, msg
     assert mixed >= 1
+
+
+def test_moments_that_overflow_name_the_env() -> None:
+    """Particles of env 1 spread 2e200 m apart: the batch's belief moments refuse with
+    ``FilterDivergedError`` naming env 1 (the single filter's check), other envs fine."""
+    from filters.fastslam import FilterDivergedError
+
+    fb = FilterBatch(_single(0, None), 3, lambda: get_resampler("grr", **GRR))
+    for k in range(3):
+        fb.reset_env(k, k, np.zeros(3))
+    active = np.ones(3, dtype=bool)
+    fb.moments(active)
+    assert np.isfinite(fb.pose_cov).all()
+    fb.poses[1, ::2, :2] = 1e200
+    fb.poses[1, 1::2, :2] = -1e200
+    with pytest.raises(FilterDivergedError, match=r"env 1, step 0: the belief.s moments"):
+        fb.moments(active)
+    fb.moments(np.array([True, False, True]))  # without env 1: fine
