@@ -86,9 +86,12 @@ from numpy.typing import ArrayLike, NDArray
 from filters import kernels, kernels_ml
 from filters.belief import Belief
 from filters.fastslam import (
+    TRUSTED_RESAMPLERS,
     FastSLAM1,
     FastSLAM2,
     FastSLAMBase,
+    FilterDivergedError,
+    _StepSnapshot,
     set_association_resolver,
 )
 from filters.validation import check_control, check_dt
@@ -402,82 +405,93 @@ class _MLFastSLAM(FastSLAMBase):
         dt = check_dt(dt)
         z = check_ml_observations(observations)
         k = z.shape[0]
-
-        logw = self._logw.copy()
-        slots, corr = self._sample_and_associate(u, dt, z)
-        logw += corr
-        n_before = self._counts.copy()
-        n_new = np.count_nonzero(slots < 0, axis=1)
-        st = self._store
-        if k:
-            self._ensure_capacity(int((n_before + n_new).max()))
-            st.reserve(self.n_particles * min(k, st.n_cols))
-        loglik, assoc_keys, touched = kernels_ml.fuse_assoc(
-            self._poses,
-            st.table[0],
-            st.lineage[0],
-            st.owner,
-            st.pool_mean,
-            st.pool_cov,
-            st.free,
-            st.n_free,
-            st.block,
-            self._keys,
-            self._counters,
-            self._counts,
-            slots,
-            z,
-            self.obs_cov,
-            self._log_p0,
-            self._n_obs,
-            self._block_summaries()[1],
-        )
-        logw += loglik
-
-        nonfinite = kernels_ml.nonfinite_assoc(
-            self._poses, st.table[0], st.pool_mean, st.pool_cov, st.block, touched, logw
-        )
-        n_bad = self._drop_nonfinite(
-            nonfinite, logw, self._keys, self._counters, self._counts, slots, n_before
-        )
-        removed = 0.0
-        if self.params.prune:
-            assert self.params.max_range is not None
-            first = kernels_ml.negative_evidence(
+        # a resampler outside the built-in schemes may fail after the maps were updated: the
+        # step is then rolled back (filters.fastslam._StepSnapshot; the whole store is saved,
+        # since maps grow and shrink here), so a raised error leaves the filter as it was
+        saved = None
+        if type(self.resampler) not in TRUSTED_RESAMPLERS:
+            saved = _StepSnapshot(self)
+            saved.save_store(self._store)
+        try:
+            logw = self._logw.copy()
+            slots, corr = self._sample_and_associate(u, dt, z)
+            logw += corr
+            n_before = self._counts.copy()
+            n_new = np.count_nonzero(slots < 0, axis=1)
+            st = self._store
+            if k:
+                self._ensure_capacity(int((n_before + n_new).max()))
+                st.reserve(self.n_particles * min(k, st.n_cols))
+            loglik, assoc_keys, touched = kernels_ml.fuse_assoc(
                 self._poses,
                 st.table[0],
+                st.lineage[0],
+                st.owner,
                 st.pool_mean,
+                st.pool_cov,
+                st.free,
+                st.n_free,
                 st.block,
+                self._keys,
                 self._counters,
-                n_before,
+                self._counts,
                 slots,
-                float(self.params.min_range),
-                float(self.params.max_range),
-                0.5 * float(self.params.fov),
+                z,
+                self.obs_cov,
+                self._log_p0,
+                self._n_obs,
+                self._block_summaries()[1],
             )
-            dropping = first >= 0
-            if dropping.any():
-                b = st.block
-                last = (self._counts[dropping] - 1) // b
-                st.reserve(int(np.sum(last - first[dropping] // b + 1)))
-                dropped = kernels_ml.remove_dropped(
-                    st.table[0], st.lineage[0], st.owner, st.pool_mean, st.pool_cov, st.free,
-                    st.n_free, b, self._keys, self._counters, self._counts, first,
-                    self._block_summaries()[1],
-                )
-                removed = float(dropped.mean())
+            logw += loglik
 
-        self._assoc = assoc_keys
-        self._n_obs += k
-        self._finish_step(
-            logw,
-            n_bad,
-            k,
-            new_landmarks=float(n_new.mean()) if k else 0.0,
-            removed_landmarks=removed,
-            map_size_mean=float(self._counts.mean()),
-            capacity=float(self.capacity),
-        )
+            nonfinite = kernels_ml.nonfinite_assoc(
+                self._poses, st.table[0], st.pool_mean, st.pool_cov, st.block, touched, logw
+            )
+            n_bad = self._drop_nonfinite(
+                nonfinite, logw, self._keys, self._counters, self._counts, slots, n_before
+            )
+            removed = 0.0
+            if self.params.prune:
+                assert self.params.max_range is not None
+                first = kernels_ml.negative_evidence(
+                    self._poses,
+                    st.table[0],
+                    st.pool_mean,
+                    st.block,
+                    self._counters,
+                    n_before,
+                    slots,
+                    float(self.params.min_range),
+                    float(self.params.max_range),
+                    0.5 * float(self.params.fov),
+                )
+                dropping = first >= 0
+                if dropping.any():
+                    b = st.block
+                    last = (self._counts[dropping] - 1) // b
+                    st.reserve(int(np.sum(last - first[dropping] // b + 1)))
+                    dropped = kernels_ml.remove_dropped(
+                        st.table[0], st.lineage[0], st.owner, st.pool_mean, st.pool_cov, st.free,
+                        st.n_free, b, self._keys, self._counters, self._counts, first,
+                        self._block_summaries()[1],
+                    )
+                    removed = float(dropped.mean())
+
+            self._assoc = assoc_keys
+            self._n_obs += k
+            self._finish_step(
+                logw,
+                n_bad,
+                k,
+                new_landmarks=float(n_new.mean()) if k else 0.0,
+                removed_landmarks=removed,
+                map_size_mean=float(self._counts.mean()),
+                capacity=float(self.capacity),
+            )
+        except Exception as exc:
+            if saved is not None and not isinstance(exc, FilterDivergedError):
+                saved.restore(self)
+            raise
 
     def _sample_and_associate(
         self, u: FloatArray, dt: float, z: FloatArray

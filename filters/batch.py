@@ -30,6 +30,7 @@ simulated sensor reports), FastSLAM 1.0 and 2.0 with any registered resampler.
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 import numba
@@ -59,11 +60,18 @@ from filters.fastslam import (
     FilterDivergedError,
     mark_far_poses,
 )
-from filters.grr import _ABOVE_MEAN, GrrResampler
+from filters.grr import _ABOVE_MEAN, GrrResampler, _kernel_count
 from filters.kdtree import _leaf_level
+from filters.kernels import first_bad_observation
 from filters.landmark_store import LandmarkStore, batch_block
 from filters.resampling import Resampler, RsrResampler, _counts_to_indices, _rsr_counts
-from filters.validation import MAX_COORDINATE
+from filters.validation import (
+    MAX_COORDINATE,
+    MIN_RANGE,
+    as_real_array,
+    check_dt,
+    check_pose,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -97,6 +105,9 @@ class FilterBatch:
                 f"FilterBatch: only fastslam1/fastslam2 with known association are batched, "
                 f"got {type(template).__name__}"
             )
+        size: object = n_envs  # (an int annotation does not make it one)
+        if isinstance(size, bool) or not isinstance(size, numbers.Integral):
+            raise TypeError(f"n_envs: expected an int >= 1, got {type(n_envs).__name__} {n_envs!r}")
         if n_envs < 1:
             raise ValueError(f"n_envs: expected an int >= 1, got {n_envs!r}")
         self.kind = FS2 if isinstance(template, FastSLAM2) else FS1
@@ -141,8 +152,8 @@ class FilterBatch:
             assert isinstance(rs0, GrrResampler)
             self._grr_floor = rs0.weight_floor / n * _ABOVE_MEAN
             self._grr_evenness = float(rs0.evenness)
-            self._grr_min_size = int(rs0.min_group_size)
-            self._grr_extra = int(rs0.extra_copies)
+            self._grr_min_size = _kernel_count(rs0.min_group_size, n)
+            self._grr_extra = _kernel_count(rs0.extra_copies, n)
         else:
             self._grr_depth = self._grr_levels = 0
         self._due = np.zeros(k, dtype=bool)
@@ -194,16 +205,27 @@ class FilterBatch:
     def reset_env(self, k: int, seed: int, pose: FloatArray) -> None:
         """Restart env ``k``: a fresh generator ``default_rng(seed)`` and resampler, every
         particle at ``pose (3,)``, an empty map (the single filter's construction + reset)."""
-        if not 0 <= int(k) < self.n_envs:
+        index: object = k
+        if isinstance(index, bool) or not isinstance(index, numbers.Integral):
+            raise TypeError(f"env index must be an int, got {type(index).__name__} {index!r}")
+        k = int(k)
+        if not 0 <= k < self.n_envs:
             raise IndexError(f"env {k!r} out of range for {self.n_envs} envs")
-        p = np.asarray(pose, dtype=np.float64)
+        p = as_real_array("pose", pose)
         if p.shape != (3,):
             raise ValueError(f"pose: expected shape (3,), got {p.shape}")
+        p = check_pose("pose", p)  # finite
+        if not np.abs(p[:2]).max() <= MAX_COORDINATE:
+            raise ValueError(
+                f"pose must have |x|, |y| <= {MAX_COORDINATE:g} m, got {p.tolist()}"
+            )
         rng = self.rngs[k]
         # the generator object stays (it is in the compiled draws' typed list, whose item
         # assignment is slow); its state becomes default_rng(seed)'s, the same stream
-        rng.bit_generator.state = type(rng.bit_generator)(seed).state
+        # (both built before anything changes, so a bad seed or factory changes nothing)
+        state = type(rng.bit_generator)(seed).state
         rs = self._make_resampler()
+        rng.bit_generator.state = state
         self.resamplers[k] = rs
         # built-in schemes skip re-validating what the filter guarantees (as the single filter)
         self._resample_fns[k] = getattr(rs, "resample_unchecked", rs.resample)
@@ -230,8 +252,24 @@ class FilterBatch:
         the whole step.
 
         Raises:
+            ValueError, TypeError: an input of the wrong shape, type or value (naming it and,
+                for an observation, its env and row); nothing has changed then.
             FilterDivergedError: every particle of some env became non-finite.
         """
+        active, controls, obs, counts, dt = self._check_step(active, controls, obs, counts, dt)
+        self.step_unchecked(active, controls, obs, counts, dt, moments)
+
+    def step_unchecked(
+        self, active: BoolArray, controls: FloatArray, obs: FloatArray, counts: IntArray,
+        dt: float, moments: bool = True,
+    ) -> None:
+        """:meth:`step` without validating its inputs, for a caller whose inputs are valid by
+        construction (:class:`grr_env.vector_env.GRRSlamVectorEnv` steps with its own
+        sensor's rows): ``active (K,)`` bool, ``controls (K, 2)`` float64 finite for the
+        active envs, ``obs (K, M, 3)`` float64 C-contiguous, ``counts (K,)`` intp in ``[0,
+        M]``, every active env's first ``counts[k]`` rows valid observations, ``dt > 0``. The
+        compiled kernels index with these unchecked: anything else may read or write outside
+        the arrays."""
         n = self.n_particles
         act = np.flatnonzero(active)
         eps = self._eps
@@ -267,6 +305,65 @@ class FilterBatch:
             self._weigh_and_resample(part, mask)
             if moments:
                 self.moments(mask)
+
+    def _check_step(
+        self, active: Any, controls: Any, obs: Any, counts: Any, dt: object
+    ) -> tuple[BoolArray, FloatArray, FloatArray, IntArray, float]:
+        """:meth:`step`'s inputs validated (``ValueError`` / ``TypeError`` naming the problem,
+        before anything changes) and as the compiled kernels take them: ``active (K,)`` bool,
+        ``controls (K, 2)`` finite for the active envs, ``obs (K, M, 3)`` float, ``counts (K,)``
+        integers in ``[0, M]``, and every active env's first ``counts[k]`` rows valid
+        observations (:func:`filters.validation.check_observations`: finite, integral ids in
+        ``[0, F)``, ranges >= :data:`~filters.validation.MIN_RANGE`). The kernels index
+        with these unchecked: a bad id or count would read or write outside the arrays."""
+        k = self.n_envs
+        act = np.asarray(active)
+        if act.dtype != np.bool_ or act.shape != (k,):
+            raise ValueError(
+                f"active: expected a ({k},) bool array, got {act.dtype} {act.shape}"
+            )
+        u = np.ascontiguousarray(as_real_array("controls", controls))
+        if u.shape != (k, 2):
+            raise ValueError(f"controls: expected shape ({k}, 2), got {u.shape}")
+        if not np.isfinite(u[act]).all():
+            bad = int(np.flatnonzero(act & ~np.isfinite(u).all(axis=1))[0])
+            raise ValueError(f"controls[{bad}] must be finite, got {u[bad].tolist()}")
+        z = np.ascontiguousarray(as_real_array("obs", obs))
+        if z.ndim != 3 or z.shape[0] != k or z.shape[2] != 3:
+            raise ValueError(
+                f"obs: expected shape ({k}, M, 3) rows (id, range, bearing), got {z.shape}"
+            )
+        c = np.asarray(counts)
+        if c.shape != (k,) or (c.size and c.dtype.kind not in "iu"):
+            raise ValueError(f"counts: expected a ({k},) integer array, got {c.dtype} {c.shape}")
+        c = c.astype(np.intp, copy=False)
+        m = z.shape[1]
+        if k and (int(c.min()) < 0 or int(c.max()) > m):
+            bad = int(np.flatnonzero((c < 0) | (c > m))[0])
+            raise ValueError(f"counts[{bad}] = {int(c[bad])} is outside [0, {m}] (M = {m} rows)")
+        step_dt = check_dt(dt)
+        if m:
+            rows = (np.arange(m) < c[:, None]) & act[:, None]
+            if rows.any():
+                where = np.flatnonzero(rows)
+                sel = np.ascontiguousarray(z.reshape(-1, 3)[where])
+                i, reason = first_bad_observation(sel, self.n_landmarks)
+                if not reason:
+                    short = np.flatnonzero(sel[:, 1] < MIN_RANGE)
+                    i, reason = (int(short[0]), 5) if short.size else (-1, 0)
+                if reason:
+                    env, row = divmod(int(where[i]), m)
+                    problem = {
+                        1: "is not finite",
+                        2: "has a landmark id that is not an integer",
+                        3: f"has a landmark id outside [0, {self.n_landmarks})",
+                        4: "has a range <= 0",
+                        5: f"has a range below the minimum {MIN_RANGE} m",
+                    }[int(reason)]
+                    raise ValueError(
+                        f"obs[{env}, {row}] = {sel[i].tolist()} (id, range, bearing) {problem}"
+                    )
+        return act, u, z, c, step_dt
 
     def grr(self, k: int) -> GrrSelection | None:
         """What GRR selected in env ``k``'s last step (``None``: other scheme / no

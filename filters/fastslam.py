@@ -127,6 +127,7 @@ estimate the first produced); the proposal uses every sighting of a landmark map
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Self, cast
@@ -136,15 +137,25 @@ from numpy.typing import ArrayLike, NDArray
 
 from filters import batch_kernels, kernels
 from filters.belief import Belief, GrrSelection
-from filters.grr import _ABOVE_MEAN, GrrResampler
+from filters.grr import _ABOVE_MEAN, GrrResampler, _kernel_count
 from filters.kdtree import _leaf_level
 from filters.landmark_store import DEFAULT_BLOCK, LandmarkStore, landmark_moments
 from filters.landmarks import symmetrize
 from filters.motion import MOTION_MODELS, wrap_angle
-from filters.registry import get_resampler, register_filter
-from filters.resampling import Resampler, RsrResampler, _counts_to_indices, _rsr_counts
+from filters.registry import _looks_like_resampler, get_resampler, register_filter
+from filters.resampling import (
+    MultinomialResampler,
+    Resampler,
+    ResidualResampler,
+    RsrResampler,
+    StratifiedResampler,
+    SystematicResampler,
+    _counts_to_indices,
+    _rsr_counts,
+)
 from filters.validation import (
     MAX_COORDINATE,
+    as_real_array,
     check_control,
     check_cov,
     check_dt,
@@ -236,6 +247,22 @@ def _cholesky(cov: FloatArray) -> FloatArray:
         scale = np.trace(cov, axis1=-2, axis2=-1)[..., None, None]
         eye = np.eye(cov.shape[-1])
         return np.linalg.cholesky(symmetrize(cov) + 1e-12 * scale * eye + 1e-300 * eye)
+
+
+#: Resampler classes whose ``resample`` cannot fail on the filter's (valid) weights and poses:
+#: a step with one of them takes no snapshot (:class:`_StepSnapshot`).
+TRUSTED_RESAMPLERS: frozenset[type] = frozenset(
+    {
+        RsrResampler, SystematicResampler, StratifiedResampler, MultinomialResampler,
+        ResidualResampler, GrrResampler,
+    }
+)
+
+
+def _has_resampler_interface(obj: object) -> bool:
+    """:func:`filters.registry._looks_like_resampler` as a plain ``bool`` (its ``TypeGuard``
+    would narrow the constructor's ``resampler`` argument for mypy)."""
+    return _looks_like_resampler(obj)
 
 
 class FastSLAMBase:
@@ -331,6 +358,12 @@ class FastSLAMBase:
             raise ValueError(f"unknown motion model {motion!r}; valid: {', '.join(MOTION_MODELS)}")
         self.motion = motion
         self._model_code = kernels.BICYCLE if motion == "bicycle" else kernels.UNICYCLE
+        given: object = wheelbase  # (a float annotation does not make it one)
+        if isinstance(given, bool) or not isinstance(given, numbers.Real):
+            raise TypeError(
+                f"wheelbase must be a real number of metres, got {type(wheelbase).__name__} "
+                f"{wheelbase!r}"
+            )
         wheelbase = float(wheelbase)
         if not np.isfinite(wheelbase) or wheelbase <= 0:
             raise ValueError(
@@ -339,11 +372,22 @@ class FastSLAMBase:
         self.wheelbase = wheelbase
         self.control_cov = check_cov("control_cov", control_cov)
         self.obs_cov = check_cov("obs_cov", obs_cov, strictly_positive=True)
-        floor = np.broadcast_to(np.asarray(pose_floor, dtype=np.float64), (3,)).copy()
+        floor_in = as_real_array("pose_floor", pose_floor)
+        if floor_in.shape not in ((), (1,), (3,)):
+            raise ValueError(
+                f"pose_floor must be a scalar or have shape (3,) [m, m, rad], got {floor_in.shape}"
+            )
+        floor = np.broadcast_to(floor_in, (3,)).copy()
         if not np.all(np.isfinite(floor)) or np.any(floor < 0):
             raise ValueError(f"pose_floor must be finite and non-negative, got {floor}")
         self._floor_cov = np.diag(floor**2)
         if resample_threshold is not None:
+            threshold: object = resample_threshold
+            if isinstance(threshold, bool) or not isinstance(threshold, numbers.Real):
+                raise TypeError(
+                    "resample_threshold must be None or a real number in (0, 1], got "
+                    f"{type(resample_threshold).__name__} {resample_threshold!r}"
+                )
             resample_threshold = float(resample_threshold)
             if not 0.0 < resample_threshold <= 1.0:
                 raise ValueError(
@@ -354,6 +398,12 @@ class FastSLAMBase:
             self.resampler: Resampler = get_resampler(resampler, **(resampler_params or {}))
         elif resampler_params:
             raise ValueError("resampler_params only apply when resampler is given by name")
+        elif not _has_resampler_interface(resampler):
+            raise TypeError(
+                "resampler must be a scheme name (see filters.available_resamplers()) or a "
+                "Resampler (name, needs_poses, resample(weights, rng, poses)), got "
+                f"{type(resampler).__name__} {resampler!r}"
+            )
         else:
             self.resampler = resampler
         if isinstance(seed, np.random.Generator):
@@ -370,12 +420,26 @@ class FastSLAMBase:
         """Start over at ``initial_pose (3,)``; every particle there, or drawn from
         ``N(initial_pose, initial_cov (3, 3))`` when given. The map is emptied."""
         pose = check_pose("initial_pose", initial_pose)
+        if not np.abs(pose[:2]).max() <= MAX_COORDINATE:
+            raise ValueError(
+                f"initial_pose must have |x|, |y| <= {MAX_COORDINATE:g} m "
+                f"(filters.validation.MAX_COORDINATE), got {pose.tolist()}"
+            )
+        cov = None if initial_cov is None else check_cov("initial_cov", initial_cov, dim=3)
         n, f = self.n_particles, self.n_landmarks
-        self._poses = np.tile(pose, (n, 1))
-        if initial_cov is not None:
-            cov = check_cov("initial_cov", initial_cov, dim=3)
-            self._poses += self.rng.standard_normal((n, 3)) @ _cholesky(cov + 1e-300).T
-            self._poses[:, 2] = wrap_angle(self._poses[:, 2])
+        poses = np.tile(pose, (n, 1))
+        if cov is not None:
+            rng_state = self.rng.bit_generator.state
+            poses += self.rng.standard_normal((n, 3)) @ _cholesky(cov + 1e-300).T
+            poses[:, 2] = wrap_angle(poses[:, 2])
+            if not np.abs(poses[:, :2]).max() <= MAX_COORDINATE:  # NaN fails this test too
+                self.rng.bit_generator.state = rng_state  # a rejected call changes nothing
+                raise ValueError(
+                    f"initial_cov is too wide: particles drawn from it leave |x|, |y| <= "
+                    f"{MAX_COORDINATE:g} m (filters.validation.MAX_COORDINATE)"
+                )
+        # (nothing below can fail: the state changes only after every check passed)
+        self._poses = poses
         self._version = getattr(self, "_version", 0) + 1
         self._init_maps()
         self._seen = np.zeros(f, dtype=bool)
@@ -479,44 +543,55 @@ class FastSLAMBase:
         dt = check_dt(dt)
         obs = np.ascontiguousarray(check_observations(observations, self.n_landmarks))
         m = obs.shape[0]
-        n = self.n_particles
-        kind = self._kernel_kind
-        carry = bool(getattr(self, "_carry", False))
-        # The compiled step is batch_kernels.propose_and_fuse over K = 1 filter (views of this
-        # filter's arrays): the same implementation the batched vector env runs over K envs.
-        if kind == batch_kernels.FS1:
-            self._sample_poses(u, dt, _NO_IDS, _NO_Z)
-            eps = np.zeros((n, 2))
-        elif batch_kernels.draws_pose_noise(kind, carry, m):
-            eps = self.rng.standard_normal((n, 3))
-        else:
-            eps = np.zeros((n, 3))
-        pv = getattr(self, "_pv", None)
-        if pv is None:
-            pv = np.zeros((n, 3, 3))
-        pending = np.array([bool(getattr(self, "_pending", False))])
-        logw = self._logw.copy()[None]
-        n_bad = np.zeros(1, dtype=np.intp)
-        st = self._store
-        st.reserve(n * st.blocks_for(obs[:, 0].astype(np.intp)))
-        batch_kernels.propose_and_fuse(
-            kind, _ONE_ACTIVE, self._poses[None], u[None], dt, self.wheelbase,
-            self._model_code, self.control_cov, self._floor_cov, st.table, st.lineage,
-            st.next_lineage, st.owner, st.pool_mean, st.pool_cov, st.free, st.n_free,
-            st.block, obs[None], np.array([m], dtype=np.intp), self._seen[None],
-            self.obs_cov, eps[None], logw, n_bad, carry, pv[None], pending,
-            bool(getattr(self, "_sequential", False)),
-        )
-        self._touched = obs[:, 0].astype(np.intp)
-        if hasattr(self, "_pending"):
-            self._pending = bool(pending[0])
-        if n_bad[0] == n:
-            raise FilterDivergedError(
-                f"step {self._step + 1}: every particle's state became non-finite "
-                f"or left |x|, |y| <= {MAX_COORDINATE:g} m (check controls, dt and noise "
-                "covariances); reset the filter"
+        # A resampler that is not a built-in scheme may fail (or return bad indices) after the
+        # state was updated: then the step is rolled back (_StepSnapshot), so a raised error
+        # leaves the filter as it was. Built-in schemes cannot fail here and pay nothing.
+        saved = None if type(self.resampler) in TRUSTED_RESAMPLERS else _StepSnapshot(self)
+        try:
+            n = self.n_particles
+            kind = self._kernel_kind
+            carry = bool(getattr(self, "_carry", False))
+            # The compiled step is batch_kernels.propose_and_fuse over K = 1 filter (views of this
+            # filter's arrays): the same implementation the batched vector env runs over K envs.
+            if kind == batch_kernels.FS1:
+                self._sample_poses(u, dt, _NO_IDS, _NO_Z)
+                eps = np.zeros((n, 2))
+            elif batch_kernels.draws_pose_noise(kind, carry, m):
+                eps = self.rng.standard_normal((n, 3))
+            else:
+                eps = np.zeros((n, 3))
+            pv = getattr(self, "_pv", None)
+            if pv is None:
+                pv = np.zeros((n, 3, 3))
+            pending = np.array([bool(getattr(self, "_pending", False))])
+            logw = self._logw.copy()[None]
+            n_bad = np.zeros(1, dtype=np.intp)
+            st = self._store
+            st.reserve(n * st.blocks_for(obs[:, 0].astype(np.intp)))
+            if saved is not None:
+                saved.save_blocks(st, obs[:, 0].astype(np.intp))
+            batch_kernels.propose_and_fuse(
+                kind, _ONE_ACTIVE, self._poses[None], u[None], dt, self.wheelbase,
+                self._model_code, self.control_cov, self._floor_cov, st.table, st.lineage,
+                st.next_lineage, st.owner, st.pool_mean, st.pool_cov, st.free, st.n_free,
+                st.block, obs[None], np.array([m], dtype=np.intp), self._seen[None],
+                self.obs_cov, eps[None], logw, n_bad, carry, pv[None], pending,
+                bool(getattr(self, "_sequential", False)),
             )
-        self._finish_step(logw[0], int(n_bad[0]), m)
+            self._touched = obs[:, 0].astype(np.intp)
+            if hasattr(self, "_pending"):
+                self._pending = bool(pending[0])
+            if n_bad[0] == n:
+                raise FilterDivergedError(
+                    f"step {self._step + 1}: every particle's state became non-finite "
+                    f"or left |x|, |y| <= {MAX_COORDINATE:g} m (check controls, dt and noise "
+                    "covariances); reset the filter"
+                )
+            self._finish_step(logw[0], int(n_bad[0]), m)
+        except Exception as exc:
+            if saved is not None and not isinstance(exc, FilterDivergedError):
+                saved.restore(self)
+            raise
 
     def _drop_nonfinite(
         self, nonfinite: NDArray[np.bool_], logw: FloatArray, *extra: NDArray[Any]
@@ -670,7 +745,8 @@ class FastSLAMBase:
             depth = rs.depth_for(n)
             head: tuple[Any, ...] = (
                 True, depth, _leaf_level(n, depth), rs.weight_floor / n * _ABOVE_MEAN,
-                float(rs.evenness), int(rs.min_group_size), int(rs.extra_copies),
+                float(rs.evenness), _kernel_count(rs.min_group_size, n),
+                _kernel_count(rs.extra_copies, n),
             )
         elif kind is RsrResampler:
             head = (False, 0, 0, 0.0, 0.0, 0, 0)
@@ -759,6 +835,65 @@ class FastSLAMBase:
             weights_reset=self._weights_reset,
             diagnostics=dict(self._diag),
         )
+
+
+class _StepSnapshot:
+    """What one step of a filter may change, saved before the step so that an error after the
+    state was updated (a plugin resampler that raises or returns bad indices) leaves the
+    filter as it was: the attributes (references), the contents of its arrays, its
+    generator's state and — :meth:`save_blocks` (known association, after the store's
+    ``reserve``) — the block tables, lineages, free count and the pool blocks the step may
+    write in place, or — :meth:`save_store` (maps that grow and shrink) — the whole store.
+    Taken only for resamplers outside :data:`TRUSTED_RESAMPLERS` (it costs ``O(N + F)``, and
+    ``O(pool)`` with :meth:`save_store`)."""
+
+    def __init__(self, flt: FastSLAMBase) -> None:
+        self.attrs = dict(flt.__dict__)
+        self.arrays = [
+            (a, a.copy())
+            for a in self.attrs.values()
+            if isinstance(a, np.ndarray) and a.flags.writeable
+        ]
+        self.rng_state = flt.rng.bit_generator.state
+        self.blocks: tuple[Any, ...] | None = None
+        self.store: tuple[LandmarkStore, dict[str, Any], list[Any]] | None = None
+
+    def save_blocks(self, st: LandmarkStore, ids: IntArray) -> None:
+        """Known association: a step writes in place only blocks its particles own in the
+        columns of ``ids``; every other write goes to a block from the free list."""
+        blocks = st.table[0][:, ids // st.block].ravel()
+        blocks = blocks[blocks >= 0]
+        self.blocks = (
+            st, st.table.copy(), st.lineage.copy(), int(st.n_free[0]), blocks,
+            st.pool_mean[blocks], st.pool_cov[blocks],
+        )  # fmt: skip
+
+    def save_store(self, st: LandmarkStore) -> None:
+        """Every attribute and array of the store (a step may grow, write and prune it)."""
+        attrs = dict(st.__dict__)
+        arrays = [(a, a.copy()) for a in attrs.values() if isinstance(a, np.ndarray)]
+        self.store = (st, attrs, arrays)
+
+    def restore(self, flt: FastSLAMBase) -> None:
+        """Put ``flt`` back in the saved state."""
+        flt.__dict__.clear()
+        flt.__dict__.update(self.attrs)
+        for a, copy in self.arrays:
+            a[...] = copy
+        flt.rng.bit_generator.state = self.rng_state
+        if self.blocks is not None:
+            st, table, lineage, n_free, blocks, mean, cov = self.blocks
+            st.table[...] = table
+            st.lineage[...] = lineage
+            st.n_free[0] = n_free
+            st.pool_mean[blocks] = mean
+            st.pool_cov[blocks] = cov
+        if self.store is not None:
+            store, attrs, arrays = self.store
+            store.__dict__.clear()
+            store.__dict__.update(attrs)
+            for a, copy in arrays:
+                a[...] = copy
 
 
 class FastSLAM1(FastSLAMBase):

@@ -74,6 +74,14 @@ _cached_depth = functools.lru_cache(maxsize=256)(depth_for_fraction)
 _ABOVE_MEAN = 1.0 + 1e-9
 
 
+def _kernel_count(value: int, n: int) -> int:
+    """``extra_copies`` / ``min_group_size`` as the compiled kernels take them for ``n``
+    particles: values above ``n`` act as ``n + 1`` (a group never has more than ``n`` members,
+    and ``extra_copies > n`` reserves every slot: the capped path), so the kernels' int64
+    products (``extra_copies * selected``) cannot overflow."""
+    return min(int(value), n + 1)
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _before(key: FloatArray, a: int, b: int) -> bool:
     """Particle ``a`` sorts before ``b`` by ``(key, particle index)``."""
@@ -426,7 +434,7 @@ class GrrResampler:
         levels = _leaf_level(n, depth)
         cells, ids, sizes, above, even, large = _conditions_kernel(
             poses, w, levels, depth - levels, self.weight_floor / n * _ABOVE_MEAN,
-            float(self.evenness), int(self.min_group_size),
+            float(self.evenness), _kernel_count(self.min_group_size, n),
         )  # fmt: skip
         return GroupConditions(
             cells=cells, depth=depth, ids=ids, sizes=sizes, all_above_mean=above, even=even,
@@ -441,7 +449,7 @@ class GrrResampler:
         cells, selected, qualifying = _group_kernel(
             poses, w, levels, depth - levels, self.weight_floor / n * _ABOVE_MEAN,
             float(self.evenness),
-            int(self.min_group_size),
+            _kernel_count(self.min_group_size, n),
         )
         extra: IntArray | None = None
         reserved = 0
@@ -455,7 +463,7 @@ class GrrResampler:
             else:  # cap: slots to the heaviest selected, extra_copies each, until N are used
                 chosen = np.flatnonzero(selected)
                 by_weight = chosen[np.lexsort((chosen, -w[chosen]))]
-                extra = np.bincount(np.repeat(by_weight, k)[:n], minlength=n)
+                extra = np.bincount(np.repeat(by_weight, min(k, n))[:n], minlength=n)
                 reserved = n
         selection = GrrSelection(
             selected=selected,
@@ -492,7 +500,8 @@ class GrrResampler:
         v = 1.0 - rng.random()  # the one uniform RSR draws (same stream as ``rsr``)
         idx, cells, selected, qualifying, reserved, capped = _grr_kernel(
             poses, weights, levels, depth - levels, self.weight_floor / n * _ABOVE_MEAN,
-            float(self.evenness), int(self.min_group_size), int(self.extra_copies), v,
+            float(self.evenness), _kernel_count(self.min_group_size, n),
+            _kernel_count(self.extra_copies, n), v,
         )
         if not capped:
             grr = GrrSelection(

@@ -108,7 +108,7 @@ import math
 import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Protocol, cast, runtime_checkable
 
 import numba
 import numpy as np
@@ -164,6 +164,21 @@ ResamplerFactory = Callable[..., Resampler]
 # Validation
 
 
+def _real_array(name: str, value: ArrayLike) -> FloatArray:
+    """``value`` as float64; ``TypeError`` unless its dtype is float or integer (a bool,
+    complex — whose imaginary part a cast drops —, string or object array is not weights)."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a real numeric array: {exc}") from None
+    if raw.dtype.kind not in "fiu":
+        raise TypeError(
+            f"{name} must be a real numeric array (float or integer), got dtype {raw.dtype}"
+        )
+    out: FloatArray = raw.astype(np.float64, copy=False)
+    return out
+
+
 def check_weights(weights: ArrayLike) -> FloatArray:
     """Validated ``(N,)`` float64 weights, renormalised by their sum (never modify the result:
     it is the input itself when that is float64 and sums to exactly 1).
@@ -172,10 +187,7 @@ def check_weights(weights: ArrayLike) -> FloatArray:
     non-finite or negative entries, or a sum farther than :data:`WEIGHT_SUM_TOL` from 1;
     ``TypeError`` for non-numeric input.
     """
-    try:
-        w = np.asarray(weights, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"weights must be a real numeric array: {exc}") from None
+    w = _real_array("weights", weights)
     if w.ndim != 1 or w.shape[0] == 0:
         raise ValueError(f"weights must have shape (N,) with N >= 1, got {w.shape}")
     # fast path: entries in [0, 1 + tol] (NaN fails the comparisons; no overflow in the sum),
@@ -223,10 +235,7 @@ def check_poses(poses: object, n: int) -> FloatArray:
     """Finite ``(n, 3)`` float64 particle poses ``(x [m], y [m], theta [rad])``."""
     if poses is None:
         raise ValueError(f"this resampler needs the particle poses, an (N, 3) array (N = {n})")
-    try:
-        p = np.asarray(poses, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"poses must be a real numeric array: {exc}") from None
+    p = _real_array("poses", cast(ArrayLike, poses))
     if p.shape != (n, 3):
         raise ValueError(f"poses must have shape (N, 3) = ({n}, 3) to match weights, got {p.shape}")
     if not np.all(np.isfinite(p)):
@@ -374,6 +383,8 @@ def rsr_counts(weights: ArrayLike, delta_u: float, n_out: int | None = None) -> 
     """
     w = check_weights(weights)
     m = check_n_out(n_out, w.shape[0])
+    if isinstance(delta_u, bool) or not isinstance(delta_u, numbers.Real):
+        raise TypeError(f"delta_u must be a real number, got {type(delta_u).__name__} {delta_u!r}")
     du = float(delta_u)
     upper = 1.0 / m if m else 1.0
     if not 0.0 < du <= upper:
@@ -382,9 +393,23 @@ def rsr_counts(weights: ArrayLike, delta_u: float, n_out: int | None = None) -> 
 
 
 def copy_counts(indices: ArrayLike, n: int) -> IntArray:
-    """How many copies of each of ``n`` particles the ancestor ``indices`` make, ``(n,)``."""
-    idx = np.asarray(indices, dtype=np.intp)
-    return np.bincount(idx, minlength=n).astype(np.intp)
+    """How many copies of each of ``n`` particles the ancestor ``indices`` make, ``(n,)``.
+
+    ``indices`` must be a 1-D integer array with values in ``[0, n)`` (``ValueError`` /
+    ``TypeError`` otherwise: an index outside would lengthen the output, a float index would
+    be truncated)."""
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or int(n) < 0:
+        raise ValueError(f"n must be an integer >= 0, got {n!r}")
+    raw = np.asarray(indices)
+    if raw.ndim != 1:
+        raise ValueError(f"indices must have shape (M,), got {raw.shape}")
+    if raw.size and raw.dtype.kind not in "iu":
+        raise TypeError(f"indices must be integers, got dtype {raw.dtype}")
+    idx = raw.astype(np.intp, copy=False)
+    if idx.size and (int(idx.min()) < 0 or int(idx.max()) >= int(n)):
+        bad = int(np.flatnonzero((idx < 0) | (idx >= int(n)))[0])
+        raise ValueError(f"indices must lie in [0, {int(n)}); indices[{bad}] = {int(idx[bad])}")
+    return np.bincount(idx, minlength=int(n)).astype(np.intp)
 
 
 def rsr(weights: ArrayLike, rng: np.random.Generator, n_out: int | None = None) -> IntArray:

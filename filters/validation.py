@@ -13,12 +13,29 @@ from filters.kernels import first_bad_observation
 FloatArray = NDArray[np.float64]
 
 
-def _as_float_array(name: str, value: ArrayLike) -> FloatArray:
+#: dtype kinds accepted as real numbers: float, signed and unsigned int (not bool, complex,
+#: strings, objects, dates).
+REAL_KINDS = "fiu"
+
+
+def as_real_array(name: str, value: ArrayLike) -> FloatArray:
+    """``value`` as a float64 array; ``TypeError`` naming ``name`` unless its dtype is a real
+    number (float or integer): booleans, complex numbers (whose imaginary part a cast would
+    drop silently), strings (which numpy would parse) and objects are rejected."""
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        raw = np.asarray(value)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be numeric, got {type(value).__name__}: {exc}") from None
+    if raw.dtype.kind not in REAL_KINDS:
+        raise TypeError(
+            f"{name} must be numeric (a float or integer array), got dtype {raw.dtype} "
+            f"({type(value).__name__})"
+        )
+    arr: FloatArray = raw.astype(np.float64, copy=False)
     return arr
+
+
+_as_float_array = as_real_array
 
 
 def check_positive_int(name: str, value: object) -> int:

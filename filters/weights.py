@@ -31,6 +31,8 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
+_TINY = float(np.finfo(np.float64).tiny)
+
 
 class NormalizedWeights(NamedTuple):
     """Result of :func:`normalize_log_weights`; unpacks as ``logw, w, ok``.
@@ -50,9 +52,14 @@ class NormalizedWeights(NamedTuple):
 
 def _as_1d(name: str, value: ArrayLike) -> FloatArray:
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        raw = np.asarray(value)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be a real numeric array: {exc}") from None
+    if raw.dtype.kind not in "fiu":  # bool, complex (a cast drops the imaginary part), str...
+        raise TypeError(
+            f"{name} must be a real numeric array (float or integer), got dtype {raw.dtype}"
+        )
+    arr: FloatArray = raw.astype(np.float64, copy=False)
     if arr.ndim != 1 or arr.shape[0] == 0:
         raise ValueError(f"{name} must have shape (N,) with N >= 1, got {arr.shape}")
     return arr
@@ -112,11 +119,19 @@ def ess(weights: ArrayLike) -> float:
         raise ValueError("weights must be finite")
     if np.any(w < 0):
         raise ValueError(f"weights must be non-negative, min {float(w.min())}")
-    s2 = float(np.dot(w, w))
-    if s2 == 0.0:
+    with np.errstate(over="ignore", under="ignore"):
+        s2 = float(np.dot(w, w))
+        if _TINY <= s2 < np.inf:  # (subnormal squares have lost their precision)
+            s = float(w.sum())
+            out = s * s / s2
+            if out < np.inf:
+                return out
+    # the squares under- or overflowed (weights below ~1e-162 or above ~1e154): rescale
+    top = float(w.max())
+    if top == 0.0:
         return 0.0
-    s = float(w.sum())
-    return s * s / s2
+    scaled = w / top
+    return float(scaled.sum()) ** 2 / float(np.dot(scaled, scaled))
 
 
 def log_ess(logw: ArrayLike) -> float:
