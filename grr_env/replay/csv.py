@@ -17,11 +17,15 @@ file                   required   columns
                                   (``nan, nan``: a landmark whose position is unknown)
 ====================== ========== ==============================================================
 
-Rules: ``#`` starts a comment (a whole line or the rest of one); blank lines are skipped; a
-first line holding exactly the column names above (any case) is a header; fields may have spaces
-around them. Times are seconds on any common clock (Unix time or from 0). **Rows may come in any
-order**: each file is sorted by time (stable), and every message still names the row's own
-``file:line``. Of odometry or ground-truth rows with the same time, the one last in the file is
+Rules: ``#`` starts a comment (a whole line or the rest of one); blank lines are skipped; a first
+line holding exactly the column names above (any case) is a header; fields may have spaces around
+them; a leading UTF-8 byte-order mark (as Excel writes) is ignored; lines end with ``\\n`` or
+``\\r\\n``. Numbers are plain ASCII decimals (``1_000``, hex or non-ASCII digits are errors). Times
+are seconds on any common clock (Unix time or from 0). **Rows may come in any order**: each file is
+sorted by time (stable), the rows the sort moved are counted per file (``meta["rows_reordered"]``),
+and every message still names the row's own ``file:line``. A directory or broken link in place of a
+file, or a file name differing only in case (``GroundTruth.csv``), is an error, not a missing
+optional file. Of odometry or ground-truth rows with the same time, the one last in the file is
 kept (counted). Landmark ids are integers ``0 .. F-1`` with ``F`` = 1 + the largest id in
 ``landmarks.csv`` (or, without it, in ``observations.csv``), at most :data:`MAX_ID`; with
 ``landmarks.csv`` a sighting of an id it does not list is dropped, counted
@@ -44,8 +48,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from grr_env.replay.log import MAX_LISTED, Log, Table
-from grr_env.replay.tables import integer_column, read_table_lines
+from grr_env.replay.log import MAX_LISTED, Log, Table, check_file, read_rows
+from grr_env.replay.tables import integer_column
 from grr_env.trace import Trace
 
 FloatArray = NDArray[np.float64]
@@ -65,7 +69,7 @@ def _read(path: Path, name: str, allow_empty: bool = False) -> Table:
     cols = FILES[name]
     nan_ok = (1, 2) if name == "landmarks.csv" else ()
     try:
-        rows, lines = read_table_lines(path, len(cols), ",", header=cols, nan_ok=nan_ok)
+        rows, lines = read_rows(path, len(cols), ",", header=cols, nan_ok=nan_ok)
     except ValueError as exc:
         if allow_empty and str(exc).endswith("no data rows"):
             return Table.of(path, np.zeros((0, len(cols))), np.zeros(0, dtype=np.intp), ",")
@@ -73,13 +77,40 @@ def _read(path: Path, name: str, allow_empty: bool = False) -> Table:
     return Table.of(path, rows, lines, ",")
 
 
-def _sorted_by_time(table: Table) -> Table:
-    return table.take(np.argsort(table.rows[:, 0], kind="stable"))
+def _sorted_by_time(table: Table) -> tuple[Table, int]:
+    """The table sorted by time (stable) and the number of rows the sort moved."""
+    order = np.argsort(table.rows[:, 0], kind="stable")
+    return table.take(order), int(np.count_nonzero(order != np.arange(order.size)))
+
+
+def _optional(root: Path, name: str) -> Path | None:
+    """``root / name`` if it is a file, ``None`` if nothing of that name (in any case) is there;
+    ``FileNotFoundError`` for a directory or a broken link of that name, ``ValueError`` for a
+    name differing only in case (``GroundTruth.csv``: it would be silently ignored)."""
+    path = root / name
+    if path.exists() or path.is_symlink():
+        check_file(path)
+        return path
+    _no_case_variant(root, name)
+    return None
+
+
+def _no_case_variant(root: Path, name: str) -> None:
+    near = sorted(p.name for p in root.iterdir() if p.name.lower() == name and p.name != name)
+    if near:
+        raise ValueError(f"{root / near[0]}: the file must be named {name} (lower case)")
 
 
 def _ids(table: Table, col: int, what: str) -> NDArray[np.int64]:
-    lines = table.lines
-    ids = integer_column(table.path, table.rows[:, col], what, lines)
+    values = table.rows[:, col]
+    huge = np.flatnonzero(np.abs(values) > MAX_ID)
+    if huge.size:
+        i = int(huge[0])
+        raise ValueError(
+            f"{table.where(i)}: {what} must be in 0..{MAX_ID}, got {float(values[i])!r}"
+        )
+    # the lines of the rows in the table's (time-sorted) order, not in file order
+    ids = integer_column(table.path, values, what, table.row_lines())
     bad = np.flatnonzero((ids < 0) | (ids > MAX_ID))
     if bad.size:
         i = int(bad[0])
@@ -91,20 +122,30 @@ def read_csv_log(log_dir: str | Path) -> Log:
     """Read a CSV log folder (module docstring) as a :class:`Log`."""
     root = Path(log_dir)
     if not root.is_dir():
+        if root.exists():
+            raise FileNotFoundError(f"{root}: not a directory (a CSV log is a folder of files)")
         raise FileNotFoundError(f"no such log directory: {root}")
     for name in ("odometry.csv", "observations.csv"):
-        if not (root / name).is_file():
+        path = root / name
+        if not (path.exists() or path.is_symlink()):
+            _no_case_variant(root, name)
             raise FileNotFoundError(f"{root}: no {name} (needed; see grr_env.replay.csv)")
-    odo = _sorted_by_time(_read(root / "odometry.csv", "odometry.csv"))
-    obs = _sorted_by_time(_read(root / "observations.csv", "observations.csv", allow_empty=True))
-    gpath = root / "groundtruth.csv"
-    gt = _sorted_by_time(_read(gpath, "groundtruth.csv")) if gpath.is_file() else None
+        check_file(path)
+    odo, odo_moved = _sorted_by_time(_read(root / "odometry.csv", "odometry.csv"))
+    obs, obs_moved = _sorted_by_time(
+        _read(root / "observations.csv", "observations.csv", allow_empty=True)
+    )
+    reordered = {"odometry.csv": odo_moved, "observations.csv": obs_moved}
+    gpath = _optional(root, "groundtruth.csv")
+    gt: Table | None = None
+    if gpath is not None:
+        gt, reordered["groundtruth.csv"] = _sorted_by_time(_read(gpath, "groundtruth.csv"))
     ids = _ids(obs, 1, "landmark id")
-    lpath = root / "landmarks.csv"
+    lpath = _optional(root, "landmarks.csv")
     landmarks: FloatArray | None = None
     unknown_listed: list[str] = []
     n_unknown = 0
-    if lpath.is_file():
+    if lpath is not None:
         lm = _read(lpath, "landmarks.csv")
         lids = _ids(lm, 0, "landmark id")
         _, first, counts = np.unique(lids, return_index=True, return_counts=True)
@@ -137,6 +178,7 @@ def read_csv_log(log_dir: str | Path) -> Log:
         "sightings_total": len(obs) + n_unknown,
         "sightings_unknown_id": n_unknown,
         "unknown_id_rows": unknown_listed,
+        "rows_reordered": reordered,
     }
     return Log(odo, obs, gt, landmarks, max(n_landmarks, 1), meta)
 

@@ -3,7 +3,8 @@
 A format reader (:mod:`grr_env.replay.mrclam`, :mod:`grr_env.replay.csv`) produces a
 :class:`Log`: odometry ``(t, v, omega)``, landmark sightings ``(t, landmark id, range,
 bearing)``, optional ground truth ``(t, x, y, theta)`` and landmark positions, each row
-traceable to its ``file:line``. Then, the same for every format:
+traceable to its ``file:line`` (:func:`read_rows`, :func:`read_table_rows`: the strict text
+parsing both formats and the TUM reader share). Then, the same for every format:
 
 1. :func:`clean_log` — **times**: a time going backwards is an error (``file:line``); of rows
    with a repeated time the last is kept (a zero-length interval) and the dropped rows counted.
@@ -23,8 +24,9 @@ traceable to its ``file:line``. Then, the same for every format:
    ``gap_factor`` times the median step (a pause of the odometry stream) is cut into
    ``ceil(dt / median)`` equal sub-steps holding the same command, so the white-noise control
    covariance (fixed per step) stays right over the gap; counted in ``meta["timing_gaps"]``
-   (``meta["gap_substeps"]`` added steps, ``meta["longest_gap"]`` [s]). With ground truth only
-   odometry inside its time span is used, so every step time has ground truth.
+   (``meta["gap_substeps"]`` added steps, ``meta["longest_gap"]`` [s]); a cut giving more than
+   :data:`MAX_STEPS` steps (a time typo) is a ``ValueError`` naming the odometry row. With
+   ground truth only odometry inside its time span is used, so every step time has ground truth.
    **Sightings** attach to the step whose interval contains them (``assign="interval"``,
    ``t_i < s <= t_{i+1}``: at most one step late) or to the step ending nearest to them
    (``"nearest"``); sightings outside the steps are dropped and counted. **Ground truth** is
@@ -33,7 +35,10 @@ traceable to its ``file:line``. Then, the same for every format:
 
 from __future__ import annotations
 
+import codecs
 import functools
+import re
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -42,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from filters.motion import wrap_angle
-from grr_env.replay.tables import data_lines
+from grr_env.replay.tables import data_lines, read_table, split_fields
 from grr_env.trace import Trace
 
 FloatArray = NDArray[np.float64]
@@ -53,6 +58,122 @@ BoolArray = NDArray[np.bool_]
 OBS_ASSIGNMENTS: tuple[str, ...] = ("interval", "nearest")
 #: Rejected rows listed (with ``file:line``) in ``meta["rejected_rows"]``; all are counted.
 MAX_LISTED: int = 20
+#: Most filter steps a trace may have after cutting timing gaps (a time typo such as one row at
+#: ``1e9`` s in a log from 0 would otherwise ask for billions of sub-steps).
+MAX_STEPS: int = 10_000_000
+#: Characters of an offending line or value quoted in an error message.
+MAX_SHOWN: int = 60
+
+# --------------------------------------------------------------------------- strict text rows
+
+#: A number as the formats write it: ASCII decimal, optional exponent, or inf / nan (no ``_``
+#: digit separators, hex or non-ASCII digits, which Python's ``float`` would accept).
+_NUMBER = re.compile(
+    r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|inf(?:inity)?|nan)", re.IGNORECASE | re.ASCII
+)
+_LONE_CR = re.compile(rb"\r(?!\n)")
+
+
+def shown(text: str) -> str:
+    """``repr(text)``, cut to :data:`MAX_SHOWN` characters (for error messages)."""
+    if len(text) <= MAX_SHOWN:
+        return repr(text)
+    return f"{text[:MAX_SHOWN]!r}... ({len(text)} characters)"
+
+
+def check_file(path: Path) -> None:
+    """``FileNotFoundError`` unless ``path`` is an existing regular file (says what it is)."""
+    if path.is_file():
+        return
+    if path.is_dir():
+        raise FileNotFoundError(f"{path}: is a directory, not a file")
+    if path.is_symlink():
+        raise FileNotFoundError(f"{path}: broken symbolic link")
+    if path.exists():
+        raise FileNotFoundError(f"{path}: not a regular file")
+    raise FileNotFoundError(f"no such file: {path}")
+
+
+def check_encoding(path: Path, raw: bytes) -> bytes:
+    """``raw`` without a leading UTF-8 byte-order mark; ``ValueError`` (``file:line``) for UTF-16
+    text, a NUL byte (a binary file) or a carriage return that does not end a line (old Mac line
+    endings: the readers' line numbers would not match)."""
+    if raw.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+        raise ValueError(f"{path}:1: UTF-16 text (byte-order mark); save the file as UTF-8")
+    if raw.startswith(codecs.BOM_UTF8):
+        raw = raw[len(codecs.BOM_UTF8) :]
+    nul = raw.find(b"\0")
+    if nul >= 0:
+        line = raw.count(b"\n", 0, nul) + 1
+        raise ValueError(f"{path}:{line}: a NUL byte: a binary file, not text")
+    cr = _LONE_CR.search(raw)
+    if cr is not None:
+        line = raw.count(b"\n", 0, cr.start()) + 1
+        raise ValueError(
+            f"{path}:{line}: carriage return (\\r) not followed by a line feed; lines must end "
+            "with \\n or \\r\\n"
+        )
+    return raw
+
+
+def read_rows(
+    path: str | Path,
+    n_columns: int,
+    delimiter: str | None = None,
+    header: tuple[str, ...] = (),
+    nan_ok: tuple[int, ...] = (),
+) -> tuple[FloatArray, IntArray]:
+    """A numeric text table, strictly, with the line number of every row.
+
+    ``#`` starts a comment, blank lines are skipped, fields are split at ``delimiter`` (``None``:
+    any whitespace) and stripped; a leading UTF-8 byte-order mark is ignored. ``header``: column
+    names; a first data line equal to them (case-insensitive) is skipped. ``nan_ok``: 0-based
+    columns where ``nan`` is allowed. Returns ``(rows (n, n_columns), 1-based line numbers
+    (n,))``. ``FileNotFoundError`` if ``path`` is not a file; ``ValueError`` naming
+    ``file:line`` for text that is not UTF-8, a stray carriage return, a row with the wrong
+    number of fields, a value that is not a plain decimal number or not finite, and
+    ``file: ... no data rows`` for a file without data rows.
+    """
+    p = Path(path)
+    check_file(p)
+    raw = check_encoding(p, p.read_bytes())
+    numbers: list[int] = []
+    rows: list[list[float]] = []
+    header_seen = False
+    names = [h.lower() for h in header]
+    for lineno, line in enumerate(raw.split(b"\n"), start=1):
+        try:
+            text = line.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{p}:{lineno}: not UTF-8 text ({exc})") from None
+        parts = split_fields(text, delimiter)
+        if not parts:
+            continue
+        if names and not numbers and not header_seen and [f.lower() for f in parts] == names:
+            header_seen = True
+            continue
+        if len(parts) != n_columns:
+            shown_line = shown((delimiter or " ").join(parts))
+            raise ValueError(
+                f"{p}:{lineno}: expected {n_columns} columns, found {len(parts)}: {shown_line}"
+            )
+        values = []
+        for col, token in enumerate(parts, start=1):
+            if not _NUMBER.fullmatch(token):
+                raise ValueError(f"{p}:{lineno}: column {col} is not a number: {shown(token)}")
+            value = float(token)
+            if not np.isfinite(value) and not (col - 1 in nan_ok and np.isnan(value)):
+                raise ValueError(f"{p}:{lineno}: column {col} is not finite: {shown(token)}")
+            values.append(value)
+        numbers.append(lineno)
+        rows.append(values)
+    if not rows:
+        if header_seen:
+            what = "only a header line"
+        else:
+            what = "empty file" if not raw.strip() else "only comments and blank lines"
+        raise ValueError(f"{p}: {what}, no data rows")
+    return np.asarray(rows, dtype=np.float64), np.asarray(numbers, dtype=np.intp)
 
 
 @dataclass(frozen=True)
@@ -92,6 +213,10 @@ class Table:
         """1-based line number of row ``i``."""
         return int(self._numbers[int(self.index[i])])
 
+    def row_lines(self) -> IntArray:
+        """``(n,)`` 1-based line numbers of the rows, in the table's order."""
+        return self._numbers[self.index]
+
     def where(self, i: int) -> str:
         """``"file:line"`` of row ``i``."""
         return f"{self.path}:{self.line(i)}"
@@ -102,6 +227,30 @@ class Table:
 
     def __len__(self) -> int:
         return int(self.rows.shape[0])
+
+
+def read_table_rows(path: str | Path, n_columns: int) -> Table:
+    """A whitespace-separated numeric file as a :class:`Table`, strictly (every error
+    ``file:line``; see :func:`read_rows` for the rules).
+
+    The fast path is :func:`~grr_env.replay.tables.read_table` (``numpy.loadtxt``); a file it
+    rejects is scanned line by line (:func:`read_rows`) for the culprit. A
+    file with a UTF-8 byte-order mark is read by the scan; a carriage return that does not end a
+    line is an error (``loadtxt`` would count lines differently from the ``file:line`` scan).
+    """
+    path = Path(path)
+    check_file(path)
+    raw = path.read_bytes()
+    if check_encoding(path, raw) is not raw:  # a byte-order mark: loadtxt would choke on it
+        rows, lines = read_rows(path, n_columns)
+        return Table.of(path, rows, lines)
+    try:
+        return Table.of(path, read_table(path, n_columns))
+    except ValueError as exc:
+        read_rows(path, n_columns)  # raises naming file:line
+        if str(path) in str(exc):  # pragma: no cover - the scan found what loadtxt did
+            raise
+        raise ValueError(f"{path}: {exc}") from None  # pragma: no cover - defensive
 
 
 @dataclass(frozen=True)
@@ -181,7 +330,8 @@ class _Rejections:
 def check_times(table: Table) -> None:
     """``ValueError`` at the first row whose time is earlier than the row before."""
     t = table.rows[:, 0]
-    back = np.flatnonzero(np.diff(t) < 0)
+    with np.errstate(over="ignore", invalid="ignore"):  # +-1e308 rows: the step check names them
+        back = np.flatnonzero(np.diff(t) < 0)
     if back.size:
         row = int(back[0]) + 1
         raise ValueError(
@@ -192,7 +342,8 @@ def check_times(table: Table) -> None:
 
 def _keep_last_of_repeated_times(table: Table) -> tuple[Table, int]:
     keep = np.ones(len(table), dtype=bool)
-    keep[:-1] = np.diff(table.rows[:, 0]) > 0
+    with np.errstate(over="ignore", invalid="ignore"):  # +-1e308 rows: the step check names them
+        keep[:-1] = np.diff(table.rows[:, 0]) > 0
     return table.take(keep), int(len(table) - np.count_nonzero(keep))
 
 
@@ -287,14 +438,33 @@ def as_cov(value: Any, name: str) -> FloatArray:
 
 
 def _split_gaps(
-    dt: FloatArray, controls: FloatArray, bounds: FloatArray, gap_factor: float | None
+    dt: FloatArray,
+    controls: FloatArray,
+    bounds: FloatArray,
+    gap_factor: float | None,
+    where: Callable[[int], str] | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, int, int, float]:
-    """Cut steps longer than ``gap_factor * median`` into equal sub-steps (module docstring)."""
+    """Cut steps longer than ``gap_factor * median`` into equal sub-steps (module docstring).
+
+    ``where(i)``: ``"file:line"`` of the odometry row starting step ``i`` (for the error when the
+    cut would give more than :data:`MAX_STEPS` steps).
+    """
     med = float(np.median(dt))
     longest = float(dt.max()) if dt.size else 0.0
     if gap_factor is None or med <= 0:
         return dt, controls, bounds, 0, 0, longest
-    pieces = np.where(dt > gap_factor * med, np.ceil(dt / med), 1.0).astype(np.intp)
+    split = np.where(dt > gap_factor * med, np.ceil(dt / med), 1.0)
+    total = float(split.sum())
+    if not total <= MAX_STEPS:
+        i = int(np.argmax(dt))
+        at = f"{where(i)}: " if where is not None else ""
+        raise ValueError(
+            f"{at}a timing gap of {dt[i]:.6g} s after the odometry row at {float(bounds[i])!r} s "
+            f"would be cut into {split[i]:.6g} steps of the median {med:.6g} s ({total:.6g} "
+            f"steps in all, more than MAX_STEPS = {MAX_STEPS}); check the times, or pass "
+            "gap_factor=None"
+        )
+    pieces = split.astype(np.intp)
     n_gaps = int(np.count_nonzero(pieces > 1))
     if not n_gaps:
         return dt, controls, bounds, 0, 0, longest
@@ -363,13 +533,27 @@ def log_to_trace(
         )
 
     t_odo = used[:, 0]
-    dt_odo = np.diff(t_odo)
+    used_rows = np.flatnonzero(sel)
+    with np.errstate(over="ignore"):
+        dt_odo = np.diff(t_odo)
+    if not np.isfinite(dt_odo).all():
+        i = int(np.flatnonzero(~np.isfinite(dt_odo))[0])
+        raise ValueError(
+            f"{log.odometry.where(int(used_rows[i + 1]))}: the time step from "
+            f"{float(t_odo[i])!r} s to {float(t_odo[i + 1])!r} s is not a finite number of seconds"
+        )
     u_odo = used[:-1, 1:3]
     starts = np.arange(0, dt_odo.shape[0], downsample)
     dt = np.add.reduceat(dt_odo, starts)
     controls = np.add.reduceat(u_odo * dt_odo[:, None], starts, axis=0) / dt[:, None]
     bounds = np.append(t_odo[starts], t_odo[-1])
-    dt, controls, bounds, n_gaps, n_sub, longest = _split_gaps(dt, controls, bounds, gap_factor)
+
+    def step_row(i: int) -> str:
+        return log.odometry.where(int(used_rows[starts[i]]))
+
+    dt, controls, bounds, n_gaps, n_sub, longest = _split_gaps(
+        dt, controls, bounds, gap_factor, step_row
+    )
     n_steps = dt.shape[0]
 
     sig = log.sightings.rows

@@ -35,21 +35,30 @@ What is MRCLAM-specific (:func:`read_log`); the rest is the common path of
 
 Parsing is strict: a row with the wrong number of columns, a non-numeric or non-finite value, a
 non-integer subject/barcode, or a time going backwards raises ``ValueError`` naming the file and
-the line number.
+the line number (:func:`~grr_env.replay.log.read_table_rows`: also a binary file, text that is
+not UTF-8, or a carriage return that does not end a line; a UTF-8 byte-order mark is ignored).
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from grr_env.replay.log import Limits, Log, Table, check_times, clean_log, log_to_trace
-from grr_env.replay.tables import data_line_number, integer_column, read_table
+from grr_env.replay.log import (
+    Limits,
+    Log,
+    Table,
+    check_times,
+    clean_log,
+    log_to_trace,
+    read_table_rows,
+)
+from grr_env.replay.tables import integer_column
 from grr_env.trace import Trace
 
 FloatArray = NDArray[np.float64]
@@ -102,6 +111,19 @@ class MrclamMap:
         return np.where(known, subj[pos], 0), known
 
 
+def _integers(table: Table, col: int, name: str) -> NDArray[np.int64]:
+    """Column ``col`` as integers; ``ValueError`` at the first non-integer (``file:line``)."""
+    values = table.rows[:, col]
+    huge = np.flatnonzero(np.abs(values) >= 2.0**31)
+    if huge.size:
+        i = int(huge[0])
+        raise ValueError(
+            f"{table.where(i)}: {name} is not a plausible integer: {float(values[i])!r}"
+        )
+    # the rows are in file order here (index = row), so the file's line numbers apply
+    return integer_column(table.path, values, name, table.lines)
+
+
 def _check_robot(robot: int) -> int:
     if isinstance(robot, bool) or not isinstance(robot, int | np.integer) or robot < 1:
         raise ValueError(f"robot must be a positive integer (1-5 in MRCLAM), got {robot!r}")
@@ -112,33 +134,30 @@ def read_map(dataset_dir: str | Path) -> MrclamMap:
     """Read ``Barcodes.dat`` and ``Landmark_Groundtruth.dat`` of a dataset directory."""
     root = Path(dataset_dir)
     bpath = root / "Barcodes.dat"
-    table = read_table(bpath, 2)
-    subjects = integer_column(bpath, table[:, 0], "subject #")
-    barcodes = integer_column(bpath, table[:, 1], "barcode #")
+    table = read_table_rows(bpath, 2)
+    subjects = _integers(table, 0, "subject #")
+    barcodes = _integers(table, 1, "barcode #")
     for values, name in ((subjects, "subject #"), (barcodes, "barcode #")):
         _, first, counts = np.unique(values, return_index=True, return_counts=True)
         if (counts > 1).any():
             dup = int(values[first[counts > 1][0]])
             row = int(np.flatnonzero(values == dup)[1])
-            raise ValueError(f"{bpath}:{data_line_number(bpath, row)}: repeated {name} {dup}")
+            raise ValueError(f"{table.where(row)}: repeated {name} {dup}")
     out_of_range = np.flatnonzero((subjects < 1) | (subjects > LANDMARK_SUBJECTS[-1]))
     if out_of_range.size:
         row = int(out_of_range[0])
-        raise ValueError(
-            f"{bpath}:{data_line_number(bpath, row)}: subject # must be in 1..20, "
-            f"got {subjects[row]}"
-        )
+        raise ValueError(f"{table.where(row)}: subject # must be in 1..20, got {subjects[row]}")
     barcode_to_subject = {int(b): int(s) for s, b in zip(subjects, barcodes, strict=True)}
 
     lpath = root / "Landmark_Groundtruth.dat"
-    lm = read_table(lpath, 5)
-    lsub = integer_column(lpath, lm[:, 0], "subject #")
+    ltable = read_table_rows(lpath, 5)
+    lm = ltable.rows
+    lsub = _integers(ltable, 0, "subject #")
     bad = np.flatnonzero((lsub < LANDMARK_SUBJECTS[0]) | (lsub > LANDMARK_SUBJECTS[-1]))
     if bad.size:
         row = int(bad[0])
         raise ValueError(
-            f"{lpath}:{data_line_number(lpath, row)}: landmark subject # must be in 6..20, "
-            f"got {lsub[row]}"
+            f"{ltable.where(row)}: landmark subject # must be in 6..20, got {lsub[row]}"
         )
     ids = lsub - LANDMARK_SUBJECTS[0]
     _, first, counts = np.unique(ids, return_index=True, return_counts=True)
@@ -146,8 +165,7 @@ def read_map(dataset_dir: str | Path) -> MrclamMap:
         dup = int(ids[first[counts > 1][0]])
         row = int(np.flatnonzero(ids == dup)[1])
         raise ValueError(
-            f"{lpath}:{data_line_number(lpath, row)}: repeated landmark subject # "
-            f"{dup + LANDMARK_SUBJECTS[0]}"
+            f"{ltable.where(row)}: repeated landmark subject # {dup + LANDMARK_SUBJECTS[0]}"
         )
     landmarks = np.full((N_LANDMARKS, 2), np.nan)
     landmark_std = np.full((N_LANDMARKS, 2), np.nan)
@@ -166,19 +184,19 @@ def read_log(dataset_dir: str | Path, robot: int = 1) -> Log:
     opath = root / f"Robot{n}_Odometry.dat"
     mpath = root / f"Robot{n}_Measurement.dat"
     gpath = root / f"Robot{n}_Groundtruth.dat"
-    odo = Table.of(opath, read_table(opath, 3))
-    meas = Table.of(mpath, read_table(mpath, 4))
-    gt = Table.of(gpath, read_table(gpath, 4))
+    odo = read_table_rows(opath, 3)
+    meas = read_table_rows(mpath, 4)
+    gt = read_table_rows(gpath, 4)
     for table in (odo, meas, gt):
         check_times(table)
-    barcodes = integer_column(mpath, meas.rows[:, 1], "barcode #")
+    barcodes = _integers(meas, 1, "barcode #")
     subject, known = mmap.subjects(barcodes)
     is_robot = known & (subject <= ROBOT_SUBJECTS[-1])
     is_landmark = known & (subject >= LANDMARK_SUBJECTS[0])
     sight = meas.take(is_landmark)
     rows = sight.rows.copy()
     rows[:, 1] = (subject[is_landmark] - LANDMARK_SUBJECTS[0]).astype(np.float64)
-    sight = Table(mpath, rows, sight.index)
+    sight = replace(sight, rows=rows)
     barcode_of_subject = {s: b for b, s in mmap.barcode_to_subject.items()}
     meta: dict[str, Any] = {
         "source": "mrclam",

@@ -19,7 +19,9 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 
-def _split(text: str, delimiter: str | None) -> list[str]:
+def split_fields(text: str, delimiter: str | None) -> list[str]:
+    """The fields of one line: ``#`` comments removed, split on ``delimiter`` (``None``: any
+    whitespace; a trailing delimiter is ignored), each stripped."""
     body = text.split("#", 1)[0]
     if delimiter is None:
         return body.split()
@@ -38,7 +40,7 @@ def data_lines(path: Path, delimiter: str | None = None) -> tuple[list[int], lis
                 text = raw.decode("utf-8")
             except UnicodeDecodeError as exc:
                 raise ValueError(f"{path}:{lineno}: not UTF-8 text ({exc})") from None
-            parts = _split(text, delimiter)
+            parts = split_fields(text, delimiter)
             if parts:
                 numbers.append(lineno)
                 fields.append(parts)
