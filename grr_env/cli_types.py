@@ -27,6 +27,14 @@ def positive_float(text: str) -> float:
     return v
 
 
+def unit_float(text: str) -> float:
+    """A finite number in ``(0, 1]`` (a fraction such as an ESS threshold)."""
+    v = positive_float(text)
+    if v > 1:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text}")
+    return v
+
+
 def name_list(text: str) -> tuple[str, ...]:
     """A non-empty comma-separated list of names."""
     out = tuple(s.strip() for s in text.split(",") if s.strip())

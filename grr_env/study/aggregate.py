@@ -50,10 +50,19 @@ class Analysis:
     def __post_init__(self) -> None:
         if self.ancestry_k < 1:
             raise ValueError(f"ancestry_k must be >= 1, got {self.ancestry_k}")
-        if self.failure_factor <= 1:
-            raise ValueError(f"failure_factor must be > 1, got {self.failure_factor}")
-        if self.failure_window_s <= 0:
-            raise ValueError(f"failure_window_s must be > 0, got {self.failure_window_s}")
+        # NaN or inf here would silently switch the failure detector off (no error exceeds it)
+        if not (math.isfinite(self.failure_factor) and self.failure_factor > 1):
+            raise ValueError(
+                f"failure_factor must be a finite number > 1, got {self.failure_factor}"
+            )
+        if not (math.isfinite(self.failure_window_s) and self.failure_window_s > 0):
+            raise ValueError(
+                f"failure_window_s must be a finite number > 0, got {self.failure_window_s}"
+            )
+        if not (math.isfinite(self.failure_min_error) and self.failure_min_error >= 0):
+            raise ValueError(
+                f"failure_min_error must be a finite number >= 0, got {self.failure_min_error}"
+            )
         if self.n_boot < 100:
             raise ValueError(f"n_boot must be >= 100, got {self.n_boot}")
         if not 0 < self.confidence < 1:
@@ -359,9 +368,7 @@ ASSOCIATION: tuple[MetricSpec, ...] = (
         _rec("clutter_association_rate"),
     ),
     MetricSpec("final_map_size", "landmarks in the map at the end", "", _final("map_size")),
-    MetricSpec(
-        "final_map_spurious", "spurious landmarks at the end", "", _final("map_spurious")
-    ),
+    MetricSpec("final_map_spurious", "spurious landmarks at the end", "", _final("map_spurious")),
     MetricSpec("final_map_missed", "missed landmarks at the end", "", _final("map_missed")),
     MetricSpec(
         "mean_map_spurious", "spurious landmarks, mean over steps", "", _mean_of("map_spurious")

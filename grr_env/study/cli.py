@@ -17,6 +17,7 @@ given). The same command again resumes: finished runs are skipped. Examples::
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from typing import Any
@@ -27,17 +28,47 @@ from grr_env.cli_types import (
     non_negative_int,
     positive_float,
     positive_int,
+    unit_float,
 )
 
 QUICK_RUNS = 10
 QUICK_BOOT = 2000
 
 
-def _unit_float(text: str) -> float:
-    v = positive_float(text)
-    if v > 1:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text}")
+def _finite_float(text: str, lo: float, strict: bool) -> float:
+    """A finite number ``> lo`` (``strict``) or ``>= lo``: NaN or inf would switch the failure
+    detector off silently (no error is above them)."""
+    want = f"a finite number {'>' if strict else '>='} {lo:g}"
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {want}, got {text!r}") from None
+    if not (math.isfinite(v) and (v > lo if strict else v >= lo)):
+        raise argparse.ArgumentTypeError(f"expected {want}, got {text}")
     return v
+
+
+def _non_negative_float(text: str) -> float:
+    return _finite_float(text, 0.0, strict=False)
+
+
+def _factor(text: str) -> float:
+    return _finite_float(text, 1.0, strict=True)
+
+
+def _at_least_two(text: str) -> int:
+    v = positive_int(text)
+    if v < 2:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer >= 2 (a mean and its spread), got {v}"
+        )
+    return v
+
+
+def _folder(text: str) -> str:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder path, got an empty string")
+    return text
 
 
 def register(subparsers: Any) -> None:
@@ -82,19 +113,19 @@ def register(subparsers: Any) -> None:
     )
     g.add_argument(
         "--resample-threshold",
-        type=_unit_float,
+        type=unit_float,
         default=None,
         help="resample only when ESS < f N (default: every step, the paper)",
     )
     g.add_argument(
         "--group-fraction",
-        type=_unit_float,
+        type=unit_float,
         default=None,
         help="GRR group fraction (default: GRR's, the paper's 0.2)",
     )
     g.add_argument(
         "--evenness",
-        type=_unit_float,
+        type=unit_float,
         default=None,
         help="GRR evenness threshold (default: GRR's, the paper's 0.3)",
     )
@@ -135,14 +166,15 @@ def register(subparsers: Any) -> None:
     g.add_argument(
         "--calibrate-axis",
         choices=("ratio", "sensor", "motion"),
-        default="ratio",
-        help="--target-weight-cv direction: ratio (motion x1/c, sensor xc), sensor or motion",
+        default=None,
+        help="--target-weight-cv direction: ratio (motion x1/c, sensor xc; the default), "
+        "sensor or motion",
     )
     g.add_argument(
         "--calibrate-runs",
-        type=positive_int,
-        default=4,
-        help="--target-weight-cv: RSR runs per evaluated scale",
+        type=_at_least_two,
+        default=None,
+        help="--target-weight-cv: RSR runs per evaluated scale (default 4)",
     )
     g.add_argument(
         "--association",
@@ -160,7 +192,7 @@ def register(subparsers: Any) -> None:
     )
     g.add_argument(
         "--p-detect",
-        type=_unit_float,
+        type=unit_float,
         default=None,
         help="probability that a visible landmark is detected (default 1)",
     )
@@ -194,6 +226,7 @@ def register(subparsers: Any) -> None:
     )
     e.add_argument(
         "--out",
+        type=_folder,
         default=os.path.join("results", "compare"),
         metavar="DIR",
         help="output folder (records, summary, figures)",
@@ -219,7 +252,7 @@ def register(subparsers: Any) -> None:
     )
     a.add_argument(
         "--failure-factor",
-        type=float,
+        type=_factor,
         default=2.0,
         help="sudden failure: error above this times its trailing median",
     )
@@ -230,7 +263,10 @@ def register(subparsers: Any) -> None:
         help="sudden failure: trailing window [s]",
     )
     a.add_argument(
-        "--failure-min-error", type=float, default=0.1, help="sudden failure: error floor [m]"
+        "--failure-min-error",
+        type=_non_negative_float,
+        default=0.1,
+        help="sudden failure: error floor [m]",
     )
     a.add_argument(
         "--bootstrap",
@@ -308,12 +344,22 @@ def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """Execute ``grr-slam compare``."""
     from grr_env.study.aggregate import Analysis
     from grr_env.study.compare import compare
+    from grr_env.study.outputs import lock_out_dir
     from grr_env.study.sweep import run_sweep
 
     if args.scheduler is not None and args.workers is not None:
         parser.error("--workers and --scheduler exclude each other")
-    if not args.failure_factor > 1:
-        parser.error(f"--failure-factor must be > 1, got {args.failure_factor}")
+    if args.target_weight_cv is None:
+        given = [
+            flag
+            for flag, value in (
+                ("--calibrate-axis", args.calibrate_axis),
+                ("--calibrate-runs", args.calibrate_runs),
+            )
+            if value is not None
+        ]
+        if given:
+            parser.error(f"{'/'.join(given)}: only used with --target-weight-cv")
     if args.bootstrap is not None and args.bootstrap < 100:
         parser.error(f"--bootstrap must be >= 100, got {args.bootstrap}")
     try:
@@ -334,24 +380,26 @@ def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         "progress": args.progress,
         "overwrite": args.overwrite,
     }
-    if args.target_weight_cv is not None:
-        from grr_env.study.calibrate import calibrate, calibrated_config
+    # the whole command (calibration included) is the folder's one writer (outputs.lock_out_dir)
+    with lock_out_dir(args.out):
+        if args.target_weight_cv is not None:
+            from grr_env.study.calibrate import calibrate, calibrated_config
 
-        try:
-            cal = calibrate(
-                config, args.target_weight_cv, args.out, axis=args.calibrate_axis,
-                runs=max(2, args.calibrate_runs),
-                workers=args.workers, scheduler=args.scheduler, progress=args.progress,
-            )  # fmt: skip
-        except (ValueError, TypeError) as exc:
-            parser.error(str(exc))
-        print(cal.describe(), file=sys.stdout)
-        config = calibrated_config(config, cal)
-    if args.sweep:
-        rows = run_sweep(config, args.out, analysis, **run_kw)
-        print(f"sweep: {len(rows)} rows -> {os.path.join(args.out, 'sweep.md')}")
-        return 0
-    res = compare(config, args.out, analysis=analysis, plots=not args.no_plots, **run_kw)
+            try:
+                cal = calibrate(
+                    config, args.target_weight_cv, args.out,
+                    axis=args.calibrate_axis or "ratio", runs=args.calibrate_runs or 4,
+                    workers=args.workers, scheduler=args.scheduler, progress=args.progress,
+                )  # fmt: skip
+            except (ValueError, TypeError) as exc:
+                parser.error(str(exc))
+            print(cal.describe(), file=sys.stdout)
+            config = calibrated_config(config, cal)
+        if args.sweep:
+            rows = run_sweep(config, args.out, analysis, plots=not args.no_plots, **run_kw)
+            print(f"sweep: {len(rows)} rows -> {os.path.join(args.out, 'sweep.md')}")
+            return 0
+        res = compare(config, args.out, analysis=analysis, plots=not args.no_plots, **run_kw)
     print(
         f"compare: {runs_phrase(config, res.result.n_run_now)} -> {res.summary_md}",
         file=sys.stdout,

@@ -11,18 +11,28 @@ figures are not keyed, so a folder records whose they are in ``outputs.json``::
   is refused with :class:`OutputConflict` naming both configurations — unless ``overwrite``, in
   which case the old configuration's outputs are removed first (its records stay under their own
   hash). A folder holding the same configuration is reused: that is how a study resumes, or
-  grows by runs, filters or resamplers (none of which enter the configuration hash).
+  grows by runs, filters or resamplers (none of which enter the configuration hash). A damaged
+  manifest is refused too; ``overwrite`` sets it aside as ``outputs.json.damaged``.
 * :func:`publish` (after the outputs are written): writes the manifest and removes every file
   the previous manifest listed that this study did not write again — so a figure from an
   earlier ``compare`` never sits beside a summary written with ``--no-plots``.
+* :func:`lock_out_dir` (around the whole of ``compare`` / ``--sweep``): one process at a time
+  writes a folder's outputs. A second ``grr-slam compare`` on the same ``--out`` is refused
+  with :class:`OutputBusy` naming the first one's pid (two studies interleaving their summary,
+  figures and manifest would leave a folder that mixes them). The lock is an advisory
+  ``flock`` on ``DIR/.grr-slam.lock``, released by the kernel when its holder ends in any way
+  (SIGKILL included), so an interrupted study never leaves a stale lock behind; temporaries
+  of killed writers (``.NAME.PID.tmp``) are removed once the lock is held.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +46,80 @@ _LEGACY_HASH = re.compile(r"configuration hash `([0-9a-f]+)`")
 
 class OutputConflict(ValueError):
     """``--out`` holds another study's outputs."""
+
+
+class OutputBusy(ValueError):
+    """Another process is writing ``--out``'s outputs."""
+
+
+#: The lock file of an output folder (:func:`lock_out_dir`).
+LOCK = ".grr-slam.lock"
+
+#: Folders (resolved paths) whose lock this process holds.
+_HELD: set[str] = set()
+
+_TMP_RE = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.tmp$")
+
+
+@contextlib.contextmanager
+def lock_out_dir(out_dir: str | Path) -> Iterator[Path]:
+    """Hold ``out_dir``'s lock for the ``with`` block (module docstring; re-entrant within a
+    process). :class:`OutputBusy` if another process holds it."""
+    out = check_out_dir(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    key = str(out.resolve())
+    if key in _HELD:  # an outer block of this process holds it
+        yield out
+        return
+    path = out / LOCK
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError as exc:
+        try:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+        except OSError:
+            holder = "unknown"
+        os.close(fd)
+        raise OutputBusy(
+            f"--out {out} is being written by another grr-slam process (pid {holder}); "
+            "wait for it to finish or use another --out"
+        ) from exc
+    except OSError:  # a file system without locks (some network mounts): run unguarded
+        os.close(fd)
+        fd = -1
+    if fd < 0:
+        yield out
+        return
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        _HELD.add(key)
+        _remove_stale_temporaries(out)
+        yield out
+    finally:
+        _HELD.discard(key)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+def _remove_stale_temporaries(out: Path) -> None:
+    """Remove the ``.NAME.PID.tmp`` files (:func:`grr_env.study.store.atomic_write_text`,
+    the figures) of writers that are gone."""
+    for p in out.iterdir():
+        m = _TMP_RE.match(p.name)
+        if m and p.is_file() and not _pid_alive(int(m.group("pid"))):
+            p.unlink(missing_ok=True)
 
 
 def describe(config: StudyConfig) -> str:
@@ -83,6 +167,11 @@ def read_manifest(out_dir: str | Path) -> dict[str, Any] | None:
             raise ValueError(f"{path} is damaged ({exc}); remove it or pass --overwrite") from exc
         if not isinstance(data, dict):
             raise ValueError(f"{path} is damaged (not a JSON object); pass --overwrite")
+        files = data.get("files", [])
+        if not (isinstance(files, list) and all(isinstance(f, str) for f in files)):
+            raise ValueError(
+                f"{path} is damaged ('files' is not a list of names); pass --overwrite"
+            )
         return data
     md = out / "summary.md"
     if md.exists():
@@ -107,7 +196,13 @@ def read_manifest(out_dir: str | Path) -> dict[str, Any] | None:
 def claim(out_dir: str | Path, kind: str, config: StudyConfig, *, overwrite: bool) -> None:
     """Make sure ``out_dir`` may take ``kind`` outputs of ``config`` (module docstring)."""
     out = check_out_dir(out_dir)
-    prev = read_manifest(out)
+    try:
+        prev = read_manifest(out)
+    except ValueError:  # a damaged manifest: refused, unless overwrite (which sets it aside)
+        if not overwrite:
+            raise
+        os.replace(out / MANIFEST, out / f"{MANIFEST}.damaged")
+        prev = read_manifest(out)  # what the folder's summary (if any) says
     h = config.config_hash()
     if prev is None or (prev.get("kind") == kind and prev.get("config_hash") == h):
         return

@@ -17,6 +17,7 @@ With several filters the names get a ``_<filter>`` suffix.
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -53,10 +54,17 @@ def _order(config: StudyConfig) -> list[str]:
     return [config.baseline] + [r for r in config.resamplers if r != config.baseline]
 
 
-def _save(fig: Any, path: Path) -> str:
+def _save(fig: Any, path: Path, **kw: Any) -> str:
+    """Write ``fig`` to ``path`` atomically (a temporary beside it, then a rename: a study
+    killed while drawing never leaves a truncated figure) and close it."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png", **kw)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+        plt.close(fig)
     return path.name
 
 
@@ -244,10 +252,7 @@ def grr_frame_figure(
     fig = frame_figure(record, title, grouping)
     if fig is None:
         return None
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight", pad_inches=0.08)
-    plt.close(fig)
-    return path.name
+    return _save(fig, path, bbox_inches="tight", pad_inches=0.08)
 
 
 def frame_figure(record: Record, title: str = "", grouping: Any | None = None) -> Any | None:

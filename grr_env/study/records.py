@@ -25,7 +25,12 @@ none is allowed. The per-step check is generic: **every array with at least one 
 arrays added to records later are covered without touching this module. Finite values are
 required in the key and length fields, in the scalars of :data:`FINITE_SCALARS`, in ``times``,
 and in ``pose_mean`` / ``pose_error`` before the step the filter diverged at (all steps when it
-did not); elsewhere NaN has its documented meaning (e.g. "no landmark seen yet").
+did not); elsewhere NaN has its documented meaning (e.g. "no landmark seen yet"). Every array
+the summary reads must be there with its dtype kind and shape (:data:`LAYOUT`; a record without
+one would count as a run without that value), ancestor indices must lie in ``[0, N)``, the
+counts ``n_seen`` / ``distinct`` in ``[0, F]`` / ``[0, N]``, and ``run_index`` must be the key's.
+A record that cannot even be examined (e.g. text where numbers belong) is rejected as
+malformed: :func:`check` never raises.
 """
 
 from __future__ import annotations
@@ -59,6 +64,55 @@ FINITE_SCALARS: tuple[str, ...] = ("diverged_at", "run_index", "run_time")
 
 #: Per-step arrays every record has.
 REQUIRED_STEP_ARRAYS: tuple[str, ...] = ("times", "pose_mean", "pose_error", "ancestors")
+
+#: The layout of the arrays :func:`grr_env.study.runner.replay` writes: name -> (dtype kinds
+#: (:attr:`numpy.dtype.kind`), shape; ``"T"``, ``"N"``, ``"F"``: the record's ``n_steps``,
+#: ``n_particles``, ``n_landmarks``). Those of :data:`LAYOUT` are in every record (the summary
+#: reads each of them: a record without one would silently count as a run without that value);
+#: those of :data:`OPTIONAL_LAYOUT` (unknown data association) are checked when present.
+_F, _I, _B = "f", "iu", "b"
+LAYOUT: dict[str, tuple[str, tuple[str | int, ...]]] = {
+    "times": (_F, ("T",)),
+    "pose_mean": (_F, ("T", 3)),
+    "pose_cov": (_F, ("T", 3, 3)),
+    "pose_error": (_F, ("T",)),
+    "heading_error": (_F, ("T",)),
+    "nees": (_F, ("T",)),
+    "feature_rms": (_F, ("T",)),
+    "n_seen": (_I, ("T",)),
+    "ess": (_F, ("T",)),
+    "resampled": (_B, ("T",)),
+    "distinct": (_I, ("T",)),
+    "ancestors": (_I, ("T", "N")),
+    "eep": (_F, ("T",)),
+    "dist_all": (_F, ("T",)),
+    "grr_selected": (_F, ("T",)),
+    "grr_dist_selected": (_F, ("T",)),
+    "weights_reset": (_B, ("T",)),
+    "step_time": (_F, ("T",)),
+    # grr_env.study.diagnostics.DIAGNOSTIC_KEYS
+    "rejection_ratio": (_F, ("T",)),
+    "weight_cv": (_F, ("T",)),
+    "groups_all_above_mean": (_F, ("T",)),
+    "groups_even": (_F, ("T",)),
+    "groups_qualifying": (_F, ("T",)),
+    "weight_position_corr": (_F, ("T",)),
+    "final_feature_errors": (_F, ("F",)),
+    "diverged_at": (_I, ()),
+    "run_index": (_I, ()),
+    "run_time": (_F, ()),
+    "n_particles": (_I, ()),
+}
+OPTIONAL_LAYOUT: dict[str, tuple[str, tuple[str | int, ...]]] = {
+    "assoc_accuracy": (_F, ("T",)),
+    "map_size": (_I, ("T",)),
+    "map_spurious": (_I, ("T",)),
+    "map_missed": (_I, ("T",)),
+    "assoc_accuracy_total": (_F, ()),
+    "assoc_weighted_accuracy": (_F, ()),
+    "clutter_association_rate": (_F, ()),
+}
+_KIND_NAMES = {_F: "float", _I: "integer", _B: "bool"}
 
 
 @dataclass(frozen=True)
@@ -133,12 +187,15 @@ def check(
         _check(rec, expected, n_particles)
     except _Bad as exc:
         return str(exc)
+    except Exception as exc:  # a malformed record must be rejected, never crash the study
+        return f"malformed ({type(exc).__name__}: {exc})"
     return None
 
 
 def _check(rec: Mapping[str, NDArray[Any]], expected: RecordKey, n_particles: int | None) -> None:
     missing = [k for k in (*KEY_FIELDS, *LENGTH_FIELDS, *FINITE_SCALARS) if k not in rec]
     missing += [k for k in REQUIRED_STEP_ARRAYS if k not in rec]
+    missing += [k for k in LAYOUT if k not in rec and k not in missing]
     if missing:
         raise _Bad(f"missing {', '.join(missing)}")
     for name in (*KEY_FIELDS, *LENGTH_FIELDS, *FINITE_SCALARS):
@@ -172,6 +229,27 @@ def _check(rec: Mapping[str, NDArray[Any]], expected: RecordKey, n_particles: in
     ffe = rec.get("final_feature_errors")
     if ffe is not None and ffe.shape != (f,):
         raise _Bad(f"final_feature_errors has shape {ffe.shape}, expected ({f},)")
+    sizes = {"T": t, "N": n, "F": f}
+    for name, (kinds, dims) in (*LAYOUT.items(), *OPTIONAL_LAYOUT.items()):
+        v = rec.get(name)
+        if v is None:
+            continue
+        if v.dtype.kind not in kinds:
+            raise _Bad(f"{name} has dtype {v.dtype}, expected {_KIND_NAMES[kinds]}")
+        shape = tuple(sizes[d] if isinstance(d, str) else d for d in dims)
+        if v.shape != shape:
+            raise _Bad(f"{name} has shape {v.shape}, expected {shape}")
+    if _scalar(rec, "run_index") != _scalar(rec, "key_run_index"):
+        raise _Bad(
+            f"run_index is {_scalar(rec, 'run_index')}, its key {_scalar(rec, 'key_run_index')}"
+        )
+    anc = rec["ancestors"]
+    if anc.size and (int(anc.min()) < 0 or int(anc.max()) >= n):
+        raise _Bad(f"ancestors holds indices outside [0, {n})")
+    for name, hi in (("n_seen", f), ("distinct", n)):
+        v = rec[name]
+        if v.size and (int(v.min()) < 0 or int(v.max()) > hi):
+            raise _Bad(f"{name} holds values outside [0, {hi}]")
     if not np.isfinite(rec["times"]).all():
         raise _Bad("times holds non-finite values")
     diverged = int(_scalar(rec, "diverged_at"))

@@ -144,8 +144,12 @@ class RunStore:
             if why is None:
                 return rec
             reason = why
-        moved = self.reject(key)
         rel = os.path.relpath(path, self.out_dir)
+        try:
+            moved = self.reject(key)
+        except FileNotFoundError:  # another process reading this folder moved it first
+            warn(f"grr-slam: rejected record {rel}: {reason}; recomputing")
+            return None
         warn(
             f"grr-slam: rejected record {rel}: {reason}; moved to "
             f"{os.path.relpath(moved, self.out_dir)}, recomputing"

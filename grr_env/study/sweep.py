@@ -31,7 +31,7 @@ import numpy as np
 
 from grr_env.study.aggregate import Analysis, per_run_values
 from grr_env.study.config import StudyConfig, stable_hash
-from grr_env.study.outputs import claim, publish
+from grr_env.study.outputs import claim, lock_out_dir, publish
 from grr_env.study.plots import sweep_figure
 from grr_env.study.runner import run_study
 from grr_env.study.stats import paired_mean_difference, paired_spread_difference
@@ -216,12 +216,24 @@ def run_sweep(
     out_dir: str | Path,
     analysis: Analysis | None = None,
     overwrite: bool = False,
+    plots: bool = True,
     **run_kw: Any,
 ) -> list[dict[str, Any]]:
     """Run every sweep point (resuming finished runs) and write the sweep outputs
-    (``out_dir`` holding another study's outputs: as :func:`grr_env.study.compare.compare`)."""
-    a = analysis or Analysis()
-    out = Path(out_dir)
+    (``out_dir`` holding another study's outputs, or being written by another process: as
+    :func:`grr_env.study.compare.compare`); ``plots=False`` draws no heat maps."""
+    with lock_out_dir(out_dir):
+        return _run_sweep(base, Path(out_dir), analysis or Analysis(), overwrite, plots, run_kw)
+
+
+def _run_sweep(
+    base: StudyConfig,
+    out: Path,
+    a: Analysis,
+    overwrite: bool,
+    plots: bool,
+    run_kw: dict[str, Any],
+) -> list[dict[str, Any]]:
     base.validate_names()
     claim(out, "sweep", base, overwrite=overwrite)
     rows: list[dict[str, Any]] = []
@@ -230,10 +242,11 @@ def run_sweep(
     atomic_write_text(out / "sweep.csv", _csv(rows))
     filt = base.filters[0]
     figures = []
-    for metric, fname, label in (
+    heat_maps = (
         ("rms_pose_error", "sweep.png", "RMS pose error"),
         ("rms_feature_error", "sweep_feature.png", "RMS feature error"),
-    ):
+    )
+    for metric, fname, label in heat_maps if plots else ():
         g_vals, g_ps = _grid(rows, metric, "grr_params", "evenness", "group_fraction",
                              EVENNESS, GROUP_FRACTIONS, filt)  # fmt: skip
         n_vals, n_ps = _grid(rows, metric, "noise", "motion_scale", "sensor_scale",
