@@ -87,11 +87,35 @@ class NativeVecEnv(VecEnv):
         """Reset every sub-env (with the seeds set by :meth:`seed`, once)."""
         seeds = self._seeds
         seed: list[int | None] | None = None if all(s is None for s in seeds) else list(seeds)
-        obs, info = self.venv.reset(seed=seed)
+        obs, info = self.venv.reset(seed=seed, options=self._vector_options())
         self.last_info = info
         self._reset_seeds()
         self._reset_options()
         return self._with_walls(obs)
+
+    def _vector_options(self) -> dict[str, Any] | None:
+        """The per-env options of :meth:`set_options` as one vector-env ``options`` dict
+        (``None`` when none are set): ``start_pose`` stacked to ``(K, 3)``; every sub-env must
+        set the same keys (the vector env resets all of them with one call)."""
+        opts = [dict(o or {}) for o in self._options]
+        if not any(opts):
+            return None
+        out: dict[str, Any] = {}
+        for key in sorted(set().union(*opts)):
+            missing = [k for k, o in enumerate(opts) if key not in o]
+            if missing:
+                raise ValueError(
+                    f"reset options: {key!r} is set for some sub-envs but not for {missing} "
+                    "(set_options: give every sub-env the same keys)"
+                )
+            if key == "start_pose":
+                try:
+                    out[key] = np.asarray([o[key] for o in opts], dtype=np.float64)
+                except (TypeError, ValueError):
+                    out[key] = [o[key] for o in opts]  # the vector env names the problem
+            else:
+                out[key] = opts[0][key]
+        return out
 
     def _wall_ranges(self, pose: np.ndarray, k: int) -> np.ndarray:
         walls = np.asarray(self.venv.worlds[k].walls, dtype=np.float64)

@@ -30,9 +30,11 @@ not match the configuration, non-finite weights.
 from __future__ import annotations
 
 import io
+import itertools
 import json
-import pickle
+import lzma
 import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -47,22 +49,46 @@ POLICY_ENTRY: str = "policy.pth"
 #: SB3's JSON entry of non-tensor attributes; parsed as plain JSON only.
 DATA_ENTRY: str = "data"
 
-#: Largest uncompressed ``policy.pth`` (or ``data``) accepted, in bytes (a zip bomb guard;
-#: the project's policies are well under 10 MB).
-MAX_ENTRY_BYTES: int = 1 << 30
+#: Largest uncompressed ``policy.pth`` accepted, in bytes (a zip bomb guard; the project's
+#: policies are well under 10 MB).
+MAX_ENTRY_BYTES: int = 1 << 28
+
+#: Largest uncompressed ``data`` entry read, in bytes (SB3 writes a few kB of JSON; a larger
+#: entry is skipped unread, as one that is not JSON).
+MAX_DATA_BYTES: int = 1 << 24
+
+#: What reading a damaged zip member can raise: a bad header or CRC, a corrupt deflate, bzip2 or
+#: LZMA stream, an unsupported compression method, an encrypted member.
+_MEMBER_ERRORS: tuple[type[BaseException], ...] = (
+    zipfile.BadZipFile,
+    zlib.error,
+    lzma.LZMAError,
+    OSError,
+    EOFError,
+    NotImplementedError,
+    RuntimeError,
+)
 
 #: Marker of a pickled value in SB3's ``data`` JSON.
 SERIALIZED_KEY: str = ":serialized:"
 
 
-def _entry_bytes(archive: zipfile.ZipFile, name: str, path: Path) -> bytes:
+def _entry_bytes(
+    archive: zipfile.ZipFile, name: str, path: Path, limit: int = MAX_ENTRY_BYTES
+) -> bytes:
+    """The member's bytes (at most ``limit``: zipfile stops at the declared size and checks the
+    CRC, so a header that lies about the size fails instead of inflating further); a damaged or
+    too large member is a ``ValueError`` naming ``path``."""
     info = archive.getinfo(name)
-    if info.file_size > MAX_ENTRY_BYTES:
+    if info.file_size > limit:
         raise ValueError(
             f"{path}: zip entry {name!r} is {info.file_size} bytes uncompressed "
-            f"(limit {MAX_ENTRY_BYTES})"
+            f"(limit {limit})"
         )
-    return archive.read(info)
+    try:
+        return archive.read(info)
+    except _MEMBER_ERRORS as exc:
+        raise ValueError(f"{path}: cannot read {name!r} ({type(exc).__name__}: {exc})") from exc
 
 
 def _open_zip(path: Path) -> zipfile.ZipFile:
@@ -90,13 +116,11 @@ def read_policy_state(path: str | Path) -> dict[str, torch.Tensor]:
                 f"{p}: no {POLICY_ENTRY!r} entry in the zip (not an SB3 model file?); "
                 f"entries: {', '.join(sorted(archive.namelist())) or 'none'}"
             )
-        try:
-            raw = _entry_bytes(archive, POLICY_ENTRY, p)
-        except (zipfile.BadZipFile, OSError, EOFError) as exc:  # a damaged member
-            raise ValueError(f"{p}: cannot read {POLICY_ENTRY!r} ({exc})") from exc
+        raw = _entry_bytes(archive, POLICY_ENTRY, p)
     try:
         state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, TypeError) as exc:
+    except Exception as exc:  # the restricted unpickler on a malformed stream raises anything:
+        # UnpicklingError, RuntimeError, KeyError, IndexError, struct.error, AttributeError...
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ValueError(
             f"{p}: {POLICY_ENTRY!r} is not a plain tensor file and was not loaded "
@@ -123,12 +147,49 @@ def read_plain_data(path: str | Path) -> dict[str, Any]:
         if DATA_ENTRY not in archive.namelist():
             return {}
         try:
-            doc = json.loads(_entry_bytes(archive, DATA_ENTRY, p).decode("utf-8"))
-        except (ValueError, UnicodeDecodeError, zipfile.BadZipFile, OSError, EOFError):
-            return {}
+            doc = json.loads(_entry_bytes(archive, DATA_ENTRY, p, MAX_DATA_BYTES).decode("utf-8"))
+        except (ValueError, RecursionError):  # damaged, too large, not UTF-8, not JSON, or
+            return {}  # nested too deeply for the parser
     if not isinstance(doc, dict):
         return {}
     return {k: v for k, v in doc.items() if not (isinstance(v, dict) and SERIALIZED_KEY in v)}
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}"
+
+
+def _hidden_layers(config: Any) -> list[list[int]]:
+    """The hidden layer sizes the network of ``config`` is built with (``policy_kwargs``'s
+    ``net_arch`` over ``config.net_arch``), one list per MLP; ``[]`` when not plain lists."""
+    pk = config.algo_kwargs.get("policy_kwargs") if isinstance(config.algo_kwargs, dict) else None
+    arch = pk.get("net_arch", config.net_arch) if isinstance(pk, dict) else config.net_arch
+    archs = list(arch.values()) if isinstance(arch, dict) else [arch]
+    out = []
+    for a in archs:
+        if not isinstance(a, list) or not all(
+            isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in a
+        ):
+            return []
+        out.append(a)
+    return out
+
+
+def check_size(config: Any, state: Mapping[str, torch.Tensor], path: Path) -> None:
+    """``ValueError`` naming ``path`` when the network of ``config`` needs more weights than
+    ``state`` holds: its hidden layers alone (biases and the weights between consecutive
+    layers) are a lower bound of the count, so the network need not be built (a config such as
+    ``net_arch = [10**9]`` would otherwise try to allocate it) to see the file cannot fit."""
+    have = sum(int(v.numel()) for v in state.values())
+    layers = _hidden_layers(config)
+    need = sum(sum(a) + sum(x * y for x, y in itertools.pairwise(a)) for a in layers)
+    if need > have:
+        raise ValueError(
+            f"{path}: the policy weights do not fit the network rebuilt from its config "
+            f"(its hidden layers need at least {need} weights, the file holds {have}): "
+            "another net_arch?"
+        )
 
 
 def check_state(model: BaseAlgorithm, state: Mapping[str, torch.Tensor], path: Path) -> None:
@@ -157,6 +218,16 @@ def check_state(model: BaseAlgorithm, state: Mapping[str, torch.Tensor], path: P
             f"{path}: the policy weights do not fit the network rebuilt from its config "
             f"({'; '.join(shapes[:5])}): another observation space or net_arch?"
         )
+    kinds = [
+        f"{k}: file {state[k].dtype}/{state[k].layout} vs config {v.dtype}/{v.layout}"
+        for k, v in expected.items()
+        if state[k].dtype != v.dtype or state[k].layout != v.layout
+    ]
+    if kinds:
+        raise ValueError(
+            f"{path}: the policy weights do not fit the network rebuilt from its config "
+            f"(dtype or layout: {'; '.join(kinds[:5])})"
+        )
     nonfinite = [
         k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())
     ]
@@ -179,9 +250,20 @@ def safe_load(path: str | Path, config: Any) -> BaseAlgorithm:
     p = Path(path)
     config.validate()
     state = read_policy_state(p)  # before building: a bad file fails fast
-    env = DummyVecEnv([config.make_single_env])
+    check_size(config, state, p)  # before building: a huge net_arch is never allocated
+    try:
+        env = DummyVecEnv([config.make_single_env])
+    except (ValueError, TypeError, KeyError, AssertionError) as exc:
+        raise ValueError(
+            f"{p}: cannot make the env of its train config ({_first_line(exc)})"
+        ) from exc
     try:
         model = build_model(config, env)
+    except (ValueError, TypeError, KeyError, AssertionError) as exc:
+        env.close()
+        raise ValueError(
+            f"{p}: cannot rebuild the network from its train config ({_first_line(exc)})"
+        ) from exc
     except Exception:
         env.close()
         raise
@@ -196,8 +278,10 @@ def safe_load(path: str | Path, config: Any) -> BaseAlgorithm:
 
 __all__ = [
     "DATA_ENTRY",
+    "MAX_DATA_BYTES",
     "MAX_ENTRY_BYTES",
     "POLICY_ENTRY",
+    "check_size",
     "check_state",
     "read_plain_data",
     "read_policy_state",

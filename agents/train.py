@@ -757,9 +757,11 @@ def read_run_config(model_path: str | Path) -> TrainConfig | None:
         cfg_path = d / CONFIG_FILE
         if cfg_path.is_file():
             try:
-                doc = json.loads(cfg_path.read_text())
-            except json.JSONDecodeError as exc:
-                raise ValueError(f"{cfg_path}: not valid JSON ({exc})") from exc
+                doc = json.loads(cfg_path.read_text(encoding="utf-8"))
+            except (ValueError, RecursionError, OSError) as exc:  # not UTF-8, JSON, readable
+                raise ValueError(
+                    f"{cfg_path}: not valid JSON ({type(exc).__name__}: {exc})"
+                ) from exc
             if not isinstance(doc, dict) or not isinstance(doc.get("train"), dict):
                 raise ValueError(f"{cfg_path}: expected an object with a 'train' section")
             try:

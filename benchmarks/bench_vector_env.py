@@ -253,7 +253,7 @@ def _wrap_phases(pt: PhaseTimer, v: GRRSlamVectorEnv) -> None:
         if hasattr(fbm, name):
             pt.wrap(fbm, name, f"filter kernel: {name}")
     fb = v.filter_batch
-    pt.wrap(fb, "step", "filter Python: step (chunks, store reserve, checks)")
+    pt.wrap(fb, "step_unchecked", "filter Python: step (chunks, store reserve)")
     pt.wrap(fb, "_weigh_and_resample", "filter Python: _weigh_and_resample (capped GRR etc.)")
     pt.wrap(fb, "moments", "filter Python: moments")
     pt.wrap(fb, "reset_env", "filter Python: reset_env (generator, resampler)")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Final, SupportsFloat
@@ -128,6 +129,33 @@ def check_start_pose(world: World, pose: FloatArray, robot_radius: float) -> Non
                 f"world {world.name!r}, within the robot radius {robot_radius:g} m (it would "
                 "collide at once)"
             )
+
+
+def as_action_array(action: object, what: str = "action") -> FloatArray:
+    """``action`` as a float64 array (no shape check), ``ValueError`` naming ``what`` unless it
+    holds real numbers: strings, complex numbers or other non-numeric values are refused rather
+    than parsed (``"0.5"``) or silently truncated (``1+2j -> 1``)."""
+    try:
+        raw = np.asarray(action)
+    except (TypeError, ValueError) as exc:  # ragged sequences
+        raise ValueError(
+            f"{what}: expected an array of real numbers, got {action!r} ({exc})"
+        ) from exc
+    if raw.dtype.kind == "O":
+        try:
+            return raw.astype(np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{what}: expected real numbers, got {action!r} ({exc})") from exc
+    if raw.dtype.kind not in "biuf":
+        raise ValueError(f"{what}: expected real numbers, got dtype {raw.dtype} ({action!r})")
+    return raw.astype(np.float64)
+
+
+def _prefixed(exc: Exception, where: str) -> Exception:
+    """``exc``'s message prefixed with ``where`` (the config key it came from), as a plain
+    ``ValueError`` or ``TypeError``."""
+    cls = ValueError if isinstance(exc, ValueError) else TypeError
+    return cls(f"{where}: {exc}")
 
 
 def check_episode_running(ended: str | None) -> None:
@@ -614,9 +642,22 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
                 f"{', '.join(self.metadata['render_modes'])}"
             )
         self.render_mode = render_mode
+        if not isinstance(world, str | os.PathLike | World):
+            raise TypeError(
+                f"world: expected a world name, a JSON path, 'random' or a World, got "
+                f"{type(world).__name__} {world!r}"
+            )
+        if not isinstance(resampler, str) and not callable(getattr(resampler, "resample", None)):
+            raise TypeError(
+                f"resampler: expected a scheme name (filters.available_resamplers()) or a "
+                f"Resampler, got {type(resampler).__name__} {resampler!r}"
+            )
         self.config = merge_config(config)
         cfg = self.config
-        self.sim_config = SimConfig.from_dict({**SimConfig().to_dict(), **cfg["sim"]})
+        try:
+            self.sim_config = SimConfig.from_dict({**SimConfig().to_dict(), **cfg["sim"]})
+        except (TypeError, ValueError) as exc:
+            raise _prefixed(exc, "config['sim']") from exc
         self.filter_name = filter
         self.resampler_name = resampler
         self.n_particles = n_particles
@@ -624,7 +665,10 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self._random_world = isinstance(world, str) and world == "random"
         if self._random_world:
             # one throwaway world validates the parameters; slots and bounds cover them all
-            self.world = random_world(np.random.default_rng(0), **cfg["random_world"])
+            try:
+                self.world = random_world(np.random.default_rng(0), **cfg["random_world"])
+            except (TypeError, ValueError) as exc:
+                raise _prefixed(exc, "config['random_world']") from exc
             rw_cfg = cfg["random_world"]
             size_hi = float(rw_cfg.get("size_range", (15.0, 35.0))[1])
             self.n_landmarks = int(rw_cfg.get("n_landmarks_range", (20, 50))[1])
@@ -870,7 +914,7 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         if self._sim is None:
             raise RuntimeError("call reset() before step()")
         check_episode_running(self._ended)
-        a = np.asarray(action, dtype=np.float64)
+        a = as_action_array(action)
         if a.shape != (2,):
             raise ValueError(f"action: expected shape (2,), got {a.shape}")
         if not np.all(np.isfinite(a)):

@@ -43,6 +43,7 @@ sub-env infos. ``render()`` returns one frame per sub-env (``render_mode="rgb_ar
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Final
 
 import gymnasium as gym
@@ -65,6 +66,7 @@ from grr_env.env import (
     GRRSlamEnv,
     _fill_observation,
     _Path,
+    as_action_array,
     check_start_pose,
 )
 from grr_env.geometry import min_wall_distance
@@ -456,6 +458,11 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
                 raise ValueError(f"seed: expected an int or {k} seeds, got {len(seeds)}")
         else:
             raise ValueError(f"seed: expected None, an int or a list of {k}, got {seed!r}")
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(
+                f"reset options: expected a mapping such as {{'reset_mask': mask}} or None, "
+                f"got {type(options).__name__} {options!r}"
+            )
         mask = np.ones(k, dtype=bool)
         starts: FloatArray | None = None
         if options:
@@ -483,12 +490,18 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
                 starts = s
         if not self._started and not mask.all():
             raise RuntimeError("the first reset must reset every sub-env (no reset_mask)")
-        for j in np.flatnonzero(mask):
-            if seeds[j] is not None:
-                self._np_randoms[j], self._np_random_seeds[j] = seeding.np_random(seeds[j])
-            elif self._np_randoms[j] is None:
-                self._np_randoms[j], self._np_random_seeds[j] = seeding.np_random(None)
-            self._reset_env(int(j), None if starts is None else starts[j])
+        try:
+            for j in np.flatnonzero(mask):
+                if seeds[j] is not None:
+                    self._np_randoms[j], self._np_random_seeds[j] = seeding.np_random(seeds[j])
+                elif self._np_randoms[j] is None:
+                    self._np_randoms[j], self._np_random_seeds[j] = seeding.np_random(None)
+                self._reset_env(int(j), None if starts is None else starts[j])
+        except Exception:
+            # the sub-envs before the failing one were reset, the others not: the batch is
+            # inconsistent, so (as a single env after a failed reset) it needs a full reset
+            self._started = False
+            raise
         # the sub-envs' generators for the compiled draws (the same objects: shared state)
         if self._rng_list is None:
             self._rng_list = numba.typed.List(self.np_randoms)
@@ -510,7 +523,7 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
         if not self._started:
             raise RuntimeError("call reset() before step()")
         k = self.num_envs
-        a = np.asarray(actions, dtype=np.float64)
+        a = as_action_array(actions, "actions")
         if a.shape != (k, 2):
             raise ValueError(f"actions: expected shape ({k}, 2), got {a.shape}")
         if not np.isfinite(a).all():
@@ -527,8 +540,10 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
             to_reset = np.zeros(k, dtype=bool)
         active = ~to_reset
         self._simulate(a, active)
-        self._fb.step(active, self._applied_noisy, self._obs_rows, self._counts,
-                      self.sim_config.dt)
+        # the env's own sensor rows: valid by construction (FilterBatch.step would check them)
+        self._fb.step_unchecked(
+            active, self._applied_noisy, self._obs_rows, self._counts, self.sim_config.dt
+        )
         for j in np.flatnonzero(to_reset):
             self._reset_env(int(j), None)
         if to_reset.any():
