@@ -533,3 +533,26 @@ def test_the_data_are_found_through_grr_slam_data_or_the_shared_folder(
     args = ["replay", "--out", str(tmp_path / "o2"), "--no-plots", "--t-end", "5", *BASE]
     assert _cli(args) == 0
     assert "MRCLAM_Dataset7" in (tmp_path / "o2" / "summary.md").read_text()
+
+
+def test_resample_threshold_flag_reaches_the_filter_and_the_report(
+    synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--resample-threshold F`` resamples only when ESS < F N; the summary says which."""
+    out = {}
+    for name, extra in (("every", []), ("ess", ["--resample-threshold", "0.5"])):
+        d = tmp_path / name
+        args = ["replay", "--dataset", str(synthetic), "--out", str(d), "--runs", "1",
+                "--resamplers", "rsr", "--no-plots", "--noise", "vicon", *extra]  # fmt: skip
+        assert _cli(args) == 0
+        (npz,) = sorted(d.glob("runs/*/*.npz"))
+        out[name] = (np.load(npz)["resampled"], (d / "summary.md").read_text())
+    every, ess = out["every"], out["ess"]
+    assert every[0].all()  # the default resamples at every step
+    assert 0 < ess[0].sum() < every[0].sum()  # ESS-triggered: at some steps, not all
+    assert "resampling every step" in every[1]
+    assert "resampling when ESS < 0.5 N" in ess[1]
+    for bad in ("0", "1.5", "nan"):
+        with pytest.raises(SystemExit):
+            _cli(["replay", "--dataset", str(synthetic), "--resample-threshold", bad])
+        assert "--resample-threshold" in capsys.readouterr().err

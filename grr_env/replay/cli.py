@@ -12,7 +12,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from grr_env.cli_types import name_list, non_negative_int, positive_float, positive_int
+from grr_env.cli_types import (
+    name_list,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    unit_float,
+)
 from grr_env.replay.log import Limits
 from grr_env.replay.noise import NOISE_MODES, RANGE_MODELS
 from grr_env.replay.report import _q, combined_csv, combined_markdown, combined_rows
@@ -76,6 +82,11 @@ def register(subparsers: Any) -> None:
                    default=("fastslam2",), help="filter name(s), comma-separated "
                    "(default fastslam2)")  # fmt: skip
     p.add_argument("--particles", type=positive_int, default=50, help="particles N (default 50)")
+    p.add_argument(
+        "--resample-threshold", type=unit_float, default=None, metavar="F",
+        help="resample only when ESS < F N (default: every step, the paper's setting; "
+        "docs/results/mrclam.md measures 0.5)",
+    )  # fmt: skip
     p.add_argument("--runs", type=positive_int, default=10,
                    help="filter seeds per resampler (default 10)")  # fmt: skip
     p.add_argument("--seed", type=non_negative_int, default=0, help="study seed (default 0)")
@@ -175,6 +186,7 @@ def build_configs(args: argparse.Namespace) -> list[ReplayConfig]:
             filters=args.filters,
             resamplers=args.resamplers,
             particles=args.particles,
+            resample_threshold=args.resample_threshold,
             runs=args.runs,
             seed=args.seed,
             dataset=str(dataset.resolve()),

@@ -179,6 +179,14 @@ def _diag_value(key: str, value: float) -> str:
     return str(int(value)) if key in _DIAG_COUNTS and math.isfinite(value) else _fmt(value)
 
 
+def resampling_text(threshold: float | None) -> str:
+    """When the filter resamples: ``"resampling every step"`` (``None``, the paper's setting)
+    or ``"resampling when ESS < f N"``."""
+    if threshold is None:
+        return "resampling every step"
+    return f"resampling when ESS < {threshold:g} N"
+
+
 def noise_line(config: ReplayConfig, trace: Trace) -> str:
     """One sentence naming the noise model, its numbers, and whether it is an oracle."""
     m = trace.model
@@ -232,7 +240,8 @@ def robot_markdown(rr: RobotReplay, analysis: Analysis) -> str:
         f"{t_steps} filter steps over {float(trace.times[t_steps]):.1f} s (downsample "
         f"{config.downsample}: median step {float(np.median(trace.dt)):.3f} s), "
         f"{int(trace.obs_offsets[t_steps])} landmark sightings; {config.particles} particles, "
-        f"{config.runs} filter seeds (study seed {config.seed}), filters "
+        f"{resampling_text(config.resample_threshold)}, {config.runs} filter seeds (study seed "
+        f"{config.seed}), filters "
         f"{', '.join(config.filters)}, resamplers {', '.join(config.resamplers)} (baseline "
         f"`{config.baseline}`), configuration hash `{config.config_hash()}`.",
         noise_line(config, trace),
@@ -424,7 +433,8 @@ def combined_markdown(
         f"# Replay: {Path(cfg0.dataset).name}, robots "
         f"{', '.join(str(r.config.robot) for r in replays)}",
         "",
-        f"{cfg0.particles} particles, {cfg0.runs} filter seeds per robot (study seed "
+        f"{cfg0.particles} particles, {resampling_text(cfg0.resample_threshold)}, "
+        f"{cfg0.runs} filter seeds per robot (study seed "
         f"{cfg0.seed}), downsample {cfg0.downsample}, noise `{cfg0.noise}`"
         + (" (oracle: fitted to ground truth)" if cfg0.noise != "self" else " (from the log alone)")
         + (f", χ² gate {cfg0.gate}" if cfg0.gate is not None else "")
