@@ -556,7 +556,11 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
     `options` must be `None` or a mapping (else `TypeError`); `options["start_pose"]` must lie
     inside the world's bounds and farther than `robot_radius` from every wall (else
     `ValueError`; the env then needs a successful `reset`). The rules are the module functions
-    `check_reset_options`, `check_start_pose` and `check_episode_running`.
+    `check_reset_options`, `check_start_pose` and `check_episode_running`. When the filter
+    raises inside `step` (it diverged: `filters.FilterDivergedError`; or a plugin resampler
+    failed), the robot has already moved: `step` re-raises the error and the episode is over
+    (later `step` calls raise `RuntimeError` until `reset`). The native vector env does the
+    same for all its sub-envs.
 
     ## Info
 
@@ -922,8 +926,16 @@ class GRRSlamEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         command = self._drive.action_to_command(a)
         s = self._sim.step(command)
         dt = self.sim_config.dt
-        self._filter.step(s.noisy_control, s.observations, dt)
-        b = self._filter.belief()
+        try:
+            self._filter.step(s.noisy_control, s.observations, dt)
+            b = self._filter.belief()
+        except Exception as exc:
+            # the robot has moved but the belief has not: this episode cannot go on
+            self._ended = (
+                f"stopped at step {self._t + 1}: the filter raised {type(exc).__name__} after "
+                "the robot moved"
+            )
+            raise
         self._belief = b
         self._last = s
         self._true_pose = s.true_pose

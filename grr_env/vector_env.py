@@ -540,10 +540,15 @@ class GRRSlamVectorEnv(VectorEnv[dict[str, Any], NDArray[np.float32], NDArray[An
             to_reset = np.zeros(k, dtype=bool)
         active = ~to_reset
         self._simulate(a, active)
-        # the env's own sensor rows: valid by construction (FilterBatch.step would check them)
-        self._fb.step_unchecked(
-            active, self._applied_noisy, self._obs_rows, self._counts, self.sim_config.dt
-        )
+        try:
+            # the env's own sensor rows: valid by construction (FilterBatch.step checks them)
+            self._fb.step_unchecked(
+                active, self._applied_noisy, self._obs_rows, self._counts, self.sim_config.dt
+            )
+        except Exception:
+            # the robots have moved but (some of) the beliefs not: the batch needs a full reset
+            self._started = False
+            raise
         for j in np.flatnonzero(to_reset):
             self._reset_env(int(j), None)
         if to_reset.any():

@@ -283,3 +283,54 @@ def test_no_payload_runs_from_hostile_entries(tmp_path: Path) -> None:
     assert read_plain_data(path) == {}
     assert not sentinel.exists()
     assert not (tmp_path.parent / "escaped").exists()
+
+
+# ----------------------------------------------------------------- a filter that raises mid-step
+
+
+@pytest.fixture
+def failing_scheme() -> Any:
+    """A registered plugin resampler that works twice, then raises (a buggy user scheme)."""
+    import filters
+    from filters import registry
+
+    calls = [0]
+
+    def fails_on_third_call(weights: Any, rng: Any, poses: Any = None) -> Any:
+        calls[0] += 1
+        if calls[0] == 3:
+            raise RuntimeError("scheme broke")
+        return np.arange(np.asarray(weights).shape[0])
+
+    filters.register_resampler("fails_on_third_call", fails_on_third_call)
+    try:
+        yield "fails_on_third_call"
+    finally:
+        registry.unregister_resampler("fails_on_third_call")
+
+
+def test_an_env_whose_filter_raised_mid_step_must_be_reset(failing_scheme: str) -> None:
+    """The robot had moved when the filter raised: stepping on would pair a moved robot with
+    an old belief, so the env refuses until reset."""
+    env = GRRSlamEnv(resampler=failing_scheme, **SMALL)
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+    env.step(np.zeros(2))
+    with pytest.raises(RuntimeError, match="scheme broke"):
+        env.step(np.zeros(2))
+    with pytest.raises(RuntimeError, match=r"the filter raised RuntimeError.*call reset"):
+        env.step(np.zeros(2))
+    env.reset(seed=1)  # a new episode runs (the scheme's fourth call onwards works)
+    env.step(np.zeros(2))
+
+
+def test_a_vector_env_whose_filters_raised_mid_step_must_be_reset(failing_scheme: str) -> None:
+    venv = GRRSlamVectorEnv(num_envs=2, resampler=failing_scheme, **SMALL)
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 2)))  # calls 1 and 2
+    with pytest.raises(RuntimeError, match="scheme broke"):
+        venv.step(np.zeros((2, 2)))  # call 3
+    with pytest.raises(RuntimeError, match="call reset"):
+        venv.step(np.zeros((2, 2)))
+    venv.reset(seed=1)
+    venv.step(np.zeros((2, 2)))
