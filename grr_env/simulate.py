@@ -111,6 +111,12 @@ _EMPTY_OBS = np.empty((0, 3), dtype=np.float64)
 _EMPTY_OBS.setflags(write=False)
 
 
+def _is_number(v: object) -> bool:
+    """A Python ``int`` or ``float`` that is not a ``bool`` (``True`` is an ``int`` to
+    ``isinstance``, and a setting given as ``True`` is a mistake, not ``1``)."""
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Vehicle, noise and sensor parameters of a simulation (see the module docstring).
@@ -195,7 +201,7 @@ class SimConfig:
         )
         for name in positive:
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            if not (_is_number(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
         non_negative = (
             "sigma_v",
@@ -208,7 +214,7 @@ class SimConfig:
         )
         for name in non_negative:
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+            if not (_is_number(v) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
         if self.speed > self.max_speed:
             raise ValueError(f"speed: {self.speed} exceeds max_speed {self.max_speed}")
@@ -233,10 +239,10 @@ class SimConfig:
         for name in ("control_noise", "sensor_noise", "report_ids"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: expected a bool")
-        if not (isinstance(self.p_detect, int | float) and 0 < self.p_detect <= 1):
+        if not (_is_number(self.p_detect) and 0 < self.p_detect <= 1):
             raise ValueError(f"p_detect: expected a probability in (0, 1], got {self.p_detect!r}")
         if not (
-            isinstance(self.clutter_rate, int | float)
+            _is_number(self.clutter_rate)
             and math.isfinite(self.clutter_rate)
             and self.clutter_rate >= 0
         ):

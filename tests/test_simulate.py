@@ -316,6 +316,9 @@ def test_simulate_gives_up_when_the_route_cannot_be_finished(world: World) -> No
         ({"speed": 2.0}, "speed: 2.0 exceeds max_speed"),
         ({"min_range": 7.0}, "min_range"),
         ({"max_steps": 0}, "max_steps"),
+        ({"max_speed": True}, "max_speed: expected a finite number > 0, got True"),
+        ({"sigma_v": False}, "sigma_v: expected a finite number >= 0, got False"),
+        ({"p_detect": True}, "p_detect: expected a probability"),
     ],
 )
 def test_bad_sim_config(kwargs: dict, message: str) -> None:

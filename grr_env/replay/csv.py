@@ -9,8 +9,8 @@ file                   required   columns
                                   [rad/s]: the command (or measured velocity) from ``t`` on,
                                   held until the next row (unicycle model)
 ``observations.csv``   yes        ``t`` [s], ``id`` landmark (integer >= 0), ``range`` [m] (> 0),
-                                  ``bearing`` [rad] (counter-clockwise from the heading,
-                                  in ``[-pi, pi]``)
+                                  ``bearing`` [rad] (counter-clockwise from the heading;
+                                  wrapped to ``[-pi, pi)``, beyond ``±2 pi`` a rejected row)
 ``groundtruth.csv``    no         ``t`` [s], ``x`` [m], ``y`` [m], ``theta`` [rad]: needed to
                                   score a replay (pose RMS, NEES)
 ``landmarks.csv``      no         ``id``, ``x`` [m], ``y`` [m]: true landmark positions
