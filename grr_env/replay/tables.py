@@ -1,10 +1,11 @@
 """Strict numeric text tables: every bad row is an error naming ``file:line``.
 
-Both log formats (:mod:`grr_env.replay.mrclam`: whitespace-separated; :mod:`grr_env.replay.csv`:
-comma-separated) and the TUM reader parse their files here. ``#`` starts a comment (whole line
-or trailing), blank lines are skipped. Files are parsed with :func:`numpy.loadtxt` (vectorised);
-lines are only scanned one by one to locate an error or when the caller asks for the line
-number of every row (:func:`read_table_lines`, for logs whose rows are re-ordered).
+The fast path of both log formats (:mod:`grr_env.replay.mrclam`: whitespace-separated;
+:mod:`grr_env.replay.csv`: comma-separated), through :mod:`grr_env.replay.log`. ``#`` starts a
+comment (whole line or trailing), blank lines are skipped. Files are parsed with :func:`numpy.loadtxt` (vectorised);
+lines are only scanned one by one to locate an error. The strict line-by-line reader that
+returns every row's line number (for logs whose rows are re-ordered) is
+:func:`grr_env.replay.log.read_rows`.
 """
 
 from __future__ import annotations
@@ -107,30 +108,6 @@ def read_table(path: str | Path, n_columns: int, delimiter: str | None = None) -
     if data.shape[1] != n_columns or not np.isfinite(data).all():
         _locate_bad_row(p, n_columns, delimiter)
     return data
-
-
-def read_table_lines(
-    path: str | Path,
-    n_columns: int,
-    delimiter: str | None = None,
-    header: tuple[str, ...] = (),
-    nan_ok: tuple[int, ...] = (),
-) -> tuple[FloatArray, IntArray]:
-    """Like :func:`read_table`, scanning every line: returns the rows and their line numbers.
-
-    ``header``: column names; a first data line equal to them (case-insensitive) is skipped.
-    ``nan_ok``: 0-based columns where ``nan`` is allowed (an unknown value).
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"no such file: {p}")
-    numbers, fields = data_lines(p, delimiter)
-    if header and fields and [f.lower() for f in fields[0]] == [h.lower() for h in header]:
-        numbers, fields = numbers[1:], fields[1:]
-    if not fields:
-        raise ValueError(f"{p}: no data rows")
-    rows = [_check_fields(p, n, f, n_columns, nan_ok) for n, f in zip(numbers, fields, strict=True)]
-    return np.asarray(rows, dtype=np.float64), np.asarray(numbers, dtype=np.intp)
 
 
 def integer_column(
