@@ -15,60 +15,28 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-import grr_env.cli
-from grr_env.study import StudyConfig, compare, run_study
+from grr_env.study import compare, run_study
 from grr_env.study.aggregate import Analysis
 from grr_env.study.records import check
 from grr_env.study.runner import TIMING_KEYS, load_study
 from grr_env.study.store import RunStore
 from grr_env.study.sweep import run_sweep
-from tests.test_study import SLOW_SCRIPT, _cli_args, _config, _room
+from tests.conftest import Cli
+from tests.test_study import SLOW_SCRIPT, _cli_args, _config
+from tests.test_study_integrity import _rewrite, _run_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = Analysis(n_boot=300)
 GRR3 = "fastslam2__grr-default__r0003.npz"
 
 
-Cli = Callable[[list[str]], int]
-
-
-@pytest.fixture(scope="module")
-def world_path(tmp_path_factory: pytest.TempPathFactory) -> str:
-    path = tmp_path_factory.mktemp("world") / "room.json"
-    path.write_text(json.dumps(_room()))
-    return str(path)
-
-
-@pytest.fixture
-def cli(monkeypatch: pytest.MonkeyPatch) -> Iterator[Cli]:
-    monkeypatch.setattr(grr_env.cli, "BUILTIN_COMMANDS", ("grr_env.study.cli",))
-    yield grr_env.cli.main
-
-
-@pytest.fixture(scope="module")
-def clean_study(world_path: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("clean")
-    run_study(_config(world_path), out, workers=1, progress=False)
-    return out
-
-
-def _run_dir(out: Path, cfg: StudyConfig) -> Path:
-    return out / "runs" / cfg.config_hash()
-
-
-def _rewrite(path: Path, change: Callable[[dict[str, Any]], None]) -> None:
-    with np.load(path, allow_pickle=False) as z:
-        rec = {k: np.array(z[k]) for k in z.files}
-    change(rec)
-    with open(path, "wb") as fh:
-        np.savez(fh, **rec)  # type: ignore[arg-type]
 
 
 def _set(name: str, index: Any, value: Any, dtype: Any = None) -> Callable[[dict[str, Any]], None]:

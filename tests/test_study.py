@@ -17,14 +17,13 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-import grr_env.cli
 from grr_env.study import StudyConfig, compare, run_seeds, run_study
 from grr_env.study.aggregate import Analysis
 from grr_env.study.config import stable_hash
@@ -33,6 +32,7 @@ from grr_env.study.runner import TIMING_KEYS, load_study
 from grr_env.study.stats import paired_mean_difference, paired_spread_difference, wilcoxon_p
 from grr_env.study.store import Record, RunStore
 from grr_env.study.sweep import NOISE_REGIMES, noise_overrides, run_sweep, sweep_configs
+from tests.conftest import Cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -59,13 +59,6 @@ def _room() -> dict[str, object]:
     }
 
 
-@pytest.fixture(scope="module")
-def world_path(tmp_path_factory: pytest.TempPathFactory) -> str:
-    path = tmp_path_factory.mktemp("world") / "room.json"
-    path.write_text(json.dumps(_room()))
-    return str(path)
-
-
 def _config(world_path: str, **kw: object) -> StudyConfig:
     base: dict[str, object] = {
         "world": world_path,
@@ -87,17 +80,6 @@ def _cli_args(world_path: str, out: Path, runs: int = 4) -> list[str]:
         "--runs", str(runs), "--max-steps", "30", "--bootstrap", "300", "--no-plots",
         "--out", str(out),
     ]  # fmt: skip
-
-
-Cli = Callable[[list[str]], int]
-
-
-@pytest.fixture
-def cli(monkeypatch: pytest.MonkeyPatch) -> Iterator[Cli]:
-    """``grr_env.cli.main`` with only the compare sub-command registered (isolated from the
-    other sub-commands' modules)."""
-    monkeypatch.setattr(grr_env.cli, "BUILTIN_COMMANDS", ("grr_env.study.cli",))
-    yield grr_env.cli.main
 
 
 def _records_equal(a: dict[Any, list[Record]], b: dict[Any, list[Record]]) -> None:

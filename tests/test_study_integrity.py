@@ -36,33 +36,12 @@ from grr_env.study.records import SCHEMA_VERSION, check, stamp
 from grr_env.study.runner import TIMING_KEYS, SeedTask, iter_pending_tasks, load_study, run_seed
 from grr_env.study.runner import warm_up as real_warm_up
 from grr_env.study.store import RunStore
-from tests.test_study import _cli_args, _config, _room
+from tests.conftest import Cli
+from tests.test_study import _cli_args, _config
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = Analysis(n_boot=300)
 
-Cli = Callable[[list[str]], int]
-
-
-@pytest.fixture(scope="module")
-def world_path(tmp_path_factory: pytest.TempPathFactory) -> str:
-    path = tmp_path_factory.mktemp("world") / "room.json"
-    path.write_text(json.dumps(_room()))
-    return str(path)
-
-
-@pytest.fixture
-def cli(monkeypatch: pytest.MonkeyPatch) -> Iterator[Cli]:
-    monkeypatch.setattr(grr_env.cli, "BUILTIN_COMMANDS", ("grr_env.study.cli",))
-    yield grr_env.cli.main
-
-
-@pytest.fixture(scope="module")
-def clean_study(world_path: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A finished 4-run study (RSR and GRR) to damage copies of."""
-    out = tmp_path_factory.mktemp("clean")
-    run_study(_config(world_path), out, workers=1, progress=False)
-    return out
 
 
 def _run_dir(out: Path, cfg: StudyConfig) -> Path:

@@ -2,10 +2,10 @@
 
 The fast path of both log formats (:mod:`grr_env.replay.mrclam`: whitespace-separated;
 :mod:`grr_env.replay.csv`: comma-separated), through :mod:`grr_env.replay.log`. ``#`` starts a
-comment (whole line or trailing), blank lines are skipped. Files are parsed with :func:`numpy.loadtxt` (vectorised);
-lines are only scanned one by one to locate an error. The strict line-by-line reader that
-returns every row's line number (for logs whose rows are re-ordered) is
-:func:`grr_env.replay.log.read_rows`.
+comment (whole line or trailing), blank lines are skipped. Files are parsed with
+:func:`numpy.loadtxt` (vectorised); lines are only scanned one by one to locate an error. The
+strict line-by-line reader that returns every row's line number (for logs whose rows are
+re-ordered) is :func:`grr_env.replay.log.read_rows`.
 """
 
 from __future__ import annotations
