@@ -28,13 +28,17 @@ figures are not keyed, so a folder records whose they are in ``outputs.json``::
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import os
 import re
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
+
+try:  # POSIX; elsewhere (Windows) a folder's outputs are written unguarded
+    import fcntl
+except ImportError:  # pragma: no cover - not on the project's CI platform
+    fcntl = None  # type: ignore[assignment]
 
 from grr_env.study.config import StudyConfig
 from grr_env.study.store import atomic_write_text
@@ -69,6 +73,9 @@ def lock_out_dir(out_dir: str | Path) -> Iterator[Path]:
     out.mkdir(parents=True, exist_ok=True)
     key = str(out.resolve())
     if key in _HELD:  # an outer block of this process holds it
+        yield out
+        return
+    if fcntl is None:  # no advisory locks on this platform: run unguarded
         yield out
         return
     path = out / LOCK
