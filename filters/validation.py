@@ -35,9 +35,6 @@ def as_real_array(name: str, value: ArrayLike) -> FloatArray:
     return arr
 
 
-_as_float_array = as_real_array
-
-
 def check_positive_int(name: str, value: object) -> int:
     """``value`` as an ``int`` > 0 (booleans and non-integers rejected)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
@@ -49,7 +46,7 @@ def check_positive_int(name: str, value: object) -> int:
 
 def check_pose(name: str, value: ArrayLike) -> FloatArray:
     """A finite ``(3,)`` pose ``(x [m], y [m], theta [rad])`` (copied)."""
-    arr = _as_float_array(name, value)
+    arr = as_real_array(name, value)
     if arr.shape != (3,):
         raise ValueError(f"{name} must have shape (3,) (x, y, theta), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -59,7 +56,7 @@ def check_pose(name: str, value: ArrayLike) -> FloatArray:
 
 def check_control(value: ArrayLike) -> FloatArray:
     """A finite ``(2,)`` control."""
-    arr = _as_float_array("control", value)
+    arr = as_real_array("control", value)
     if arr.shape != (2,):
         raise ValueError(f"control must have shape (2,), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -93,7 +90,7 @@ def check_observations(value: ArrayLike, n_landmarks: int) -> FloatArray:
     """``(k, 3)`` finite rows ``(id, range [m], bearing [rad])``; ids integral in
     ``[0, n_landmarks)``, ranges >= :data:`MIN_RANGE`. An empty input gives a ``(0, 3)`` array.
     ``ValueError`` naming the first bad row."""
-    arr = _as_float_array("observations", value)
+    arr = as_real_array("observations", value)
     if arr.size == 0:
         return np.zeros((0, 3))
     if arr.ndim != 2 or arr.shape[1] != 3:
@@ -128,7 +125,7 @@ def check_cov(
     name: str, value: ArrayLike, *, dim: int = 2, strictly_positive: bool = False
 ) -> FloatArray:
     """A finite symmetric positive semi-definite (or definite) ``(dim, dim)`` covariance."""
-    arr = _as_float_array(name, value)
+    arr = as_real_array(name, value)
     if arr.shape != (dim, dim):
         raise ValueError(f"{name} must have shape ({dim}, {dim}), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
