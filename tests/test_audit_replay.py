@@ -252,3 +252,21 @@ def test_write_tum_never_writes_two_equal_timestamps(tmp_path: Path) -> None:
     np.testing.assert_allclose(p, poses, atol=1e-11)
     with pytest.raises(ValueError, match="times must increase strictly"):
         write_tum(tmp_path / "u.tum", np.array([1.0, 1.0]), np.zeros((2, 3)))
+
+
+def test_ground_truth_beyond_any_plausible_coordinate_or_heading_is_rejected_and_counted(
+    tmp_path: Path,
+) -> None:
+    """Without landmarks.csv there is no arena to check against: a ground-truth row at 1e300 m,
+    or with a heading of 1e300 rad (which no wrap can make sense of), was accepted."""
+    gt = "t,x,y,theta\n-0.1,0,0,0\n0.2,1e300,0,0\n0.3,0.2,0,1e300\n0.5,0.5,0,0\n"
+    root = _csv_log(tmp_path / "log", **{"groundtruth.csv": gt, "landmarks.csv": None})
+    log = clean_log(read_csv_log(root))
+    assert log.meta["rejected"]["groundtruth_coordinate"] == 1
+    assert log.meta["rejected"]["groundtruth_heading"] == 1
+    listed = " ".join(str(r) for r in log.meta["rejected_rows"])
+    assert "groundtruth.csv:3" in listed and "groundtruth.csv:4" in listed
+    assert log.groundtruth is not None and len(log.groundtruth) == 2
+    unwrapped = "t,x,y,theta\n-0.1,0,0,0\n0.5,0.5,0,40.0\n"  # an unwrapped heading is kept
+    root2 = _csv_log(tmp_path / "log2", **{"groundtruth.csv": unwrapped, "landmarks.csv": None})
+    assert clean_log(read_csv_log(root2)).meta["rejected_total"] == 0

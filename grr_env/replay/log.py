@@ -11,7 +11,8 @@ parsing both formats and the TUM reader share). Then, the same for every format:
    **Physical limits** (:class:`Limits`, configurable): odometry rows with ``|v|`` above
    ``max_speed`` or ``|omega|`` above ``max_turn_rate``, sightings with a range ``<= 0`` or above
    ``max_range`` or a bearing beyond ``±2 pi`` (others are wrapped to ``[-pi, pi)``),
-   ground-truth rows farther than
+   ground-truth rows with ``|x|`` or ``|y|`` above :data:`filters.validation.MAX_COORDINATE`,
+   ``|theta|`` above :data:`MAX_HEADING` or farther than
    ``arena_margin`` outside the landmarks' bounding box are *rejected* — dropped, counted per
    kind and listed with ``file:line`` (``meta["rejected"]``, ``meta["rejected_rows"]``); with
    ``Limits(strict=True)`` the first one is a ``ValueError`` instead. An odometry row rejected
@@ -47,6 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from filters.motion import wrap_angle
+from filters.validation import MAX_COORDINATE
 from grr_env.replay.tables import data_lines, read_table, split_fields
 from grr_env.trace import Trace
 
@@ -61,6 +63,9 @@ MAX_LISTED: int = 20
 #: Most filter steps a trace may have after cutting timing gaps (a time typo such as one row at
 #: ``1e9`` s in a log from 0 would otherwise ask for billions of sub-steps).
 MAX_STEPS: int = 10_000_000
+#: Largest ground-truth heading magnitude [rad] accepted (headings may be unwrapped, so the
+#: bound is not 2 pi; beyond 1e6 rad the heading cannot be wrapped to better than ~1e-10 rad).
+MAX_HEADING: float = 1e6
 #: Characters of an offending line or value quoted in an error message.
 MAX_SHOWN: int = 60
 
@@ -373,6 +378,11 @@ def clean_log(log: Log, limits: Limits | None = None) -> Log:
     gt_rep = 0
     if gt is not None:
         gt, gt_rep = _keep_last_of_repeated_times(gt)
+        huge: BoolArray = np.asarray((np.abs(gt.rows[:, 1:3]) > MAX_COORDINATE).any(axis=1))
+        gt = rej.reject(gt, huge, "groundtruth_coordinate",
+                        f"|x| or |y| above {MAX_COORDINATE:g} m")  # fmt: skip
+        gt = rej.reject(gt, np.abs(gt.rows[:, 3]) > MAX_HEADING, "groundtruth_heading",
+                        f"|theta| above {MAX_HEADING:g} rad")  # fmt: skip
         if log.landmarks is not None and np.isfinite(log.landmarks).any():
             ok = np.isfinite(log.landmarks[:, 0])
             lo = log.landmarks[ok].min(axis=0) - lim.arena_margin
