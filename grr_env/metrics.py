@@ -12,7 +12,9 @@ Estimates
 
 Pose (position) error
     ``e_t = ||pose_mean_t[:2] - true_pose_t[:2]||`` [m], the Euclidean xy distance; the heading is
-    not part of it (it enters only the NEES).
+    not part of it (it enters only the NEES). The aligned error (:func:`aligned_position_rms`,
+    the field's ATE) is reported beside it where the start pose anchors a whole map: it leaves
+    out the rigid rotation and shift an early heading error gives the map and the path.
 
 How Table III and Figs. 6–7 of the paper are read
     The paper gives, per resampler, an "RMS pose error" and a "pose error std" over 50 runs,
@@ -72,6 +74,8 @@ Unknown data association (``association="ml"``, :mod:`filters.association`)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
@@ -127,6 +131,56 @@ def run_rms(errors: ArrayLike) -> float:
     if e.ndim != 1:
         raise ValueError(f"errors must be a (T,) series, got shape {e.shape}")
     return finite_rms(e)
+
+
+def aligned_position_rms(
+    est_poses: ArrayLike, true_poses: ArrayLike
+) -> tuple[float, float, FloatArray]:
+    """The absolute trajectory error after the best rigid alignment (the SLAM field's ATE).
+
+    A SLAM estimate is anchored by its start pose only: an early heading error rotates the
+    whole map and path, and the raw error (:func:`position_errors`) counts that rotation at
+    every step. The ATE of Sturm et al. (IROS 2012, the TUM RGB-D benchmark) and Zhang &
+    Scaramuzza (IROS 2018) first moves the estimated path by the rotation and translation
+    (no scale) that minimise the squared position error, in closed form (Horn 1987 / Umeyama
+    1991, in 2-D: the angle ``atan2(sum(a x b), sum(a . b))`` of the centred paths), then takes
+    the RMS. ``evo_ape tum GT EST --align`` on the replay's TUM files computes the same number.
+
+    Args:
+        est_poses: ``(T, 2+)`` estimated poses (x, y [m]; the rest ignored).
+        true_poses: ``(T, 2+)`` true poses at the same steps.
+
+    Returns:
+        ``(rms [m], rotation [rad], translation (2,) [m])``, the rotation and translation
+        applied to the estimate (about the origin, then shifted). Steps where either pose is not
+        finite are left out; fewer than two usable steps give NaN throughout.
+
+    Raises:
+        ValueError: the arrays are not ``(T, 2+)`` of the same ``T``.
+    """
+    est = _as_float(est_poses, "est_poses")
+    true = _as_float(true_poses, "true_poses")
+    for arr, name in ((est, "est_poses"), (true, "true_poses")):
+        if arr.ndim != 2 or arr.shape[1] < 2:
+            raise ValueError(f"{name} must have shape (T, 2+), got {arr.shape}")
+    if est.shape[0] != true.shape[0]:
+        raise ValueError(f"est_poses has {est.shape[0]} steps but true_poses {true.shape[0]}")
+    ok = np.isfinite(est[:, :2]).all(axis=1) & np.isfinite(true[:, :2]).all(axis=1)
+    if np.count_nonzero(ok) < 2:
+        return float("nan"), float("nan"), np.full(2, np.nan)
+    a, b = est[ok, :2], true[ok, :2]
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    da, db = a - ca, b - cb
+    angle = math.atan2(
+        float(np.sum(da[:, 0] * db[:, 1] - da[:, 1] * db[:, 0])),
+        float(np.sum(da[:, 0] * db[:, 0] + da[:, 1] * db[:, 1])),
+    )
+    c, s = math.cos(angle), math.sin(angle)
+    rot = np.array([[c, -s], [s, c]])
+    shift = cb - rot @ ca
+    moved = a @ rot.T + shift
+    rms = finite_rms(np.hypot(moved[:, 0] - b[:, 0], moved[:, 1] - b[:, 1]))
+    return rms, angle, np.asarray(shift, dtype=np.float64)
 
 
 def finite_rms(values: ArrayLike) -> float:

@@ -123,6 +123,54 @@ def test_grr_selection_distances() -> None:
     assert math.isnan(s) and a == pytest.approx(2.0)
 
 
+def test_aligned_position_rms_removes_a_rigid_motion_exactly() -> None:
+    rng = np.random.default_rng(7)
+    true = np.cumsum(rng.normal(size=(200, 3)), axis=0)
+    angle, shift = 0.4, np.array([2.0, -1.5])
+    c, s = math.cos(angle), math.sin(angle)
+    est = true.copy()
+    est[:, :2] = true[:, :2] @ np.array([[c, -s], [s, c]]).T + shift
+    rms, rot, t = m.aligned_position_rms(est, true)
+    assert rms == pytest.approx(0.0, abs=1e-9)
+    assert rot == pytest.approx(-angle)  # the motion that undoes the estimate's rotation
+    moved = (
+        est[:, :2] @ np.array([[math.cos(rot), -math.sin(rot)], [math.sin(rot), math.cos(rot)]]).T
+        + t
+    )
+    np.testing.assert_allclose(moved, true[:, :2], atol=1e-9)
+    assert m.run_rms(m.position_errors(est, true)) > 1.0  # the raw error counts the motion
+
+
+def test_aligned_position_rms_is_the_least_squares_optimum() -> None:
+    rng = np.random.default_rng(8)
+    true = np.cumsum(rng.normal(size=(100, 2)), axis=0)
+    est = true + rng.normal(scale=0.3, size=true.shape)
+    rms, rot, t = m.aligned_position_rms(est, true)
+    assert rms <= m.run_rms(m.position_errors(est, true)) + 1e-12
+    # no nearby rigid motion does better (a local optimum check of the closed form)
+    for d_rot in (-1e-3, 1e-3):
+        for d_t in (np.array([1e-3, 0.0]), np.array([0.0, -1e-3])):
+            r2 = rot + d_rot
+            rm = np.array([[math.cos(r2), -math.sin(r2)], [math.sin(r2), math.cos(r2)]])
+            moved = est @ rm.T + t + d_t
+            assert m.run_rms(np.hypot(*(moved - true).T)) >= rms
+
+
+def test_aligned_position_rms_skips_nan_steps_and_checks_shapes() -> None:
+    true = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]])
+    est = true + np.array([5.0, 5.0])
+    est[1] = np.nan
+    rms, _, t = m.aligned_position_rms(est, true)
+    assert rms == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(t, [-5.0, -5.0], atol=1e-12)
+    rms, rot, t = m.aligned_position_rms(est[:2], true[:2])  # one usable step
+    assert math.isnan(rms) and math.isnan(rot) and np.isnan(t).all()
+    with pytest.raises(ValueError, match="steps"):
+        m.aligned_position_rms(est[:3], true)
+    with pytest.raises(ValueError, match=r"\(T, 2\+\)"):
+        m.aligned_position_rms(np.zeros(4), true)
+
+
 def test_sudden_failures() -> None:
     e = np.ones(60)
     e[20:23] = 3.0  # one jump lasting three steps
