@@ -201,9 +201,10 @@ def register_train(subparsers: Any) -> None:
     p.add_argument(
         "--base-policy",
         default="none",
-        choices=("none", "greedy"),
+        choices=("none", "greedy", "greedy_relocalise"),  # agents.residual.BASE_POLICIES (tested)
         help="none: the policy drives; greedy: it learns a residual on the greedy frontier "
-        "explorer (agents.residual)",
+        "explorer (agents.residual); greedy_relocalise: on the explorer that also relocalises "
+        "on the proximity ring's lost signal (needs the egocentric observation with the ring)",
     )
     p.add_argument(
         "--shaping",

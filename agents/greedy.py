@@ -28,6 +28,19 @@ for autonomous exploration", CIRA 1997) adapted to a landmark map:
   ``atan(wheelbase * k)``, unicycle turn rate ``speed * k``; the speed is the cruise speed
   times ``cos(alpha)`` (at least a quarter of it), so sharp turns are slow.
 
+* **Relocalising** (optional, ``relocalise=(on, off)``; off by default). The explorer cannot
+  tell from the belief that its estimate is lost (the filter's covariance is over-confident on
+  drift). Given a lost signal per step, ``predict(..., wall_mismatch=...)`` — the mean
+  difference [m] between a proximity ring's ranges to the real walls and the ranges to the
+  known walls from the estimated pose (:func:`grr_env.observation.wall_mismatch`) — it starts a
+  *lost spell* when the signal exceeds ``on`` and ends it when the signal falls below ``off``.
+  At the start of a spell it heads for the mapped landmark with the cheapest route among those
+  first mapped before the signal was last below ``off`` (mapped while the estimate held;
+  beyond ``2 * revisit_radius``), to re-observe it, and then explores on. One such target per
+  spell. Measured on diagnostic seeds (``docs/results/exploration/lost_signal.md``): alone it
+  does not change the explorer's pose error; with the wall reflex, which survives lost spells,
+  it recovers about half of what they cost.
+
 It inherits the filter's errors, like the autopilot: a diverged estimate can steer it into a
 wall. It has stable-baselines3's ``predict(obs, state=None, episode_start=None,
 deterministic=True)`` signature, batched like :mod:`agents.policies` (per-env memory cleared
@@ -177,6 +190,14 @@ class _EnvState:
     revisit: bool = False
     path: FloatArray | None = None
     progress: int = 0
+    #: steps acted so far; per landmark slot the step it was first mapped (-1: not yet)
+    step: int = 0
+    first_seen: NDArray[np.int64] | None = None
+    #: the last step the lost signal was below ``off``; whether a lost spell is on
+    last_good: int = 0
+    lost: bool = False
+    #: lost spells in which a relocalisation target was planned
+    relocalisations: int = 0
 
 
 @dataclass
@@ -210,6 +231,9 @@ class GreedyExplorer:
         lookahead: pure-pursuit lookahead distance [m].
         revisit_radius: a revisited landmark counts as reached within this distance [m].
         max_deviation: replan when the estimated pose is this far from the planned path [m].
+        relocalise: ``(on, off)`` thresholds [m] of the lost signal (module docstring,
+            Relocalising), ``on > off >= 0``; ``None`` (default): no relocalisation, and
+            ``wall_mismatch`` is ignored.
 
     Build it with :meth:`from_env` from an env, a Gymnasium vector env or an SB3 ``VecEnv``.
     With ``world="random"`` the world changes at every reset: rebuild the explorer then.
@@ -228,6 +252,7 @@ class GreedyExplorer:
         lookahead: float = 1.0,
         revisit_radius: float = 1.5,
         max_deviation: float = 1.5,
+        relocalise: tuple[float, float] | None = None,
     ) -> None:
         worlds = [world] if isinstance(world, World) else list(world)
         specs = [spec] if isinstance(spec, DriveSpec) else list(spec)
@@ -247,6 +272,17 @@ class GreedyExplorer:
             if not (math.isfinite(v) and (v > 0 if positive else v >= 0)):
                 bound = "> 0" if positive else ">= 0"
                 raise ValueError(f"{name}: expected a finite number {bound}, got {v!r}")
+        if relocalise is not None:
+            try:
+                on, off = (float(v) for v in relocalise)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"relocalise: expected (on, off) thresholds in m, got {relocalise!r}"
+                ) from None
+            if not (math.isfinite(on) and math.isfinite(off) and on > off >= 0):
+                raise ValueError(f"relocalise: expected finite on > off >= 0, got {relocalise!r}")
+            relocalise = (on, off)
+        self.relocalise = relocalise
         n = max(len(worlds), len(specs))
         self.worlds = worlds * n if len(worlds) == 1 else worlds
         self.specs = specs * n if len(specs) == 1 else specs
@@ -465,7 +501,62 @@ class GreedyExplorer:
             turn = math.copysign(sim.max_turn_rate, alpha) if behind else speed * kappa
         return np.array([speed, turn])
 
-    def _act(self, i: int, st: _EnvState, pose: FloatArray, obs: dict[str, FloatArray]) -> Actions:
+    def _plan_relocalise(
+        self, i: int, st: _EnvState, pose: FloatArray, obs: dict[str, FloatArray]
+    ) -> bool:
+        """Target the cheapest-route landmark first mapped before ``st.last_good``."""
+        assert st.first_seen is not None
+        old = np.flatnonzero((st.first_seen >= 0) & (st.first_seen < st.last_good))
+        if old.size == 0:
+            return False
+        r = self._route_costs(i, pose)
+        if r is None:
+            return False
+        grid = self._grid(i)
+        rel = np.asarray(obs["landmarks"], dtype=np.float64).reshape(-1, 2)[old]
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        xy = pose[:2] + np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], 1)
+        best, best_cost = None, math.inf
+        for p in xy:
+            if math.hypot(p[0] - pose[0], p[1] - pose[1]) < 2.0 * self.revisit_radius:
+                continue
+            k = grid.nearest_free(p, radius=2.0)
+            if k is not None and r.cost[k] < best_cost:
+                best, best_cost = k, float(r.cost[k])
+        cells = None if best is None else self._route_to(r, best)
+        if cells is None:
+            return False
+        st.target, st.revisit, st.progress = cells[-1], True, 0
+        st.path = np.asarray(grid.centres[cells], dtype=np.float64)
+        return True
+
+    def _track_lost(
+        self, i: int, st: _EnvState, pose: FloatArray, obs: dict[str, FloatArray], mismatch: float
+    ) -> None:
+        """Update the landmarks' first-mapped steps and the lost spell; plan on its start."""
+        assert self.relocalise is not None
+        seen = np.asarray(obs["landmark_seen"], dtype=np.float64).reshape(-1) > 0.5
+        if st.first_seen is None or st.first_seen.shape != seen.shape:
+            st.first_seen = np.full(seen.shape, -1, dtype=np.int64)
+        st.first_seen[seen & (st.first_seen < 0)] = st.step
+        on, off = self.relocalise
+        if mismatch < off:
+            st.last_good, st.lost = st.step, False
+        elif mismatch > on and not st.lost:
+            st.lost = True
+            st.relocalisations += int(self._plan_relocalise(i, st, pose, obs))
+
+    def _act(
+        self,
+        i: int,
+        st: _EnvState,
+        pose: FloatArray,
+        obs: dict[str, FloatArray],
+        mismatch: float | None = None,
+    ) -> Actions:
+        if self.relocalise is not None and mismatch is not None:
+            self._track_lost(i, st, pose, obs, mismatch)
+        st.step += 1
         self._update_coverage(i, st, pose)
         if self._needs_replan(i, st, pose):
             self._replan(i, st, pose, obs)
@@ -477,6 +568,7 @@ class GreedyExplorer:
         state: Any = None,
         episode_start: Any = None,
         deterministic: bool = True,
+        wall_mismatch: Any = None,
     ) -> tuple[Actions, None]:
         """``(actions, None)``: ``(2,)`` for one observation, ``(n, 2)`` for a batch of ``n``.
 
@@ -486,6 +578,8 @@ class GreedyExplorer:
             state: ignored (not recurrent).
             episode_start: ``(n,)`` flags; env ``i``'s coverage and target restart where true.
             deterministic: ignored (the explorer is deterministic).
+            wall_mismatch: ``(n,)`` lost signals [m] (module docstring, Relocalising), used
+                only when the explorer was built with ``relocalise``; ``None``: no signal.
         """
         keys = ("pose", "landmarks", "landmark_std", "landmark_seen")
         if not isinstance(observation, dict) or any(k not in observation for k in keys):
@@ -504,6 +598,13 @@ class GreedyExplorer:
                 raise ValueError(
                     f"episode_start: expected {n} flags, got shape {np.shape(episode_start)}"
                 )
+        mism = None
+        if wall_mismatch is not None and self.relocalise is not None:
+            mism = np.asarray(wall_mismatch, dtype=np.float64).reshape(-1)
+            if mism.shape != (n,) or not np.all(np.isfinite(mism)):
+                raise ValueError(
+                    f"wall_mismatch: expected {n} finite values [m], got {np.shape(wall_mismatch)}"
+                )
         actions = np.empty((n, 2), dtype=np.float32)
         for i in range(n):  # one explorer state per env (envs, not particles)
             spec_i = i if len(self.specs) > 1 else 0
@@ -513,7 +614,8 @@ class GreedyExplorer:
                 k: np.asarray(observation[k])[i] if not single else np.asarray(observation[k])
                 for k in keys
             }
-            actions[i] = self._act(spec_i, self._states[i], poses[i], obs_i)
+            m_i = None if mism is None else float(mism[i])
+            actions[i] = self._act(spec_i, self._states[i], poses[i], obs_i, m_i)
         return (actions[0] if single else actions), None
 
 

@@ -29,7 +29,9 @@ SB3 model trained on it is an ordinary policy over a ``Box(-1, 1, (2,))`` action
   ground truth, whatever observation the policy sees.
 
 The wrapper is the run's (``TrainConfig.base_policy = "greedy"``): training and evaluation
-apply the same one, so a saved model is never run without its base.
+apply the same one, so a saved model is never run without its base. With ``base_policy =
+"greedy_relocalise"`` the explorer also relocalises on the proximity ring's lost signal (see
+:mod:`agents.greedy`, Relocalising): the wrapper computes the signal from each observation.
 
 :class:`ResidualCost` is an L2 penalty on the correction: ``-mean(action^2)`` of the residual,
 in action units before ``scale``, added with a weight to the reward. It is a training-only shaping
@@ -52,9 +54,17 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from agents.greedy import GreedyExplorer
+from grr_env.observation import PROXIMITY_KEY, wall_mismatch
 
-#: Base controllers a residual policy can sit on.
-BASE_POLICIES: tuple[str, ...] = ("greedy",)
+#: Base controllers a residual policy can sit on: the greedy explorer, and the greedy explorer
+#: relocalising on the proximity ring's lost signal (:class:`GreedyResidual`, ``relocalise``).
+BASE_POLICIES: tuple[str, ...] = ("greedy", "greedy_relocalise")
+
+#: ``(on, off)`` lost-signal thresholds [m] of the relocalising base
+#: (:func:`grr_env.observation.wall_mismatch`): set once from the signal's precision on
+#: diagnostic seeds (above 0.3 m, 97% of steps are lost by more than 0.5 m; below 0.1 m the
+#: estimate holds), before any run with them (``docs/results/exploration/lost_signal.md``).
+RELOCALISE_THRESHOLDS: tuple[float, float] = (0.3, 0.1)
 
 #: Observation key of the base controller's action.
 BASE_KEY = "base_action"
@@ -69,6 +79,10 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
         scale: residual scale; the applied action is ``clip(base + scale * action, -1, 1)``
             (``scale = 2`` lets the residual reach any action from any base action).
         explorer_kwargs: keyword arguments of :class:`~agents.greedy.GreedyExplorer`.
+        relocalise: the explorer relocalises on the proximity ring's lost signal
+            (:data:`RELOCALISE_THRESHOLDS`, :func:`grr_env.observation.wall_mismatch` of each
+            observation); needs the egocentric observation with the ring, with as many ring
+            rays as wall rays (``ValueError`` otherwise).
     """
 
     def __init__(
@@ -76,6 +90,7 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
         env: gym.Env[Any, Any],
         scale: float = 1.0,
         explorer_kwargs: dict[str, Any] | None = None,
+        relocalise: bool = False,
     ) -> None:
         super().__init__(env)
         if not (isinstance(scale, int | float) and math.isfinite(scale) and scale > 0):
@@ -90,6 +105,22 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
             raise TypeError(f"env: expected a Box action space of shape (2,), got {act!r}")
         self.scale = float(scale)
         self.explorer_kwargs = dict(explorer_kwargs or {})
+        self._ring_range: float | None = None
+        if relocalise:
+            wr, ring = space.spaces.get("wall_ranges"), space.spaces.get(PROXIMITY_KEY)
+            if not (isinstance(wr, spaces.Box) and isinstance(ring, spaces.Box)):
+                raise ValueError(
+                    "relocalise: needs the egocentric observation with the proximity ring "
+                    "(config['observation'] = 'egocentric', config['egocentric']['n_proximity'] "
+                    "> 0)"
+                )
+            if wr.shape != ring.shape:
+                raise ValueError(
+                    f"relocalise: {wr.shape[0]} wall rays but {ring.shape[0]} ring rays; set "
+                    "config['egocentric']['n_proximity'] equal to 'n_rays'"
+                )
+            self._ring_range = float(np.max(ring.high))
+            self.explorer_kwargs.setdefault("relocalise", RELOCALISE_THRESHOLDS)
         self._low = np.asarray(act.low, dtype=np.float32)
         self._high = np.asarray(act.high, dtype=np.float32)
         self.observation_space = spaces.Dict(
@@ -108,10 +139,16 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
         u: Any = self.env.unwrapped
         return dict(u.belief_observation(u.belief))
 
-    def _plan(self, episode_start: bool) -> None:
+    def _plan(self, episode_start: bool, obs: dict[str, Any] | None = None) -> None:
         assert self._explorer is not None
+        lost = None
+        if self._ring_range is not None and obs is not None:
+            lost = np.array([wall_mismatch(obs, self._ring_range)])
         a, _ = self._explorer.predict(
-            self._belief_obs(), episode_start=np.array([episode_start]), deterministic=True
+            self._belief_obs(),
+            episode_start=np.array([episode_start]),
+            deterministic=True,
+            wall_mismatch=lost,
         )
         self._base = np.clip(np.asarray(a, dtype=np.float32), self._low, self._high)
 
@@ -127,7 +164,7 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
         if self._explorer is None or world is not self._explorer_world:
             self._explorer = GreedyExplorer.from_env(self.env, **self.explorer_kwargs)
             self._explorer_world = world
-        self._plan(episode_start=True)
+        self._plan(episode_start=True, obs=obs)
         return self._with_base(obs), info
 
     def applied(self, action: Any) -> NDArray[np.float32]:
@@ -149,7 +186,7 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
         obs, reward, terminated, truncated, info = self.env.step(applied)
         info = {**info, "base_action": base, "applied_action": applied}
         if not (terminated or truncated):
-            self._plan(episode_start=False)
+            self._plan(episode_start=False, obs=obs)
         return self._with_base(obs), reward, terminated, truncated, info
 
 
@@ -200,9 +237,16 @@ def residual_wrapper(
         raise ValueError(f"base_policy: unknown {base!r}; valid: {', '.join(BASE_POLICIES)}")
 
     def wrap(env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:
-        return GreedyResidual(env, scale=scale)
+        return GreedyResidual(env, scale=scale, relocalise=base == "greedy_relocalise")
 
     return wrap
 
 
-__all__ = ["BASE_KEY", "BASE_POLICIES", "GreedyResidual", "ResidualCost", "residual_wrapper"]
+__all__ = [
+    "BASE_KEY",
+    "BASE_POLICIES",
+    "RELOCALISE_THRESHOLDS",
+    "GreedyResidual",
+    "ResidualCost",
+    "residual_wrapper",
+]

@@ -622,6 +622,42 @@ def observe(
             o[i] = min(max(v, lo[i]), hi[i])
 
 
+def wall_mismatch(obs: dict[str, Any], proximity_range: float) -> float:
+    """A lost signal [m]: the mean over the rays of ``|min(wall_ranges, r_p) - proximity|``.
+
+    ``wall_ranges`` are the ranges to the known walls from the *estimated* pose, ``proximity``
+    the ring's ranges to the real walls from the *true* pose, along the same angles from the
+    heading when both have the same ray count; ``r_p`` is the ring's cap
+    (``EgoParams.proximity_range``). Zero when the estimate is right; it grows with the
+    estimate's error. Measured on the shipped policy's steps
+    (``docs/results/exploration/lost_signal.md``): Spearman 0.80 with the true position error,
+    against 0.20 for the filter's own position std, and above 0.3 m a step's error exceeds
+    0.5 m in 97% of cases.
+
+    Args:
+        obs: one egocentric observation with the ring (keys ``wall_ranges`` ``(n,)`` and
+            ``proximity`` ``(n,)``).
+        proximity_range: ``r_p`` [m].
+
+    Raises:
+        ValueError: a key is missing, or the two ray counts differ (their angles would not
+            match).
+    """
+    if "wall_ranges" not in obs or PROXIMITY_KEY not in obs:
+        raise ValueError(
+            "wall_mismatch: needs the egocentric observation with the proximity ring "
+            f"(keys 'wall_ranges' and {PROXIMITY_KEY!r})"
+        )
+    est = np.asarray(obs["wall_ranges"], dtype=np.float64).reshape(-1)
+    ring = np.asarray(obs[PROXIMITY_KEY], dtype=np.float64).reshape(-1)
+    if est.shape != ring.shape:
+        raise ValueError(
+            f"wall_mismatch: {est.size} wall rays but {ring.size} ring rays; set "
+            "config['egocentric']['n_proximity'] equal to 'n_rays' so their angles match"
+        )
+    return float(np.mean(np.abs(np.minimum(est, float(proximity_range)) - ring)))
+
+
 __all__ = [
     "KEYS",
     "LANDMARK_FIELDS",
@@ -636,4 +672,5 @@ __all__ = [
     "observation_space",
     "observe",
     "sizes",
+    "wall_mismatch",
 ]
