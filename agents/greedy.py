@@ -181,6 +181,16 @@ class FrontierGrid:
         return np.asarray(cand[d2 <= radius * radius], dtype=np.intp)
 
 
+def _landmarks_in_world(pose: FloatArray, obs: dict[str, FloatArray]) -> FloatArray:
+    """``(F, 2)`` the belief observation's landmarks (estimated robot frame) in the world frame
+    of the estimated ``pose`` ``(3,)``."""
+    rel = np.asarray(obs["landmarks"], dtype=np.float64).reshape(-1, 2)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.asarray(
+        pose[:2] + np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], axis=1)
+    )
+
+
 @dataclass
 class _EnvState:
     """Per-env memory of the explorer (coverage and the current target)."""
@@ -435,12 +445,8 @@ class GreedyExplorer:
         if not seen.any():
             return None
         grid = self._grid(i)
-        rel = np.asarray(obs["landmarks"], dtype=np.float64).reshape(-1, 2)
         std = np.asarray(obs["landmark_std"], dtype=np.float64).reshape(-1, 2)
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        world_xy = pose[:2] + np.stack(
-            [c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], axis=1
-        )
+        world_xy = _landmarks_in_world(pose, obs)
         dist = np.hypot(*(world_xy - pose[:2]).T)
         score = np.where(seen & (dist > 2.0 * self.revisit_radius), std[:, 0] * std[:, 1], -np.inf)
         for j in np.argsort(-score):  # most uncertain first, skipping unreachable ones
@@ -513,9 +519,7 @@ class GreedyExplorer:
         if r is None:
             return False
         grid = self._grid(i)
-        rel = np.asarray(obs["landmarks"], dtype=np.float64).reshape(-1, 2)[old]
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        xy = pose[:2] + np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], 1)
+        xy = _landmarks_in_world(pose, obs)[old]
         best, best_cost = None, math.inf
         for p in xy:
             if math.hypot(p[0] - pose[0], p[1] - pose[1]) < 2.0 * self.revisit_radius:
