@@ -38,8 +38,8 @@ for autonomous exploration", CIRA 1997) adapted to a landmark map:
   first mapped before the signal was last below ``off`` (mapped while the estimate held;
   beyond ``2 * revisit_radius``), to re-observe it, and then explores on. One such target per
   spell. Measured on diagnostic seeds (``docs/results/exploration/lost_signal.md``): alone it
-  does not change the explorer's pose error; with the wall reflex, which survives lost spells,
-  it recovers about half of what they cost.
+  does not change the explorer's pose error (0.351 against 0.346 m); with the wall reflex,
+  which survives lost spells, it cuts the pose error from 0.497 to 0.397 m.
 
 It inherits the filter's errors, like the autopilot: a diverged estimate can steer it into a
 wall. It has stable-baselines3's ``predict(obs, state=None, episode_start=None,

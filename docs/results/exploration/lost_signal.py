@@ -9,26 +9,26 @@ evaluation run; the evaluation's env arguments, as ``crash_anatomy.py``):
 1. **A lost signal.** The egocentric observation holds 16 ranges to the known walls from the
    *estimated* pose (``wall_ranges``) and the proximity ring's 16 ranges from the *true* pose
    (``proximity``, capped at 2 m), along the same angles from the heading. Their mean absolute
-   difference (``wall_ranges`` capped at 2 m too) is zero when the estimate is right. Over the
+   difference (``wall_ranges`` capped at 2 m too; :func:`grr_env.observation.wall_mismatch`)
+   is zero when the estimate is right. Over the
    shipped policy's steps, how well does it rank the steps by the true position error, against
    the filter's own position std (``pose_std``)? Spearman correlation, and the AUC for "error
    above 0.5 m".
-2. **Relocalising on it.** A scripted rule on the greedy explorer: when the difference exceeds
-   0.3 m, head for the mapped landmark with the cheapest route among those first mapped before
-   the difference last was below 0.1 m (mapped while the estimate still held; beyond
+2. **Relocalising on it.** The explorer's Relocalising option (:mod:`agents.greedy`; the
+   ``greedy_relocalise`` base of :mod:`agents.residual`): when the difference exceeds 0.3 m,
+   head for the mapped landmark with the cheapest route among those first mapped before the
+   difference last was below 0.1 m (mapped while the estimate still held; beyond
    ``2 * revisit_radius``), by the explorer's own routes, once per lost spell. Run on the
    explorer alone and on the explorer with the wall reflex (:mod:`agents.reflex`), which
-   survives lost spells. The thresholds are set once from the first probe's scale (a
-   difference of 0.3 m flags a lost step with 97 % precision), not tuned on the outcome.
-
-The rule reaches into the explorer's planner (``_route_costs``, ``_route_to``, its state): it
-is a probe, not a shipped behaviour.
+   survives lost spells. The thresholds (``agents.residual.RELOCALISE_THRESHOLDS``) were set
+   once from the first probe's scale (a difference of 0.3 m flags a lost step with 97 %
+   precision), not tuned on the outcome. (Round 14 first ran this probe with the same rule
+   written out here; the shipped option reproduces its numbers.)
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -42,18 +42,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import crash_anatomy as ca
 
 from agents.evaluate import ENV_ID, model_policy
-from agents.reflex import WallReflex, reflex_wrapper
+from agents.reflex import REFLEX_SCALE, WallReflex
 from agents.residual import GreedyResidual
 from grr_env import metrics
+from grr_env.observation import wall_mismatch
 
 LOST = 0.5  #: position error [m] of a lost step
-ON, OFF = 0.3, 0.1  #: wall-range difference [m] that starts / ends a lost spell
-
-
-def mismatch(obs: dict[str, Any]) -> float:
-    """Mean |estimated-pose wall range - true-pose ring range| [m] over the 16 rays."""
-    est = np.minimum(np.asarray(obs["wall_ranges"], dtype=np.float64), 2.0)
-    return float(np.mean(np.abs(est - np.asarray(obs["proximity"], dtype=np.float64))))
+RING_RANGE = 2.0  #: the proximity ring's range cap [m] (EgoParams.proximity_range)
 
 
 def auc(score: np.ndarray, label: np.ndarray) -> float:
@@ -75,7 +70,7 @@ def signal_probe(seeds: range) -> list[str]:
         pol = spec.factory(env, s)
         done = False
         while not done:
-            mm.append(mismatch(obs))
+            mm.append(wall_mismatch(obs, RING_RANGE))
             std.append(float(np.hypot(*np.asarray(obs["pose_std"], dtype=np.float64)[:2])))
             a, _ = pol.predict(obs, state=None, episode_start=None, deterministic=True)
             obs, _, term, trunc, info = env.step(a)
@@ -102,87 +97,35 @@ def signal_probe(seeds: range) -> list[str]:
     return rows
 
 
-def _relocalise(
-    env: GreedyResidual, obs: dict[str, Any], first_seen: dict[int, int], last_good: int
-) -> bool:
-    """Point the explorer at the cheapest-route landmark mapped before ``last_good``."""
-    ex: Any = env._explorer
-    u: Any = env.unwrapped
-    bo = u.belief_observation(u.belief)
-    pose = np.asarray(bo["pose"], dtype=np.float64)
-    routes = ex._route_costs(0, pose)
-    cands = [j for j, t0 in first_seen.items() if t0 < last_good]
-    if routes is None or not cands:
-        return False
-    rel = np.asarray(bo["landmarks"], dtype=np.float64).reshape(-1, 2)  # estimated robot frame
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    xy = pose[:2] + np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], 1)
-    grid = ex._grid(0)
-    best: tuple[float, int] | None = None
-    for j in cands:
-        if math.hypot(*(xy[j] - pose[:2])) < 2.0 * ex.revisit_radius:
-            continue
-        k = grid.nearest_free(xy[j], radius=2.0)
-        if (
-            k is not None
-            and np.isfinite(routes.cost[k])
-            and (best is None or routes.cost[k] < best[0])
-        ):
-            best = (float(routes.cost[k]), int(k))
-    cells = None if best is None else ex._route_to(routes, best[1])
-    if cells is None:
-        return False
-    st = ex._states[0]
-    st.target, st.path, st.progress, st.revisit = (
-        cells[-1],
-        np.asarray(grid.centres[cells]),
-        0,
-        True,
-    )
-    env._plan(episode_start=False)
-    return True
-
-
 def drive(seeds: range, reflex: bool, relocalise: bool) -> dict[str, float]:
-    kw = ca._env_kwargs()
-    env: Any = (
-        reflex_wrapper(gym.make(ENV_ID, **kw))
-        if reflex
-        else GreedyResidual(gym.make(ENV_ID, **kw), scale=0.5)
+    """The explorer (residual 0) or the explorer with the wall reflex, with or without the
+    shipped relocalisation (``GreedyResidual(relocalise=True)``), over ``seeds``."""
+    env = GreedyResidual(
+        gym.make(ENV_ID, **ca._env_kwargs()),
+        scale=REFLEX_SCALE if reflex else 0.5,
+        relocalise=relocalise,
     )
     rfx = WallReflex.from_env(env) if reflex else None
     per_ep = []
     for seed in seeds:
         obs, _ = env.reset(seed=seed)
-        first_seen: dict[int, int] = {}
-        last_good, lost, spells, t = 0, False, 0, 0
         err: list[float] = []
         done = term = False
         info: dict[str, Any] = {}
         while not done:
-            u: Any = env.unwrapped
-            seen = np.asarray(u.belief_observation(u.belief)["landmark_seen"]) > 0.5
-            for j in np.flatnonzero(seen):
-                first_seen.setdefault(int(j), t)
-            d = mismatch(obs)
-            if d < OFF:
-                last_good, lost = t, False
-            elif relocalise and not lost and d > ON:
-                lost = True
-                spells += int(_relocalise(env, obs, first_seen, last_good))
             a = rfx.predict(obs)[0] if rfx is not None else np.zeros(2, dtype=np.float32)
             obs, _, term, trunc, info = env.step(a)
             done = bool(term or trunc)
             err.append(float(info["pose_error"]))
-            t += 1
         e = np.asarray(err)
+        ex: Any = env._explorer
         per_ep.append(
             (
                 metrics.run_rms(e),
                 bool(term),
                 int(info["n_seen"]),
                 int(np.count_nonzero(e > LOST)),
-                spells,
+                ex._states[0].relocalisations,
             )
         )
     v = np.asarray(per_ep, dtype=np.float64)
