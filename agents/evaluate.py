@@ -225,6 +225,34 @@ def baseline_env_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
     return kw
 
 
+def comparison_env_kwargs(env_kwargs: dict[str, Any], world: str) -> dict[str, Any]:
+    """A model's env arguments for comparing it with the baselines on ``world`` (a deep copy):
+    ``world`` set, and on ``"random"`` the env's default random worlds, whatever the model
+    trained on (a training ``config["random_world"]``, e.g. mirrored worlds, is dropped), so that
+    every model meets the same worlds. Give the baselines :func:`baseline_env_kwargs` of the
+    result, and run the model with :func:`with_env_kwargs` of it: passed to :func:`evaluate` as
+    ``env_kwargs`` it would be merged over the model's own and the dropped key would return."""
+    kw = copy.deepcopy(env_kwargs)
+    kw["world"] = world
+    kw.setdefault("config", {}).pop("random_world", None)
+    return kw
+
+
+def with_env_kwargs(spec: PolicySpec, env_kwargs: dict[str, Any]) -> PolicySpec:
+    """``spec`` run on exactly ``env_kwargs`` (a deep copy): its own env arguments *replaced*.
+
+    :func:`evaluate`'s ``env_kwargs`` are merged over the spec's own (:func:`merge_env_kwargs`),
+    so they can change a key but never remove one. Until round 15 the exploration harness
+    (``examples/evaluate_exploration.py``) removed the training ``config["random_world"]`` from
+    the override only; the model's own copy survived the merge, and every model ran on mirrored
+    random worlds while its greedy pair ran on the default ones: different worlds and, since the
+    mirror is a draw of the world's generator, different noise on every episode. A comparison
+    of a model with a baseline must run the model through this."""
+    from dataclasses import replace
+
+    return replace(spec, env_kwargs=copy.deepcopy(env_kwargs))
+
+
 def model_policy(
     path: str | Path, algo: str | None = None, deterministic: bool = True
 ) -> PolicySpec:
@@ -354,7 +382,9 @@ def evaluate(
         spec: a :class:`PolicySpec`, a baseline name or a model path.
         episodes: episode count (seeds ``seed, seed + 1, ...``).
         seed: first episode seed.
-        env_kwargs: ``gym.make("GRRSlam-v0", ...)`` arguments over the policy's.
+        env_kwargs: ``gym.make("GRRSlam-v0", ...)`` arguments merged over the policy's
+            (:func:`merge_env_kwargs`: they change keys, they cannot remove one; to run a
+            policy on exactly some arguments, pass :func:`with_env_kwargs` of it).
         progress: called after each episode with its index and result.
     """
     if not isinstance(spec, PolicySpec):
@@ -518,6 +548,7 @@ __all__ = [
     "PolicySpec",
     "baseline",
     "baseline_env_kwargs",
+    "comparison_env_kwargs",
     "equal_time_pose_rms",
     "evaluate",
     "evaluate_paired",
@@ -528,4 +559,5 @@ __all__ = [
     "paired_differences",
     "resolve_policy",
     "run_episode",
+    "with_env_kwargs",
 ]

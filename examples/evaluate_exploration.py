@@ -54,6 +54,13 @@ MODEL = Path("agents/pretrained/exploration")
 #: code changes what it does (the reflex's 2: direction of travel and the sin turning radius).
 BASELINE_VERSIONS: dict[str, int] = {"greedy": 1, "random": 1, "reflex": 2}
 
+#: Part of the cache key of every random-world run of a model or the reflex. 2 (round 15): they
+#: run on exactly their greedy pair's worlds. Before, the model's training
+#: ``config["random_world"]`` (mirrored worlds) survived the merge of env arguments
+#: (:func:`agents.evaluate.with_env_kwargs`), so those runs met other worlds and other noise
+#: than greedy's on every episode; their cache files are not reused.
+PAIRING_VERSION = 2
+
 #: (metric, label, format) rows of the tables.
 ROWS: tuple[tuple[str, str, str], ...] = (
     ("landmarks", "landmarks discovered", ".1f"),
@@ -70,7 +77,14 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
-    from agents.evaluate import baseline_env_kwargs, evaluate, model_policy, resolve_policy
+    from agents.evaluate import (
+        baseline_env_kwargs,
+        comparison_env_kwargs,
+        evaluate,
+        model_policy,
+        resolve_policy,
+        with_env_kwargs,
+    )
 
     label, policy, world, episodes, seed, resampler = args
     t0 = time.perf_counter()
@@ -79,22 +93,26 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
         from agents.reflex import reflex_policy
 
         spec = reflex_policy(_model_env_kwargs(MODEL_PATH[0]))
-        kw = json.loads(json.dumps(spec.env_kwargs))
+        own = spec.env_kwargs
+    elif baseline:
+        spec = resolve_policy(policy)
+        own = _model_env_kwargs(MODEL_PATH[0])
     else:
-        spec = resolve_policy(policy) if baseline else model_policy(policy)
-        kw = json.loads(
-            json.dumps(_model_env_kwargs(MODEL_PATH[0]) if baseline else spec.env_kwargs)
-        )
+        spec = model_policy(policy)
+        own = spec.env_kwargs
+    # Random worlds are the env's default ones, whatever the training distribution was (a model
+    # may train on mirrored or wider worlds, ``config["random_world"]``): one table for all
+    # models, and every policy on exactly the worlds (and noise) of its greedy pair.
+    kw = comparison_env_kwargs(json.loads(json.dumps(own)), world)
     if policy in ("greedy", "random"):  # the same env and rewards, the belief observation
         kw = baseline_env_kwargs(kw)
-    kw["world"] = world
-    # Evaluated on the env's default random worlds, whatever the training distribution was
-    # (a model may train on wider worlds, ``config["random_world"]``): one table for all models.
-    kw.setdefault("config", {}).pop("random_world", None)
     if resampler is not None:
         kw["resampler"] = resampler
+    spec = with_env_kwargs(spec, kw)  # replaced, not merged: a dropped key stays dropped
     key = {"policy": policy, "env_kwargs": kw, "episodes": episodes, "seed": seed,
            "version": BASELINE_VERSIONS.get(policy)}
+    if world == "random" and policy not in ("greedy", "random"):
+        key["pairing"] = PAIRING_VERSION
     if not baseline:  # a model is keyed by its files' contents, not by where it lies
         key["policy"] = "model " + _model_digest(policy)
     digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
@@ -104,7 +122,9 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
         doc = json.loads(cache.read_text())
         if doc.get("key") == key:  # the same policy, env, episodes and seed: reuse it
             return dict(doc["result"])
-    rep = evaluate(spec, episodes, seed, env_kwargs=kw)
+    rep = evaluate(spec, episodes, seed)
+    if rep.env_kwargs != kw:  # the pairing depends on it: never report a mismatched run
+        raise RuntimeError(f"{label}: evaluated on {rep.env_kwargs}, expected {kw}")
     result = {
         "label": label,
         "episodes": [e.as_dict() for e in rep.episodes],
