@@ -1,0 +1,137 @@
+"""A policy compared with the greedy explorer meets greedy's worlds and noise (issue 13, round 15).
+
+Until round 15 the exploration harness (``examples/evaluate_exploration.py``) passed a model's env
+arguments, with the training ``config["random_world"]`` dropped, as :func:`agents.evaluate.
+evaluate`'s ``env_kwargs``; those are merged over the model's own, so the dropped key came back,
+and every model ran on mirrored random worlds (other worlds, other noise) while greedy ran on the
+default ones. These tests pin the fix: a policy that is greedy (a residual of zero on the
+explorer) run the harness's way gives greedy's episodes step for step, and the old way does not.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib.util
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from agents.evaluate import (
+    PolicySpec,
+    baseline_env_kwargs,
+    comparison_env_kwargs,
+    evaluate,
+    merge_env_kwargs,
+    resolve_policy,
+    with_env_kwargs,
+)
+from agents.residual import GreedyResidual
+
+ROOT = Path(__file__).resolve().parents[1]
+SEED = 4242
+#: Short episodes keep the test fast; the pairing is decided in the first steps.
+MAX_STEPS = 120
+
+#: A model's env arguments as training leaves them: egocentric observation with the proximity
+#: ring, and mirrored training worlds (always mirrored here, so the old path cannot match by
+#: chance).
+MODEL_KW: dict[str, Any] = {
+    "world": "random",
+    "config": {
+        "observation": "egocentric",
+        "egocentric": {"n_proximity": 16},
+        "random_world": {"mirror_probability": 1.0},
+        "max_steps": MAX_STEPS,
+    },
+}
+
+
+class _Zero:
+    """A residual policy that never corrects the explorer: the agent is greedy."""
+
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
+        return np.zeros(2, dtype=np.float32), state
+
+
+def _zero_residual_spec() -> PolicySpec:
+    return PolicySpec(
+        name="zero-residual",
+        factory=lambda env, seed: _Zero(),
+        env_kwargs=copy.deepcopy(MODEL_KW),
+        wrapper=lambda env: GreedyResidual(env, scale=0.5),
+    )
+
+
+def _errors(report: Any) -> list[tuple[float, ...]]:
+    return [e.pose_errors for e in report.episodes]
+
+
+def test_comparison_env_kwargs_drops_the_training_worlds_and_copies() -> None:
+    kw = comparison_env_kwargs(MODEL_KW, "paper")
+    assert kw["world"] == "paper"
+    assert "random_world" not in kw["config"]
+    assert kw["config"]["egocentric"] == {"n_proximity": 16}
+    assert MODEL_KW["config"]["random_world"] == {"mirror_probability": 1.0}  # input untouched
+    kw["config"]["egocentric"]["n_proximity"] = 3
+    assert MODEL_KW["config"]["egocentric"]["n_proximity"] == 16
+
+
+def test_merge_cannot_remove_a_key_but_with_env_kwargs_replaces() -> None:
+    spec = _zero_residual_spec()
+    kw = comparison_env_kwargs(spec.env_kwargs, "random")
+    merged = merge_env_kwargs(spec.env_kwargs, kw)
+    assert merged["config"]["random_world"] == {"mirror_probability": 1.0}
+    replaced = with_env_kwargs(spec, kw)
+    assert replaced.env_kwargs == kw
+    assert replaced.env_kwargs is not kw
+    assert spec.env_kwargs == MODEL_KW  # the spec itself is not changed
+
+
+def test_a_greedy_policy_run_for_comparison_meets_greedys_episodes() -> None:
+    spec = _zero_residual_spec()
+    kw = comparison_env_kwargs(spec.env_kwargs, "random")
+    greedy = evaluate(resolve_policy("greedy"), 3, SEED, env_kwargs=baseline_env_kwargs(kw))
+    paired = evaluate(with_env_kwargs(spec, kw), 3, SEED)
+    assert paired.env_kwargs == kw
+    assert _errors(paired) == _errors(greedy)
+    assert [e.landmarks for e in paired.episodes] == [e.landmarks for e in greedy.episodes]
+    # the pre-round-15 way: the training worlds come back through the merge
+    old = evaluate(spec, 3, SEED, env_kwargs=kw)
+    assert old.env_kwargs["config"]["random_world"] == {"mirror_probability": 1.0}
+    assert all(a[:5] != b[:5] for a, b in zip(_errors(old), _errors(greedy), strict=True))
+
+
+def _harness() -> Any:
+    path = ROOT / "examples" / "evaluate_exploration.py"
+    spec = importlib.util.spec_from_file_location("_evaluate_exploration", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("world", ["random", "paper"])
+def test_the_harness_runs_the_reflex_on_greedys_env(world: str, tmp_path: Path) -> None:
+    """The harness's reflex job (a policy with the model's env arguments and the proximity ring)
+    and its greedy job differ only in the observation, and start on the same steps."""
+    h = _harness()
+    h._init(str(ROOT / "agents" / "pretrained" / "exploration"), str(tmp_path))
+    seed = 27000  # a start far from walls: the reflex passes greedy's first actions through
+    reflex = h._job((f"{world}/reflex", "reflex", world, 1, seed, None))
+    greedy = h._job((f"{world}/greedy", "greedy", world, 1, seed, None))
+    rk, gk = copy.deepcopy(reflex["env_kwargs"]), copy.deepcopy(greedy["env_kwargs"])
+    assert "random_world" not in rk["config"]
+    for k in (rk, gk):
+        k["config"].pop("observation")
+        k["config"].pop("egocentric", None)
+    assert rk == gk
+    assert reflex["pose_errors"][0][:5] == greedy["pose_errors"][0][:5]
+    # cached under the pairing version: a rerun reads the same result back
+    again = h._job((f"{world}/reflex", "reflex", world, 1, seed, None))
+    assert again["episodes"] == reflex["episodes"]
