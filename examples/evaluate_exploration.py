@@ -9,10 +9,10 @@ Run from the project root (the shipped policy by default)::
 
 Forty episodes do not separate a policy that is level with the explorer from one slightly better
 or worse (the paired spread is about 8 landmarks per episode): the README pools several sets
-(``examples/pool_exploration.py``); sets 1000+ to 21000+ are in ``docs/results/exploration/``.
+(``examples/pool_exploration.py``); sets 1000+ to 30000+ are in ``docs/results/exploration/``.
 
 What it runs, all with the model's own env settings (filter, resampler, particles, reward) and
-episode seeds ``seed, seed + 1, ...`` (default 28000, the first set no evaluation has used; any
+episode seeds ``seed, seed + 1, ...`` (default 31000, the first set no evaluation has used; any
 seed below 100,000 is outside training, whose envs are seeded once and then run on, and
 validation, seeds 100,000+):
 
@@ -264,7 +264,7 @@ def main() -> None:
     ap.add_argument("--random-episodes", type=int, default=40)
     ap.add_argument("--paper-episodes", type=int, default=10)
     ap.add_argument("--filter-episodes", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=28000)
+    ap.add_argument("--seed", type=int, default=31000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None,
                     help="output directory (default docs/results/exploration/seeds<seed>)")
