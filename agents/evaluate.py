@@ -238,6 +238,24 @@ def comparison_env_kwargs(env_kwargs: dict[str, Any], world: str) -> dict[str, A
     return kw
 
 
+def episode_env_kwargs(
+    env_kwargs: dict[str, Any], drop_observation: bool = False
+) -> dict[str, Any]:
+    """The env arguments that decide an episode's world and noise (a deep copy): off random
+    worlds without a ``config["random_world"]`` block (unused there), and with
+    ``drop_observation`` without ``config["observation"]`` and ``config["egocentric"]`` (a
+    policy and greedy read different observations of the same episode). Two runs are paired by
+    seed iff these agree."""
+    out = copy.deepcopy(dict(env_kwargs))
+    cfg = out.setdefault("config", {})
+    if out.get("world", "paper") != "random":
+        cfg.pop("random_world", None)
+    if drop_observation:
+        cfg.pop("observation", None)
+        cfg.pop("egocentric", None)
+    return out
+
+
 def with_env_kwargs(spec: PolicySpec, env_kwargs: dict[str, Any]) -> PolicySpec:
     """``spec`` run on exactly ``env_kwargs`` (a deep copy): its own env arguments *replaced*.
 
@@ -549,6 +567,7 @@ __all__ = [
     "baseline",
     "baseline_env_kwargs",
     "comparison_env_kwargs",
+    "episode_env_kwargs",
     "equal_time_pose_rms",
     "evaluate",
     "evaluate_paired",

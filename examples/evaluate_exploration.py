@@ -258,6 +258,22 @@ def _reflex_table(done: dict[str, dict[str, Any]], lines: list[str]) -> dict[str
     return out
 
 
+def _check_pairs(done: dict[str, dict[str, Any]]) -> None:
+    """Every run of a world met greedy's episodes (its env arguments but for the observation),
+    cached results included; ``SystemExit`` naming the run otherwise."""
+    from agents.evaluate import episode_env_kwargs
+
+    for world in ("random", "paper"):
+        if f"{world}/greedy" not in done:
+            continue
+        gr = episode_env_kwargs(done[f"{world}/greedy"]["env_kwargs"], drop_observation=True)
+        for other in ("policy", "random", "reflex"):
+            run = done.get(f"{world}/{other}")
+            if run is not None and episode_env_kwargs(run["env_kwargs"], True) != gr:
+                raise SystemExit(f"{world}/{other}: not run on greedy's episodes "
+                                 f"({run['env_kwargs']} against {gr})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model", default=str(MODEL))
@@ -305,6 +321,7 @@ def main() -> None:
     with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(m, args.cache)) as pool:
         done = {r["label"]: r for r in pool.map(_job, jobs)}
     wall = time.perf_counter() - t0
+    _check_pairs(done)
     if args.only_baselines:
         print(f"cached {', '.join(done)} in {args.cache} ({wall:.0f} s)")
         return

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.evaluate import episode_env_kwargs
+
 
 def _episodes(doc: dict[str, Any], label: str) -> list[dict[str, Any]]:
     return list(doc["runs"][label]["episodes"])
@@ -44,21 +46,6 @@ def _pool(docs: list[dict[str, Any]], label: str) -> list[dict[str, Any]]:
 
 def _v(eps: list[dict[str, Any]], metric: str) -> np.ndarray:
     return np.array([float(e[metric]) for e in eps], dtype=np.float64)
-
-
-def _world_kwargs(kw: dict[str, Any], drop_observation: bool = False) -> dict[str, Any]:
-    """The env arguments that decide an episode's world and noise: on the paper world without a
-    ``config["random_world"]`` block (it has no effect there; paper-world runs of models before
-    round 15 recorded the model's), and with ``drop_observation`` without the observation keys
-    (a policy and greedy read different observations of the same episode)."""
-    out = json.loads(json.dumps(kw))
-    cfg = out.setdefault("config", {})
-    if out.get("world") == "paper":
-        cfg.pop("random_world", None)
-    if drop_observation:
-        cfg.pop("observation", None)
-        cfg.pop("egocentric", None)
-    return dict(out)
 
 
 def _check_paired(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> None:
@@ -80,21 +67,25 @@ def main() -> None:
             raise SystemExit(f"{f}: not found (run examples/evaluate_exploration.py --out {d})")
         docs.append(json.loads(f.read_text()))
     for label in ("random/policy", "paper/policy"):
-        kws = {json.dumps(_world_kwargs(d["runs"][label]["env_kwargs"]), sort_keys=True)
+        kws = {json.dumps(episode_env_kwargs(d["runs"][label]["env_kwargs"]), sort_keys=True)
                for d in docs}
         if len(kws) != 1:
             raise SystemExit(f"{label}: the sets were run with different env arguments (models)")
     for d, path in zip(docs, args.dirs, strict=True):
         for world in ("random", "paper"):
-            pol, gr = (_world_kwargs(d["runs"][f"{world}/{p}"]["env_kwargs"], drop_observation=True)
-                       for p in ("policy", "greedy"))
-            if pol != gr:
-                raise SystemExit(
-                    f"{path}: {world}/policy and {world}/greedy ran on different env arguments "
-                    f"({pol} against {gr}), so their episodes are not paired; re-run "
-                    "evaluate_exploration.py (before round 15 it ran models on their training "
-                    "random worlds)"
-                )
+            gr = episode_env_kwargs(d["runs"][f"{world}/greedy"]["env_kwargs"], True)
+            for other in ("policy", "random", "reflex"):
+                run = d["runs"].get(f"{world}/{other}")
+                if run is None:
+                    continue
+                kw = episode_env_kwargs(run["env_kwargs"], True)
+                if kw != gr:
+                    raise SystemExit(
+                        f"{path}: {world}/{other} and {world}/greedy ran on different env "
+                        f"arguments ({kw} against {gr}), so their episodes are not paired; "
+                        "re-run evaluate_exploration.py (before round 15 it ran models on "
+                        "their training random worlds)"
+                    )
     for d, path in zip(docs, args.dirs, strict=True):
         if "equal_time_pose_rms" not in d["summary"]["random"]:
             raise SystemExit(f"{path}: no per-episode equal-time errors (re-run "

@@ -23,6 +23,7 @@ from agents.evaluate import (
     PolicySpec,
     baseline_env_kwargs,
     comparison_env_kwargs,
+    episode_env_kwargs,
     evaluate,
     merge_env_kwargs,
     resolve_policy,
@@ -135,3 +136,73 @@ def test_the_harness_runs_the_reflex_on_greedys_env(world: str, tmp_path: Path) 
     # cached under the pairing version: a rerun reads the same result back
     again = h._job((f"{world}/reflex", "reflex", world, 1, seed, None))
     assert again["episodes"] == reflex["episodes"]
+
+
+def test_episode_env_kwargs_keeps_what_decides_the_episode() -> None:
+    kw = comparison_env_kwargs(MODEL_KW, "random")
+    assert episode_env_kwargs(kw, drop_observation=True) == episode_env_kwargs(
+        baseline_env_kwargs(kw), drop_observation=True
+    )
+    assert episode_env_kwargs(MODEL_KW) != episode_env_kwargs(kw)  # mirrored training worlds
+    paper = {**copy.deepcopy(MODEL_KW), "world": "paper"}
+    assert "random_world" not in episode_env_kwargs(paper)["config"]  # unused off random worlds
+    assert episode_env_kwargs(kw, True) != episode_env_kwargs({**kw, "resampler": "grr"}, True)
+
+
+def test_the_harness_runs_a_model_on_greedys_episodes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The model branch of the harness (where the bug was): a zero-residual "model" trained on
+    mirrored worlds meets greedy's episodes step for step, and a cache file written under the
+    pre-round-15 key is not read back."""
+    import json
+
+    import agents.evaluate as ev
+
+    h = _harness()
+    h._init("zero-model", str(tmp_path))
+    monkeypatch.setattr(ev, "model_policy", lambda path: _zero_residual_spec())
+    monkeypatch.setattr(h, "_model_digest", lambda path: "0" * 40)
+    monkeypatch.setattr(h, "_model_env_kwargs", lambda path: copy.deepcopy(MODEL_KW))
+    # a stale unpaired result under the old key (no "pairing" field) must not be reused
+    old_key = {"policy": "model " + "0" * 40, "env_kwargs": comparison_env_kwargs(MODEL_KW,
+               "random"), "episodes": 2, "seed": SEED, "version": None}
+    import hashlib
+
+    digest = hashlib.sha1(json.dumps(old_key, sort_keys=True).encode()).hexdigest()
+    stale = {"label": "random/policy", "episodes": [], "pose_errors": [], "env_kwargs": {},
+             "seconds": -1.0}
+    (tmp_path / f"random_policy_{SEED}_2_{digest[:12]}.json").write_text(
+        json.dumps({"key": old_key, "result": stale})
+    )
+    pol = h._job(("random/policy", "zero-model", "random", 2, SEED, None))
+    gr = h._job(("random/greedy", "greedy", "random", 2, SEED, None))
+    assert pol["seconds"] >= 0
+    assert pol["pose_errors"] == gr["pose_errors"]
+    h._check_pairs({"random/policy": pol, "random/greedy": gr})  # does not raise
+    cached = [json.loads(f.read_text()) for f in tmp_path.glob("random_policy_*.json")]
+    assert sorted(d["key"].get("pairing", 0) for d in cached) == [0, h.PAIRING_VERSION]
+
+
+def test_the_pool_refuses_unpaired_sets(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import json
+
+    path = ROOT / "examples" / "pool_exploration.py"
+    spec = importlib.util.spec_from_file_location("_pool_exploration", path)
+    assert spec is not None and spec.loader is not None
+    pool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pool)
+    kw = comparison_env_kwargs(MODEL_KW, "random")
+    runs = {
+        "random/policy": {"env_kwargs": MODEL_KW, "episodes": []},  # the old harness's record
+        "random/greedy": {"env_kwargs": baseline_env_kwargs(kw), "episodes": []},
+        "paper/policy": {"env_kwargs": comparison_env_kwargs(MODEL_KW, "paper"), "episodes": []},
+        "paper/greedy": {"env_kwargs": baseline_env_kwargs(comparison_env_kwargs(MODEL_KW,
+                         "paper")), "episodes": []},
+    }
+    d = tmp_path / "seeds1"
+    d.mkdir()
+    (d / "results.json").write_text(json.dumps({"summary": {}, "runs": runs}))
+    monkeypatch.setattr(sys, "argv", ["pool", str(d), "--out", str(tmp_path / "out")])
+    with pytest.raises(SystemExit, match="random/policy and random/greedy ran on different"):
+        pool.main()
