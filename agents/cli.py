@@ -47,7 +47,9 @@ def _add_env_args(p: argparse.ArgumentParser, resampler_help: str) -> None:
         "--env-config",
         type=_json_object,
         default=None,
-        help='JSON object merged into the env config, e.g. \'{"reward": {"step": -0.01}}\'',
+        help='JSON object merged into the env config, e.g. \'{"reward": {"step": -0.01}}\'; '
+        "with evaluate, null removes a model's own setting (e.g. '{\"random_world\": null}': "
+        "the env's default random worlds for a model trained on other ones)",
     )
 
 

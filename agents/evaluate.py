@@ -260,7 +260,7 @@ def with_env_kwargs(spec: PolicySpec, env_kwargs: dict[str, Any]) -> PolicySpec:
     """``spec`` run on exactly ``env_kwargs`` (a deep copy): its own env arguments *replaced*.
 
     :func:`evaluate`'s ``env_kwargs`` are merged over the spec's own (:func:`merge_env_kwargs`),
-    so they can change a key but never remove one. Until round 15 the exploration harness
+    so a key they leave out stays the spec's. Until round 15 the exploration harness
     (``examples/evaluate_exploration.py``) removed the training ``config["random_world"]`` from
     the override only; the model's own copy survived the merge, and every model ran on mirrored
     random worlds while its greedy pair ran on the default ones: different worlds and, since the
@@ -364,14 +364,25 @@ def merge_env_kwargs(
     base: dict[str, Any] | None, override: dict[str, Any] | None
 ) -> dict[str, Any]:
     """``override`` over ``base`` (``gym.make`` arguments); their ``config`` dicts are merged
-    key by key, and the config's nested dicts (``reward``, ``sim``, ...) one level deeper."""
+    key by key, and the config's nested dicts (``reward``, ``sim``, ...) one level deeper.
+
+    A ``None`` value in ``override``, at any of these levels, *removes* the key, so the env's
+    default applies: ``{"config": {"random_world": None}}`` runs a model trained on mirrored
+    worlds on the env's default random worlds (``grr-slam evaluate MODEL --env-config
+    '{"random_world": null}'``). Every env default that is itself ``None`` (``max_steps``)
+    means the same either way."""
     out = copy.deepcopy(dict(base or {}))
     for key, value in (override or {}).items():
-        if key == "config" and isinstance(out.get("config"), dict) and isinstance(value, dict):
+        if value is None:
+            out.pop(key, None)
+        elif key == "config" and isinstance(out.get("config"), dict) and isinstance(value, dict):
             cfg = out["config"]
             for ck, cv in value.items():
-                if isinstance(cfg.get(ck), dict) and isinstance(cv, dict):
-                    cfg[ck] = {**cfg[ck], **copy.deepcopy(cv)}
+                if cv is None:
+                    cfg.pop(ck, None)
+                elif isinstance(cfg.get(ck), dict) and isinstance(cv, dict):
+                    merged = {**cfg[ck], **copy.deepcopy(cv)}
+                    cfg[ck] = {k: v for k, v in merged.items() if v is not None}
                 else:
                     cfg[ck] = copy.deepcopy(cv)
         else:
@@ -401,8 +412,8 @@ def evaluate(
         episodes: episode count (seeds ``seed, seed + 1, ...``).
         seed: first episode seed.
         env_kwargs: ``gym.make("GRRSlam-v0", ...)`` arguments merged over the policy's
-            (:func:`merge_env_kwargs`: they change keys, they cannot remove one; to run a
-            policy on exactly some arguments, pass :func:`with_env_kwargs` of it).
+            (:func:`merge_env_kwargs`: a ``None`` value removes a key; to run a policy on
+            exactly some arguments, pass :func:`with_env_kwargs` of it).
         progress: called after each episode with its index and result.
     """
     if not isinstance(spec, PolicySpec):

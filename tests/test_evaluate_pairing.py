@@ -206,3 +206,20 @@ def test_the_pool_refuses_unpaired_sets(tmp_path: Path, monkeypatch: pytest.Monk
     monkeypatch.setattr(sys, "argv", ["pool", str(d), "--out", str(tmp_path / "out")])
     with pytest.raises(SystemExit, match="random/policy and random/greedy ran on different"):
         pool.main()
+
+
+def test_a_null_override_removes_a_key_and_restores_greedys_worlds() -> None:
+    """``grr-slam evaluate MODEL --env-config '{"random_world": null}'``: a ``None`` value in
+    ``evaluate``'s override removes the model's own setting, at every merge level."""
+    base = {"world": "random", "resampler": "grr",
+            "config": {"random_world": {"mirror_probability": 1.0}, "reward": {"accuracy": 0.2,
+                                                                              "step": 0.0}}}
+    out = merge_env_kwargs(base, {"resampler": None, "config": {"random_world": None,
+                                                                "reward": {"accuracy": None}}})
+    assert out == {"world": "random", "config": {"reward": {"step": 0.0}}}
+    spec = _zero_residual_spec()
+    rep = evaluate(spec, 2, SEED, env_kwargs={"config": {"random_world": None}})
+    assert "random_world" not in rep.env_kwargs["config"]
+    greedy = evaluate(resolve_policy("greedy"), 2, SEED,
+                      env_kwargs=baseline_env_kwargs(comparison_env_kwargs(MODEL_KW, "random")))
+    assert _errors(rep) == _errors(greedy)
