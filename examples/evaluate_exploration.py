@@ -356,7 +356,8 @@ def main() -> None:
     (args.out / "results.md").write_text(text)
     runs = {k: {kk: vv for kk, vv in v.items() if kk != "pose_errors"} for k, v in done.items()}
     (args.out / "results.json").write_text(  # without the per-step errors (megabytes)
-        json.dumps({"summary": summary, "runs": runs}, indent=1, default=str) + "\n"
+        json.dumps({"model": {"path": m, "sha1": _model_digest(m)}, "summary": summary,
+                    "runs": runs}, indent=1, default=str) + "\n"
     )
     print(f"wrote {args.out / 'results.md'} and {args.out / 'results.json'}")
 

@@ -66,6 +66,10 @@ def main() -> None:
         if not f.is_file():
             raise SystemExit(f"{f}: not found (run examples/evaluate_exploration.py --out {d})")
         docs.append(json.loads(f.read_text()))
+    models = {d["model"]["sha1"] for d in docs if "model" in d}  # recorded since round 15
+    if len(models) > 1:
+        raise SystemExit(f"the sets evaluated {len(models)} different models "
+                         f"({', '.join(sorted(m[:12] for m in models))})")
     for label in ("random/policy", "paper/policy"):
         kws = {json.dumps(episode_env_kwargs(d["runs"][label]["env_kwargs"]), sort_keys=True)
                for d in docs}

@@ -223,3 +223,25 @@ def test_a_null_override_removes_a_key_and_restores_greedys_worlds() -> None:
     greedy = evaluate(resolve_policy("greedy"), 2, SEED,
                       env_kwargs=baseline_env_kwargs(comparison_env_kwargs(MODEL_KW, "random")))
     assert _errors(rep) == _errors(greedy)
+
+
+def test_the_pool_refuses_sets_of_different_models(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import json
+
+    path = ROOT / "examples" / "pool_exploration.py"
+    spec = importlib.util.spec_from_file_location("_pool_exploration2", path)
+    assert spec is not None and spec.loader is not None
+    pool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pool)
+    dirs = []
+    for i, sha in enumerate(("a" * 40, "b" * 40)):
+        d = tmp_path / f"seeds{i}"
+        d.mkdir()
+        doc = {"model": {"path": f"m{i}", "sha1": sha}, "summary": {}, "runs": {}}
+        (d / "results.json").write_text(json.dumps(doc))
+        dirs.append(str(d))
+    monkeypatch.setattr(sys, "argv", ["pool", *dirs, "--out", str(tmp_path / "out")])
+    with pytest.raises(SystemExit, match="2 different models"):
+        pool.main()

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.evaluate import episode_env_kwargs
 from grr_env.study.stats import paired_mean_difference
 
 HERE = Path(__file__).resolve().parent
@@ -47,6 +48,10 @@ def load(root: Path) -> dict[str, np.ndarray]:
         pol, gre = d["runs"]["random/policy"]["episodes"], d["runs"]["random/greedy"]["episodes"]
         if [e["seed"] for e in pol] != [e["seed"] for e in gre] or len(et["policy"]) != len(pol):
             raise SystemExit(f"{f}: the policy's and greedy's episodes are not paired")
+        if episode_env_kwargs(d["runs"]["random/policy"]["env_kwargs"], True) != \
+                episode_env_kwargs(d["runs"]["random/greedy"]["env_kwargs"], True):
+            raise SystemExit(f"{f}: the policy and greedy ran on different env arguments (a "
+                             "record of the harness before round 15): not paired")
         for i, (p, g) in enumerate(zip(pol, gre, strict=True)):
             cols["p_crash"].append(p["collided"])
             cols["g_crash"].append(g["collided"])
