@@ -3,8 +3,10 @@
     .venv/bin/python docs/results/exploration/residual_action.py --episodes 40 \
         --out docs/results/exploration/residual_action.md
 
-Runs ``agents/pretrained/exploration`` (deterministic actions) on random-world episodes with
-seeds 900000+ (used by no training, validation or evaluation run) and reports, per step, the
+Runs ``agents/pretrained/exploration`` (deterministic actions) on random-world episodes of its
+training distribution (``cfg.make_single_env()``: mirrored at random; no baseline runs beside
+it, so nothing is paired) with seeds 900000+ (used by no training, validation or evaluation
+run) and reports, per step, the
 residual's change of the explorer's proposal (``info["applied_action"] - info["base_action"]``,
 in the env's action units: speed -1 = stopped, +1 = full speed (1 m/s), so 0.02 is 0.01 m/s;
 steering +-1 = +-30 degrees, so 0.1 is 3 degrees), overall and split by
