@@ -44,7 +44,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -256,6 +256,24 @@ def episode_env_kwargs(
     return out
 
 
+def unpaired_runs(runs: dict[str, dict[str, Any]]) -> list[str]:
+    """Labels ``"{world}/{policy}"`` of the runs in ``runs`` (label -> a run's dict with its
+    ``env_kwargs``, as the exploration harness records them) whose episodes are not greedy's
+    on the same world: their :func:`episode_env_kwargs` but for the observation differ from
+    ``"{world}/greedy"``'s. Worlds without a greedy run are not checked."""
+    bad: list[str] = []
+    for world in ("random", "paper"):
+        greedy = runs.get(f"{world}/greedy")
+        if greedy is None:
+            continue
+        ref = episode_env_kwargs(greedy["env_kwargs"], drop_observation=True)
+        for other in ("policy", "random", "reflex"):
+            run = runs.get(f"{world}/{other}")
+            if run is not None and episode_env_kwargs(run["env_kwargs"], True) != ref:
+                bad.append(f"{world}/{other}")
+    return bad
+
+
 def with_env_kwargs(spec: PolicySpec, env_kwargs: dict[str, Any]) -> PolicySpec:
     """``spec`` run on exactly ``env_kwargs`` (a deep copy): its own env arguments *replaced*.
 
@@ -266,8 +284,6 @@ def with_env_kwargs(spec: PolicySpec, env_kwargs: dict[str, Any]) -> PolicySpec:
     random worlds while its greedy pair ran on the default ones: different worlds and, since the
     mirror is a draw of the world's generator, different noise on every episode. A comparison
     of a model with a baseline must run the model through this."""
-    from dataclasses import replace
-
     return replace(spec, env_kwargs=copy.deepcopy(env_kwargs))
 
 
@@ -589,5 +605,6 @@ __all__ = [
     "paired_differences",
     "resolve_policy",
     "run_episode",
+    "unpaired_runs",
     "with_env_kwargs",
 ]

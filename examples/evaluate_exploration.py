@@ -260,18 +260,12 @@ def _reflex_table(done: dict[str, dict[str, Any]], lines: list[str]) -> dict[str
 
 def _check_pairs(done: dict[str, dict[str, Any]]) -> None:
     """Every run of a world met greedy's episodes (its env arguments but for the observation),
-    cached results included; ``SystemExit`` naming the run otherwise."""
-    from agents.evaluate import episode_env_kwargs
+    cached results included; ``SystemExit`` naming the runs otherwise."""
+    from agents.evaluate import unpaired_runs
 
-    for world in ("random", "paper"):
-        if f"{world}/greedy" not in done:
-            continue
-        gr = episode_env_kwargs(done[f"{world}/greedy"]["env_kwargs"], drop_observation=True)
-        for other in ("policy", "random", "reflex"):
-            run = done.get(f"{world}/{other}")
-            if run is not None and episode_env_kwargs(run["env_kwargs"], True) != gr:
-                raise SystemExit(f"{world}/{other}: not run on greedy's episodes "
-                                 f"({run['env_kwargs']} against {gr})")
+    bad = unpaired_runs(done)
+    if bad:
+        raise SystemExit(f"{', '.join(bad)}: not run on greedy's episodes")
 
 
 def main() -> None:

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.evaluate import episode_env_kwargs
+from agents.evaluate import episode_env_kwargs, unpaired_runs
 
 
 def _episodes(doc: dict[str, Any], label: str) -> list[dict[str, Any]]:
@@ -76,20 +76,13 @@ def main() -> None:
         if len(kws) != 1:
             raise SystemExit(f"{label}: the sets were run with different env arguments (models)")
     for d, path in zip(docs, args.dirs, strict=True):
-        for world in ("random", "paper"):
-            gr = episode_env_kwargs(d["runs"][f"{world}/greedy"]["env_kwargs"], True)
-            for other in ("policy", "random", "reflex"):
-                run = d["runs"].get(f"{world}/{other}")
-                if run is None:
-                    continue
-                kw = episode_env_kwargs(run["env_kwargs"], True)
-                if kw != gr:
-                    raise SystemExit(
-                        f"{path}: {world}/{other} and {world}/greedy ran on different env "
-                        f"arguments ({kw} against {gr}), so their episodes are not paired; "
-                        "re-run evaluate_exploration.py (before round 15 it ran models on "
-                        "their training random worlds)"
-                    )
+        for label in unpaired_runs(d["runs"]):
+            world = label.split("/")[0]
+            raise SystemExit(
+                f"{path}: {label} and {world}/greedy ran on different env arguments, so their "
+                "episodes are not paired; re-run evaluate_exploration.py (before round 15 it ran "
+                "models on their training random worlds)"
+            )
     for d, path in zip(docs, args.dirs, strict=True):
         if "equal_time_pose_rms" not in d["summary"]["random"]:
             raise SystemExit(f"{path}: no per-episode equal-time errors (re-run "
