@@ -138,7 +138,7 @@ def propose_and_fuse(
     (:func:`filters.kernels.fs2_carry`), and one with observations samples once from ``eps[k]``
     (drawn by the caller iff the env has observations or ``carry`` is off). ``sequential``:
     FastSLAM 2.0's ``refine="sequential"`` (the proposal refined one observation at a time,
-    :func:`filters.kernels._refine_s`); the default is ``refine="batch"``.
+    :func:`filters.kernels._refine`); the default is ``refine="batch"``.
 
     The maps are a :class:`filters.landmark_store.LandmarkStore`'s arrays (``table (K, N,
     F/B)``, ``lineage (K, N)``, the pool, its owners and free list, ``block`` = B): each env's

@@ -83,9 +83,11 @@ def _kernel_count(value: int, n: int) -> int:
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _before(key: FloatArray, a: int, b: int) -> bool:
-    """Particle ``a`` sorts before ``b`` by ``(key, particle index)``."""
-    return key[a] < key[b] or (key[a] == key[b] and a < b)
+def _before(ka: float, a: int, kb: float, b: int) -> bool:
+    """Particle ``a`` (key ``ka``) sorts before ``b`` (key ``kb``) by ``(key, particle
+    index)``. Scalars, not the key array: an array argument costs two atomic reference-count
+    operations per call, even inlined (``docs/vector_env.md``, round 16)."""
+    return ka < kb or (ka == kb and a < b)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -100,33 +102,36 @@ def _select_left(order: NDArray[np.int64], s: int, m: int, left: int, key: Float
         if hi - lo < 16:  # short range: insertion sort finishes it
             for i in range(lo + 1, hi + 1):
                 cur = order[i]
+                kc = key[cur]
                 j = i - 1
-                while j >= lo and _before(key, cur, order[j]):
+                while j >= lo and _before(kc, cur, key[order[j]], order[j]):
                     order[j + 1] = order[j]
                     j -= 1
                 order[j + 1] = cur
             return
         mid = (lo + hi) // 2
         a, b, c = order[lo], order[mid], order[hi]
-        if _before(key, a, b):
-            if _before(key, b, c):
+        ka, kb, kc = key[a], key[b], key[c]
+        if _before(ka, a, kb, b):
+            if _before(kb, b, kc, c):
                 piv = b
-            elif _before(key, a, c):
+            elif _before(ka, a, kc, c):
                 piv = c
             else:
                 piv = a
-        elif _before(key, a, c):
+        elif _before(ka, a, kc, c):
             piv = a
-        elif _before(key, b, c):
+        elif _before(kb, b, kc, c):
             piv = c
         else:
             piv = b
+        kp = key[piv]
         i = lo
         j = hi
         while i <= j:
-            while _before(key, order[i], piv):
+            while _before(key[order[i]], order[i], kp, piv):
                 i += 1
-            while _before(key, piv, order[j]):
+            while _before(kp, piv, key[order[j]], order[j]):
                 j -= 1
             if i <= j:
                 t = order[i]

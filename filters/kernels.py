@@ -21,6 +21,11 @@ earlier array-based kernels' bit for bit (compared on random inputs when it was 
 recorded references of ``tests/data`` still reproduce). ``tests/test_kernels_scalar.py``
 checks the kernels against a plain matrix formulation and the fused
 :func:`fs2_propose_sample` against its parts.
+
+The loops over particles read the arrays themselves (:func:`_priors`, :func:`_refine`) and
+pass the per-particle helpers scalars and tuples only: every array argument of a numba call
+costs two atomic reference-count operations, and per particle they had taken 8% of the
+vector env's step at K = 32 (round 16, ``docs/vector_env.md``; the same bits as before).
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+Tuple4 = tuple[float, float, float, float]
+Tuple9 = tuple[float, float, float, float, float, float, float, float, float]
 
 BICYCLE = 0
 UNICYCLE = 1
@@ -89,28 +96,32 @@ def _predict_s(
 
 @_jit
 def _gqg(
-    acc: float, gi0: float, gi1: float, gj0: float, gj1: float, q: FloatArray
+    acc: float, gi0: float, gi1: float, gj0: float, gj1: float,
+    q: tuple[float, float, float, float],
 ) -> float:
-    """``acc + sum_ab Gu[i, a] Q[a, b] Gu[j, b]``, the terms added one by one (a, b in order)."""
-    acc += gi0 * q[0, 0] * gj0
-    acc += gi0 * q[0, 1] * gj1
-    acc += gi1 * q[1, 0] * gj0
-    acc += gi1 * q[1, 1] * gj1
+    """``acc + sum_ab Gu[i, a] Q[a, b] Gu[j, b]``, the terms added one by one (a, b in order;
+    ``q = (Q00, Q01, Q10, Q11)``)."""
+    acc += gi0 * q[0] * gj0
+    acc += gi0 * q[1] * gj1
+    acc += gi1 * q[2] * gj0
+    acc += gi1 * q[3] * gj1
     return acc
 
 
 @_jit
 def _prior_s(
-    x: float, y: float, th: float, carry: bool, pv_prev: FloatArray, p: int, v: float,
-    g: float, dt: float, wb: float, model: int, q: FloatArray, floor: FloatArray, sg: float,
-    cg: float,
+    x: float, y: float, th: float, carry: bool, pv_prev: Tuple9, v: float, g: float,
+    dt: float, wb: float, model: int, q: Tuple4, floor: Tuple9, sg: float, cg: float,
 ) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float]:
     """One control step of a particle's Gaussian pose prior: ``(x', y', th', P00, P01, P02,
     P10, ..., P22)`` with ``(x', y', th') = f(pose, u)`` and ``P = [Gx pv_prev Gx^T] + Gu Q
-    Gu^T + floor`` (Jacobians at the pose; the bracket, symmetrised, only if ``carry``,
-    with ``pv_prev = pv_prev[p]`` of an ``(N, 3, 3)`` array, not read otherwise). With
-    ``pv_prev = 0`` the result equals ``carry=False`` bit for bit (adding exact zeros).
-    ``(sg, cg)``: ``sin g``, ``cos g`` of the control (:func:`_predict_s`)."""
+    Gu^T + floor`` (Jacobians at the pose; the bracket, symmetrised, only if ``carry``).
+    Matrices are row-major tuples (:func:`_mat9`, :func:`_mat4`): ``pv_prev`` the particle's
+    carried covariance (not read unless ``carry``), ``q`` the control covariance ``Q``,
+    ``floor`` the pose floor. With ``pv_prev = 0`` the result equals ``carry=False`` bit for
+    bit (adding exact zeros). ``(sg, cg)``: ``sin g``, ``cos g`` of the control
+    (:func:`_predict_s`). Tuples, not arrays: a numba array argument costs two atomic
+    reference-count operations per call (``docs/vector_env.md``, round 16)."""
     a = _motion_angle(th, g, dt, model)
     ca, sa = math.cos(a), math.sin(a)
     xn, yn, tn, u00, u01, u10, u11, u20, u21 = _predict_s(
@@ -120,9 +131,7 @@ def _prior_s(
     if carry:
         # the pose Jacobian Gx: the identity but d x' / d th and d y' / d th
         g02, g12 = -v * dt * sa, v * dt * ca
-        p00, p01, p02 = pv_prev[p, 0, 0], pv_prev[p, 0, 1], pv_prev[p, 0, 2]
-        p10, p11, p12 = pv_prev[p, 1, 0], pv_prev[p, 1, 1], pv_prev[p, 1, 2]
-        p20, p21, p22 = pv_prev[p, 2, 0], pv_prev[p, 2, 1], pv_prev[p, 2, 2]
+        p00, p01, p02, p10, p11, p12, p20, p21, p22 = pv_prev
         # A = Gx P: rows 0, 1 of P gain g * row 2
         a00, a01, a02 = p00 + g02 * p20, p01 + g02 * p21, p02 + g02 * p22
         a10, a11, a12 = p10 + g12 * p20, p11 + g12 * p21, p12 + g12 * p22
@@ -130,9 +139,7 @@ def _prior_s(
         c00, c01, c02 = a00 + g02 * a02, a01 + g12 * a02, a02
         c10, c11, c12 = a10 + g02 * a12, a11 + g12 * a12, a12
         c20, c21, c22 = p20 + g02 * p22, p21 + g12 * p22, p22
-    b00, b01, b02 = floor[0, 0], floor[0, 1], floor[0, 2]
-    b10, b11, b12 = floor[1, 0], floor[1, 1], floor[1, 2]
-    b20, b21, b22 = floor[2, 0], floor[2, 1], floor[2, 2]
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = floor
     if carry:
         b00 += 0.5 * (c00 + c00)
         b01 += 0.5 * (c01 + c10)
@@ -421,53 +428,97 @@ def solve_proposal(
 
 
 @_jit
-def _refine_s(
-    n00: float, n01: float, n02: float, n10: float, n11: float, n12: float, n20: float,
-    n21: float, n22: float, x0: float, x1: float, x2: float, lm_mean: FloatArray,
-    lm_cov: FloatArray, p: int, ids: IntArray, z: FloatArray, r00: float, r01: float,
-    r11: float, sequential: bool,
-) -> tuple[float, float, float, float, float, float, float, float, float]:
-    """One particle's FastSLAM 2.0 proposal ``(p00, p01, p02, p11, p12, p22, xv0, xv1, xv2)``
-    from its prior ``N(x, P)`` (``P`` the nine ``n..``) and the observations ``ids``/``z`` of
-    its mapped landmarks ``lm_mean[p] (F, 2)``, ``lm_cov[p] (F, 2, 2)`` (at least one).
+def _priors(
+    poses: FloatArray, carry: bool, pv_prev: FloatArray, u: FloatArray, dt: float, wb: float,
+    model: int, q: FloatArray, floor: FloatArray,
+) -> FloatArray:
+    """:func:`_prior_s` of every particle: ``(N, 12)`` rows ``(x', y', th', P00, ..., P22)``
+    from ``poses (N, 3)``, with ``pv_prev (N, 3, 3)`` the carried covariances if ``carry``
+    (not read otherwise). The per-particle helper takes scalars and tuples only, and the
+    arrays are read here: a numba array argument costs two atomic reference-count operations
+    per call (``docs/vector_env.md``, round 16)."""
+    n = poses.shape[0]
+    out = np.empty((n, 12))
+    qt = (q[0, 0], q[0, 1], q[1, 0], q[1, 1])
+    ft = (floor[0, 0], floor[0, 1], floor[0, 2], floor[1, 0], floor[1, 1], floor[1, 2],
+          floor[2, 0], floor[2, 1], floor[2, 2])  # fmt: skip
+    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    sg, cg = math.sin(u[1]), math.cos(u[1])
+    for p in range(n):
+        pvp = zero
+        if carry:
+            pvp = (pv_prev[p, 0, 0], pv_prev[p, 0, 1], pv_prev[p, 0, 2], pv_prev[p, 1, 0],
+                   pv_prev[p, 1, 1], pv_prev[p, 1, 2], pv_prev[p, 2, 0], pv_prev[p, 2, 1],
+                   pv_prev[p, 2, 2])  # fmt: skip
+        s = _prior_s(poses[p, 0], poses[p, 1], poses[p, 2], carry, pvp, u[0], u[1], dt, wb,
+                     model, qt, ft, sg, cg)  # fmt: skip
+        for i in range(12):
+            out[p, i] = s[i]
+    return out
+
+
+@_jit
+def _refine(
+    prior: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, z: FloatArray,
+    r: FloatArray, sequential: bool,
+) -> FloatArray:
+    """Every particle's FastSLAM 2.0 proposal ``(N, 9)`` rows ``(p00, p01, p02, p11, p12,
+    p22, xv0, xv1, xv2)`` from its prior ``N(x, P)`` (``prior (N, 12)`` rows of
+    :func:`_priors`) and the observations ``ids``/``z`` of its mapped landmarks
+    ``lm_mean (N, F, 2)``, ``lm_cov (N, F, 2, 2)`` (at least one).
 
     ``sequential=False`` (``refine="batch"``): information form, every Jacobian and innovation
     at the prior mean. ``sequential=True`` (``refine="sequential"``, Bailey's
     ``sample_proposal``): one observation at a time, each linearised at the mean the previous
     ones refined, ``Pv <- (Pv^-1 + Hv^T Sf^-1 Hv)^-1``, ``xv <- xv + Pv Hv^T Sf^-1 v``
-    (heading wrapped after each). For one observation the two are the same arithmetic."""
+    (heading wrapped after each). For one observation the two are the same arithmetic.
+    The loop over particles is here, not in the caller, so the arrays are not passed per
+    particle (see :func:`_priors`)."""
+    n = prior.shape[0]
     k = ids.shape[0]
-    p00, p01, p02, p11, p12, p22 = n00, n01, n02, n11, n12, n22
-    i00, i01, i02, i11, i12, i22 = _inv3s(n00, n01, n02, n10, n11, n12, n20, n21, n22)
-    e0 = e1 = e2 = 0.0
-    a00, a01, a02, a10, a11, a12 = i00, i01, i02, i01, i11, i12
-    a20, a21, a22 = i02, i12, i22
-    for o in range(k):
-        lid = ids[o]
-        pb = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
-        v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = _terms_s(
-            lm_mean[p, lid, 0], lm_mean[p, lid, 1], lm_cov[p, lid, 0, 0], pb,
-            lm_cov[p, lid, 1, 1], x0, x1, x2, z[o, 0], z[o, 1], r00, r01, r11,
-        )
-        d = _information_s(v0, v1, f00, f01, f10, f11, s00, s01, s11)
-        a00, a01, a02 = a00 + d[0], a01 + d[1], a02 + d[2]
-        a10, a11, a12 = a10 + d[3], a11 + d[4], a12 + d[5]
-        a20, a21, a22 = a20 + d[6], a21 + d[7], a22 + d[8]
-        e0, e1, e2 = e0 + d[9], e1 + d[10], e2 + d[11]
-        if sequential:
+    r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
+    out = np.empty((n, 9))
+    for p in range(n):
+        x0, x1, x2 = prior[p, 0], prior[p, 1], prior[p, 2]
+        n00, n01, n02 = prior[p, 3], prior[p, 4], prior[p, 5]
+        n10, n11, n12 = prior[p, 6], prior[p, 7], prior[p, 8]
+        n20, n21, n22 = prior[p, 9], prior[p, 10], prior[p, 11]
+        p00, p01, p02, p11, p12, p22 = n00, n01, n02, n11, n12, n22
+        i00, i01, i02, i11, i12, i22 = _inv3s(n00, n01, n02, n10, n11, n12, n20, n21, n22)
+        e0 = e1 = e2 = 0.0
+        a00, a01, a02, a10, a11, a12 = i00, i01, i02, i01, i11, i12
+        a20, a21, a22 = i02, i12, i22
+        for o in range(k):
+            lid = ids[o]
+            pb = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
+            v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = _terms_s(
+                lm_mean[p, lid, 0], lm_mean[p, lid, 1], lm_cov[p, lid, 0, 0], pb,
+                lm_cov[p, lid, 1, 1], x0, x1, x2, z[o, 0], z[o, 1], r00, r01, r11,
+            )
+            d = _information_s(v0, v1, f00, f01, f10, f11, s00, s01, s11)
+            a00, a01, a02 = a00 + d[0], a01 + d[1], a02 + d[2]
+            a10, a11, a12 = a10 + d[3], a11 + d[4], a12 + d[5]
+            a20, a21, a22 = a20 + d[6], a21 + d[7], a22 + d[8]
+            e0, e1, e2 = e0 + d[9], e1 + d[10], e2 + d[11]
+            if sequential:
+                p00, p01, p02, p11, p12, p22, x0, x1, x2 = _solve_s(
+                    a00, a01, a02, a10, a11, a12, a20, a21, a22, e0, e1, e2, x0, x1, x2
+                )
+                if o + 1 < k:
+                    i00, i01, i02, i11, i12, i22 = _inv3s(
+                        p00, p01, p02, p01, p11, p12, p02, p12, p22
+                    )
+                    a00, a01, a02, a10, a11, a12 = i00, i01, i02, i01, i11, i12
+                    a20, a21, a22 = i02, i12, i22
+                    e0 = e1 = e2 = 0.0
+        if not sequential:
             p00, p01, p02, p11, p12, p22, x0, x1, x2 = _solve_s(
                 a00, a01, a02, a10, a11, a12, a20, a21, a22, e0, e1, e2, x0, x1, x2
             )
-            if o + 1 < k:
-                i00, i01, i02, i11, i12, i22 = _inv3s(
-                    p00, p01, p02, p01, p11, p12, p02, p12, p22
-                )
-                a00, a01, a02, a10, a11, a12 = i00, i01, i02, i01, i11, i12
-                a20, a21, a22 = i02, i12, i22
-                e0 = e1 = e2 = 0.0
-    if sequential:
-        return p00, p01, p02, p11, p12, p22, x0, x1, x2
-    return _solve_s(a00, a01, a02, a10, a11, a12, a20, a21, a22, e0, e1, e2, x0, x1, x2)
+        out[p, 0], out[p, 1], out[p, 2] = p00, p01, p02
+        out[p, 3], out[p, 4], out[p, 5] = p11, p12, p22
+        out[p, 6], out[p, 7], out[p, 8] = x0, x1, x2
+    return out
 
 
 @_jit
@@ -494,18 +545,16 @@ def fs2_carry(
     ``pv (N,3,3) <- Gx pv Gx^T + Gu Q Gu^T + floor`` (Jacobians at the pose before the step;
     :func:`fs2_carry_proposal`'s prior). A particle whose covariance is no longer finite gets a
     NaN pose, so the filter's finiteness check drops it."""
-    sg, cg = math.sin(u[1]), math.cos(u[1])
+    s = _priors(poses, True, pv, u, dt, wb, model, q, floor)
     for p in range(poses.shape[0]):
-        s = _prior_s(poses[p, 0], poses[p, 1], poses[p, 2], True, pv, p, u[0], u[1], dt, wb,
-                     model, q, floor, sg, cg)  # fmt: skip
         ok = True
         for i in range(3):
             for j in range(3):
-                acc = s[3 + 3 * i + j]
+                acc = s[p, 3 + 3 * i + j]
                 pv[p, i, j] = acc
                 ok = ok and math.isfinite(acc)
         for i in range(3):
-            poses[p, i] = s[i] if ok else math.nan
+            poses[p, i] = s[p, i] if ok else math.nan
 
 
 @_jit
@@ -530,42 +579,39 @@ def _proposal(
     ids: IntArray, z: FloatArray, r: FloatArray, sequential: bool,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """The body of :func:`fs2_proposal` (``carry`` False: ``pv_acc`` unused) and
-    :func:`fs2_carry_proposal` (``carry`` True): per particle the prior (:func:`_prior_s`),
-    then its refinement by the observations (:func:`_refine_s`; none: the prior)."""
+    :func:`fs2_carry_proposal` (``carry`` True): the priors (:func:`_priors`), then
+    their refinement by the observations (:func:`_refine`; none: the priors)."""
     n = poses.shape[0]
     k = ids.shape[0]
     x_pred = np.empty((n, 3))
     pv0 = np.empty((n, 3, 3))
     xv = np.empty((n, 3))
     pv = np.empty((n, 3, 3))
-    r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
-    sg, cg = math.sin(u[1]), math.cos(u[1])
+    s = _priors(poses, carry, pv_acc, u, dt, wb, model, q, floor)
+    if k == 0:
+        ref = np.empty((0, 9))
+    else:
+        ref = _refine(s, lm_mean, lm_cov, ids, z, r, sequential)
     for p in range(n):
-        s = _prior_s(poses[p, 0], poses[p, 1], poses[p, 2], carry, pv_acc, p, u[0], u[1], dt,
-                     wb, model, q, floor, sg, cg)  # fmt: skip
         for i in range(3):
-            x_pred[p, i] = s[i]
+            x_pred[p, i] = s[p, i]
             for j in range(3):
-                pv0[p, i, j] = s[3 + 3 * i + j]
+                pv0[p, i, j] = s[p, 3 + 3 * i + j]
         if k == 0:
             for i in range(3):
-                xv[p, i] = s[i]
+                xv[p, i] = s[p, i]
                 for j in range(3):
-                    pv[p, i, j] = s[3 + 3 * i + j]
+                    pv[p, i, j] = s[p, 3 + 3 * i + j]
             continue
-        j00, j01, j02, j11, j12, j22, x0, x1, x2 = _refine_s(
-            s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[0], s[1], s[2], lm_mean,
-            lm_cov, p, ids, z, r00, r01, r11, sequential,
-        )
-        pv[p, 0, 0] = j00
-        pv[p, 0, 1] = pv[p, 1, 0] = j01
-        pv[p, 0, 2] = pv[p, 2, 0] = j02
-        pv[p, 1, 1] = j11
-        pv[p, 1, 2] = pv[p, 2, 1] = j12
-        pv[p, 2, 2] = j22
-        xv[p, 0] = x0
-        xv[p, 1] = x1
-        xv[p, 2] = x2
+        pv[p, 0, 0] = ref[p, 0]
+        pv[p, 0, 1] = pv[p, 1, 0] = ref[p, 1]
+        pv[p, 0, 2] = pv[p, 2, 0] = ref[p, 2]
+        pv[p, 1, 1] = ref[p, 3]
+        pv[p, 1, 2] = pv[p, 2, 1] = ref[p, 4]
+        pv[p, 2, 2] = ref[p, 5]
+        xv[p, 0] = ref[p, 6]
+        xv[p, 1] = ref[p, 7]
+        xv[p, 2] = ref[p, 8]
     return x_pred, pv0, xv, pv
 
 
@@ -635,33 +681,32 @@ def fs2_propose_sample(
 ) -> None:
     """:func:`fs2_proposal` (``carry`` False) or :func:`fs2_carry_proposal` (``carry``:
     ``pv_acc (N, 3, 3)`` the carried priors), then :func:`fs2_sample` with ``eps (N, 3)``,
-    fused per particle and in place: ``poses (N, 3)`` become the samples and ``corr[p]`` is
-    set to ``log prior / proposal`` when ``ids`` is not empty (left as is otherwise). The
-    same arithmetic as those three, bit for bit, without their ``(N, 3, 3)`` intermediates
-    (the filter's hot path)."""
+    in place: ``poses (N, 3)`` become the samples and ``corr[p]`` is set to ``log prior /
+    proposal`` when ``ids`` is not empty (left as is otherwise). The same arithmetic as those
+    three, bit for bit, without their ``(N, 3, 3)`` intermediates (the filter's hot path)."""
     n = poses.shape[0]
     k = ids.shape[0]
-    r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
-    sg, cg = math.sin(u[1]), math.cos(u[1])
+    s = _priors(poses, carry, pv_acc, u, dt, wb, model, q, floor)
+    if k == 0:
+        ref = np.empty((0, 9))
+    else:
+        ref = _refine(s, lm_mean, lm_cov, ids, z, r, sequential)
     for p in range(n):
-        s = _prior_s(poses[p, 0], poses[p, 1], poses[p, 2], carry, pv_acc, p, u[0], u[1], dt,
-                     wb, model, q, floor, sg, cg)  # fmt: skip
         e0, e1, e2 = eps[p, 0], eps[p, 1], eps[p, 2]
         if k == 0:  # no mapped landmark observed: sample from the prior (full Pv0)
             x0, x1, x2, _, _, _, _, _, _ = _sample_s(
-                s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8], s[11], e0, e1, e2
+                s[p, 0], s[p, 1], s[p, 2], s[p, 3], s[p, 4], s[p, 5], s[p, 7], s[p, 8],
+                s[p, 11], e0, e1, e2,
             )
         else:
-            j00, j01, j02, j11, j12, j22, v0, v1, v2 = _refine_s(
-                s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[0], s[1], s[2],
-                lm_mean, lm_cov, p, ids, z, r00, r01, r11, sequential,
-            )
+            v0, v1, v2 = ref[p, 6], ref[p, 7], ref[p, 8]
             x0, x1, x2, l00, l10, l20, l11, l21, l22 = _sample_s(
-                v0, v1, v2, j00, j01, j02, j11, j12, j22, e0, e1, e2
+                v0, v1, v2, ref[p, 0], ref[p, 1], ref[p, 2], ref[p, 3], ref[p, 4], ref[p, 5],
+                e0, e1, e2,
             )
             corr[p] = _log_ratio_s(
-                x0, x1, x2, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8], s[11], v0, v1, v2,
-                l00, l10, l20, l11, l21, l22,
+                x0, x1, x2, s[p, 0], s[p, 1], s[p, 2], s[p, 3], s[p, 4], s[p, 5], s[p, 7],
+                s[p, 8], s[p, 11], v0, v1, v2, l00, l10, l20, l11, l21, l22,
             )
         poses[p, 0] = x0
         poses[p, 1] = x1

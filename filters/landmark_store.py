@@ -99,35 +99,46 @@ def gather(
                         wc[p, j, a, c] = pool_cov[b, s, a, c]
 
 
+@_jit
+def _copy_block(pool_mean: FloatArray, pool_cov: FloatArray, src: int, dst: int) -> None:
+    """Block ``dst`` of the pool becomes a copy of block ``src`` (``src < 0``: the reset
+    value, zeros)."""
+    size = pool_mean.shape[1]
+    if src >= 0:
+        for i in range(size):
+            pool_mean[dst, i, 0] = pool_mean[src, i, 0]
+            pool_mean[dst, i, 1] = pool_mean[src, i, 1]
+            pool_cov[dst, i, 0, 0] = pool_cov[src, i, 0, 0]
+            pool_cov[dst, i, 0, 1] = pool_cov[src, i, 0, 1]
+            pool_cov[dst, i, 1, 0] = pool_cov[src, i, 1, 0]
+            pool_cov[dst, i, 1, 1] = pool_cov[src, i, 1, 1]
+    else:
+        for i in range(size):
+            pool_mean[dst, i, 0] = 0.0
+            pool_mean[dst, i, 1] = 0.0
+            pool_cov[dst, i, 0, 0] = 0.0
+            pool_cov[dst, i, 0, 1] = 0.0
+            pool_cov[dst, i, 1, 0] = 0.0
+            pool_cov[dst, i, 1, 1] = 0.0
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 def _writable(
     table: Int32Array, lineage: Int64Array, owner: Int64Array, pool_mean: FloatArray,
     pool_cov: FloatArray, free: Int32Array, n_free: Int64Array, p: int, col: int,
 ) -> int:
     """The block of column ``col`` of particle ``p``'s row, made writable (copied from the
-    shared block, or zeroed, into a block from the free list when ``p`` does not own it)."""
+    shared block, or zeroed, into a block from the free list when ``p`` does not own it).
+    :func:`scatter`, the hot path, spells the four lines of bookkeeping out rather than call
+    this: a numba call costs two atomic reference-count operations per array argument, even
+    inlined, and seven per copied block were most of those of the vector env's step
+    (``docs/vector_env.md``, round 16)."""
     b = table[p, col]
     if b >= 0 and owner[b] == lineage[p]:
         return b
     n_free[0] -= 1
     nb = free[n_free[0]]
-    size = pool_mean.shape[1]
-    if b >= 0:
-        for i in range(size):
-            pool_mean[nb, i, 0] = pool_mean[b, i, 0]
-            pool_mean[nb, i, 1] = pool_mean[b, i, 1]
-            pool_cov[nb, i, 0, 0] = pool_cov[b, i, 0, 0]
-            pool_cov[nb, i, 0, 1] = pool_cov[b, i, 0, 1]
-            pool_cov[nb, i, 1, 0] = pool_cov[b, i, 1, 0]
-            pool_cov[nb, i, 1, 1] = pool_cov[b, i, 1, 1]
-    else:
-        for i in range(size):
-            pool_mean[nb, i, 0] = 0.0
-            pool_mean[nb, i, 1] = 0.0
-            pool_cov[nb, i, 0, 0] = 0.0
-            pool_cov[nb, i, 0, 1] = 0.0
-            pool_cov[nb, i, 1, 0] = 0.0
-            pool_cov[nb, i, 1, 1] = 0.0
+    _copy_block(pool_mean, pool_cov, b, nb)
     owner[nb] = lineage[p]
     table[p, col] = nb
     return nb
@@ -140,8 +151,8 @@ def scatter(
     wm: FloatArray, wc: FloatArray, skip: BoolArray,
 ) -> None:
     """Write the working set ``wm``/``wc`` (:func:`gather`) back into every particle's map
-    but those with ``skip[p]``, copying shared blocks first. The free list must hold at least
-    ``N * len(ids)`` blocks (:meth:`LandmarkStore.reserve`)."""
+    but those with ``skip[p]``, copying shared blocks first (:func:`_writable`). The free
+    list must hold at least ``N * len(ids)`` blocks (:meth:`LandmarkStore.reserve`)."""
     n = table.shape[0]
     for p in range(n):
         if skip[p]:
@@ -151,8 +162,13 @@ def scatter(
             q = ids[j]
             col = q // block
             b = table[p, col]
-            if b < 0 or owner[b] != lin:
-                b = _writable(table, lineage, owner, pool_mean, pool_cov, free, n_free, p, col)
+            if b < 0 or owner[b] != lin:  # copy on write: _writable
+                n_free[0] -= 1
+                nb = free[n_free[0]]
+                _copy_block(pool_mean, pool_cov, b, nb)
+                owner[nb] = lin
+                table[p, col] = nb
+                b = nb
             s = q % block
             pool_mean[b, s, 0] = wm[p, j, 0]
             pool_mean[b, s, 1] = wm[p, j, 1]

@@ -236,6 +236,8 @@ def move_and_sense(
         for q in range(landmarks.shape[1]):
             dx = landmarks[k, q, 0] - nx
             dy = landmarks[k, q, 1] - ny
+            if abs(dx) > max_range or abs(dy) > max_range:
+                continue  # hypot(dx, dy) >= max(|dx|, |dy|) > max_range: out of range
             r = math.hypot(dx, dy)
             if not (r <= max_range and r >= min_range):
                 continue
