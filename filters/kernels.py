@@ -96,8 +96,7 @@ def _predict_s(
 
 @_jit
 def _gqg(
-    acc: float, gi0: float, gi1: float, gj0: float, gj1: float,
-    q: tuple[float, float, float, float],
+    acc: float, gi0: float, gi1: float, gj0: float, gj1: float, q: Tuple4
 ) -> float:
     """``acc + sum_ab Gu[i, a] Q[a, b] Gu[j, b]``, the terms added one by one (a, b in order;
     ``q = (Q00, Q01, Q10, Q11)``)."""
@@ -116,7 +115,7 @@ def _prior_s(
     """One control step of a particle's Gaussian pose prior: ``(x', y', th', P00, P01, P02,
     P10, ..., P22)`` with ``(x', y', th') = f(pose, u)`` and ``P = [Gx pv_prev Gx^T] + Gu Q
     Gu^T + floor`` (Jacobians at the pose; the bracket, symmetrised, only if ``carry``).
-    Matrices are row-major tuples (:func:`_mat9`, :func:`_mat4`): ``pv_prev`` the particle's
+    Matrices are row-major tuples (:func:`_priors` builds them): ``pv_prev`` the particle's
     carried covariance (not read unless ``carry``), ``q`` the control covariance ``Q``,
     ``floor`` the pose floor. With ``pv_prev = 0`` the result equals ``carry=False`` bit for
     bit (adding exact zeros). ``(sg, cg)``: ``sin g``, ``cos g`` of the control
