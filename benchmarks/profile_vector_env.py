@@ -12,7 +12,7 @@ memory and have no symbol file, but numba registers them with gdb's JIT interfac
 each function's share of the samples (the C library's ``atan2``, numba's ``NRT_incref`` /
 ``NRT_decref`` reference counts and the interpreter appear by name too).
 
-Round 16 found with it that 18% of the K = 32 step was ``NRT_incref`` / ``NRT_decref``, the
+Round 16 found with it that 20.6% of the K = 32 step was ``NRT_incref`` / ``NRT_decref``, the
 atomic reference counts numba performs for every array argument of a call
 (``docs/vector_env.md``, Throughput). Needs ``perf`` and ``gdb`` on the PATH and permission to
 attach to a child process (``ptrace``); it exits with a message naming what is missing.
@@ -32,7 +32,8 @@ import time
 from pathlib import Path
 
 _CHILD = """
-import sys, numpy as np
+import os, sys, numpy as np
+parent = os.getppid()
 sys.path.insert(0, {bench!r})
 from bench_vector_env import record_actions
 from grr_env.vector_env import GRRSlamVectorEnv
@@ -44,13 +45,15 @@ batch = np.repeat(acts[:, None, :], k, axis=1)
 for a in batch:
     venv.step(a)
 print("ready", flush=True)
-while True:
+while os.getppid() == parent:  # stop if the profiler is gone
     for a in batch:
         venv.step(a)
 """
 
 _RESOLVER = """
 import collections, re, gdb
+if gdb.selected_inferior().pid == 0:  # not attached: write nothing
+    raise SystemExit(0)
 counts = collections.Counter()
 for line in open({ips!r}):
     line = line.strip()
@@ -101,21 +104,26 @@ def main() -> None:
             if child.stdout.readline().strip() != "ready":
                 sys.exit("profile_vector_env: the child process failed before it was ready")
             data, ips, out = (os.path.join(tmp, n) for n in ("perf.data", "ips.txt", "names"))
-            subprocess.run(
+            rec = subprocess.run(
                 [perf, "record", "-q", "-F", str(args.freq), "-p", str(child.pid), "-o", data,
                  "--", "sleep", str(args.seconds)],
-                check=True, stderr=subprocess.DEVNULL,
+                stderr=subprocess.PIPE, text=True,
             )
+            if rec.returncode != 0:
+                sys.exit(f"profile_vector_env: perf record failed: {rec.stderr.strip()}")
             with open(ips, "w") as f:
-                subprocess.run([perf, "script", "-i", data, "-F", "ip"], stdout=f, check=True,
-                               stderr=subprocess.DEVNULL)
+                got = subprocess.run([perf, "script", "-i", data, "-F", "ip"], stdout=f,
+                                     stderr=subprocess.PIPE, text=True)
+            if got.returncode != 0:
+                sys.exit(f"profile_vector_env: perf script failed: {got.stderr.strip()}")
             script = os.path.join(tmp, "resolve.py")
             Path(script).write_text(_RESOLVER.format(ips=ips, out=out))
             t0 = time.perf_counter()
-            subprocess.run([gdb, "-p", str(child.pid), "-batch", "-x", script], check=True,
+            subprocess.run([gdb, "-p", str(child.pid), "-batch", "-x", script],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             if not os.path.exists(out):
-                sys.exit("profile_vector_env: gdb could not attach (ptrace permission?)")
+                sys.exit("profile_vector_env: gdb could not attach to the child process "
+                         "(ptrace permission? see /proc/sys/kernel/yama/ptrace_scope)")
             names: collections.Counter[str] = collections.Counter()
             for line in Path(out).read_text().splitlines():
                 c, name = line.split("\t", 1)
@@ -124,6 +132,8 @@ def main() -> None:
             child.kill()
             child.wait()
     total = sum(names.values())
+    if total == 0:
+        sys.exit("profile_vector_env: perf recorded no samples of the child process")
     nrt = sum(c for n, c in names.items() if re.fullmatch(r"NRT_(incref|decref)", n))
     print(f"K = {args.k}: {total:,} samples over {args.seconds:g} s at {args.freq} Hz "
           f"(symbols resolved in {time.perf_counter() - t0:.0f} s)")

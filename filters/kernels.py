@@ -682,7 +682,8 @@ def fs2_propose_sample(
     ``pv_acc (N, 3, 3)`` the carried priors), then :func:`fs2_sample` with ``eps (N, 3)``,
     in place: ``poses (N, 3)`` become the samples and ``corr[p]`` is set to ``log prior /
     proposal`` when ``ids`` is not empty (left as is otherwise). The same arithmetic as those
-    three, bit for bit, without their ``(N, 3, 3)`` intermediates (the filter's hot path)."""
+    three, bit for bit, without their ``(N, 3, 3)`` intermediates (the filter's hot path; its
+    scratch is the ``(N, 12)`` priors and ``(N, 9)`` proposals)."""
     n = poses.shape[0]
     k = ids.shape[0]
     s = _priors(poses, carry, pv_acc, u, dt, wb, model, q, floor)

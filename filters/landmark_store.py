@@ -131,8 +131,8 @@ def _writable(
     shared block, or zeroed, into a block from the free list when ``p`` does not own it).
     :func:`scatter`, the hot path, spells the four lines of bookkeeping out rather than call
     this: a numba call costs two atomic reference-count operations per array argument, even
-    inlined, and seven per copied block were most of those of the vector env's step
-    (``docs/vector_env.md``, round 16)."""
+    inlined, and seven per copied block had been about 5 of the 20.6% of the vector env's
+    step that went to them (``docs/vector_env.md``, round 16)."""
     b = table[p, col]
     if b >= 0 and owner[b] == lineage[p]:
         return b
