@@ -25,7 +25,8 @@ checks the kernels against a plain matrix formulation and the fused
 The loops over particles read the arrays themselves (:func:`_priors`, :func:`_refine`) and
 pass the per-particle helpers scalars and tuples only: every array argument of a numba call
 costs two atomic reference-count operations, and per particle they had taken 8% of the
-vector env's step at K = 32 (round 16, ``docs/vector_env.md``; the same bits as before).
+vector env's step at K = 32 (round 16, ``docs/vector_env.md``; the same bits as before, but
+for the sign of a NaN that a NaN input produces).
 """
 
 from __future__ import annotations
