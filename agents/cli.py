@@ -95,6 +95,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         verbose=args.verbose,
         base_policy=None if args.base_policy == "none" else args.base_policy,
         residual_scale=args.residual_scale,
+        base_cruise=args.base_cruise,
         max_minutes=args.max_minutes,
         validate_every=args.validate_every or None,
         validation_episodes=args.validation_episodes,
@@ -220,6 +221,13 @@ def register_train(subparsers: Any) -> None:
         type=positive_float,
         default=1.0,
         help="with --base-policy: applied action = clip(base + scale * policy action, -1, 1)",
+    )
+    p.add_argument(
+        "--base-cruise",
+        type=positive_float,
+        default=1.0,
+        help="with --base-policy: the base explorer's cruise speed as a fraction of the env's, "
+        "in (0, 1] (default 1)",
     )
     p.add_argument(
         "--torch-threads",

@@ -26,7 +26,8 @@ for autonomous exploration", CIRA 1997) adapted to a landmark map:
 * **Steering.** Pure pursuit (Coulter 1992) toward the path point ``lookahead`` [m] ahead, from
   the estimated pose: curvature ``k = 2 sin(alpha) / lookahead``; bicycle steering
   ``atan(wheelbase * k)``, unicycle turn rate ``speed * k``; the speed is the cruise speed
-  times ``cos(alpha)`` (at least a quarter of it), so sharp turns are slow.
+  (the env's ``sim.speed`` times ``cruise``, default 1) times ``cos(alpha)`` (at least a
+  quarter of it), so sharp turns are slow.
 
 * **Relocalising** (optional, ``relocalise=(on, off)``; off by default). The explorer cannot
   tell from the belief that its estimate is lost (the filter's covariance is over-confident on
@@ -244,6 +245,10 @@ class GreedyExplorer:
         relocalise: ``(on, off)`` thresholds [m] of the lost signal (module docstring,
             Relocalising), ``on > off >= 0``; ``None`` (default): no relocalisation, and
             ``wall_mismatch`` is ignored.
+        cruise: the cruise speed as a fraction of the env's (``sim.speed``), in ``(0, 1]``;
+            the default 1 drives at the env's cruise speed. A slower explorer sees each
+            stretch of wall for more steps and has more time to turn (module docstring,
+            Steering).
 
     Build it with :meth:`from_env` from an env, a Gymnasium vector env or an SB3 ``VecEnv``.
     With ``world="random"`` the world changes at every reset: rebuild the explorer then.
@@ -263,6 +268,7 @@ class GreedyExplorer:
         revisit_radius: float = 1.5,
         max_deviation: float = 1.5,
         relocalise: tuple[float, float] | None = None,
+        cruise: float = 1.0,
     ) -> None:
         worlds = [world] if isinstance(world, World) else list(world)
         specs = [spec] if isinstance(spec, DriveSpec) else list(spec)
@@ -292,7 +298,12 @@ class GreedyExplorer:
             if not (math.isfinite(on) and math.isfinite(off) and on > off >= 0):
                 raise ValueError(f"relocalise: expected finite on > off >= 0, got {relocalise!r}")
             relocalise = (on, off)
+        if isinstance(cruise, bool) or not isinstance(cruise, int | float) or not (
+            math.isfinite(cruise) and 0.0 < cruise <= 1.0
+        ):
+            raise ValueError(f"cruise: expected a fraction in (0, 1], got {cruise!r}")
         self.relocalise = relocalise
+        self.cruise = float(cruise)
         n = max(len(worlds), len(specs))
         self.worlds = worlds * n if len(worlds) == 1 else worlds
         self.specs = specs * n if len(specs) == 1 else specs
@@ -487,7 +498,7 @@ class GreedyExplorer:
     def _command(self, i: int, st: _EnvState, pose: FloatArray) -> FloatArray:
         sim = self.specs[i].sim
         if st.path is None:  # nothing to do: roll straight ahead slowly
-            return np.array([0.25 * sim.speed, 0.0])
+            return np.array([0.25 * self.cruise * sim.speed, 0.0])
         path = st.path
         d = np.hypot(path[st.progress :, 0] - pose[0], path[st.progress :, 1] - pose[1])
         st.progress += int(np.argmin(d))  # progress along the path never goes back
@@ -497,7 +508,7 @@ class GreedyExplorer:
         dist = max(self.lookahead, math.hypot(goal[0] - pose[0], goal[1] - pose[1]))
         alpha = float(wrap_angle(math.atan2(goal[1] - pose[1], goal[0] - pose[0]) - pose[2]))
         kappa = 2.0 * math.sin(alpha) / dist
-        speed = sim.speed * max(0.25, math.cos(alpha))
+        speed = self.cruise * sim.speed * max(0.25, math.cos(alpha))
         behind = abs(alpha) > 0.5 * math.pi  # goal behind: full lock toward it
         if sim.motion == "bicycle":
             turn = (

@@ -230,14 +230,19 @@ class ResidualCost(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, An
 
 
 def residual_wrapper(
-    base: str, scale: float = 1.0
+    base: str, scale: float = 1.0, cruise: float = 1.0
 ) -> type[GreedyResidual] | Any:  # a callable env -> env
-    """The wrapper of base controller ``base`` (:data:`BASE_POLICIES`), ``ValueError`` else."""
+    """The wrapper of base controller ``base`` (:data:`BASE_POLICIES`), ``ValueError`` else;
+    ``cruise`` is the explorer's cruise speed as a fraction of the env's
+    (:class:`~agents.greedy.GreedyExplorer`)."""
     if base not in BASE_POLICIES:
         raise ValueError(f"base_policy: unknown {base!r}; valid: {', '.join(BASE_POLICIES)}")
+    kwargs = {} if cruise == 1.0 else {"cruise": cruise}
 
     def wrap(env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:
-        return GreedyResidual(env, scale=scale, relocalise=base == "greedy_relocalise")
+        return GreedyResidual(
+            env, scale=scale, explorer_kwargs=kwargs, relocalise=base == "greedy_relocalise"
+        )
 
     return wrap
 

@@ -197,6 +197,8 @@ class TrainConfig:
             residual on (:data:`agents.residual.BASE_POLICIES`: ``"greedy"``); the wrapper
             :class:`agents.residual.GreedyResidual` is applied in training and evaluation.
         residual_scale: the residual's scale (applied action ``clip(base + scale * action)``).
+        base_cruise: the base explorer's cruise speed as a fraction of the env's, in ``(0, 1]``
+            (:class:`agents.greedy.GreedyExplorer`'s ``cruise``; only with a ``base_policy``).
         max_minutes: stop training at the first rollout step after this many minutes of wall
             clock (``None``: run all ``timesteps``); ``config.json`` records the timesteps done,
             and rerunning with ``timesteps`` set to that count (and no limit) reproduces the
@@ -232,6 +234,7 @@ class TrainConfig:
     verbose: int = 0
     base_policy: str | None = None
     residual_scale: float = 1.0
+    base_cruise: float = 1.0
     max_minutes: float | None = None
     validate_every: int | None = None
     validation_episodes: int = 20
@@ -341,6 +344,13 @@ class TrainConfig:
             or not (math.isfinite(rs) and rs > 0)
         ):
             raise ValueError(f"residual_scale: expected a finite number > 0, got {rs!r}")
+        bc = self.base_cruise
+        if isinstance(bc, bool) or not isinstance(bc, int | float) or not (
+            math.isfinite(bc) and 0.0 < bc <= 1.0
+        ):
+            raise ValueError(f"base_cruise: expected a fraction in (0, 1], got {bc!r}")
+        if bc != 1.0 and self.base_policy is None:
+            raise ValueError("base_cruise: the cruise speed of a base controller needs base_policy")
         wr = self.wall_rays
         if isinstance(wr, bool) or not isinstance(wr, int) or wr < 0:
             raise ValueError(f"wall_rays: expected an int >= 0, got {wr!r}")
@@ -376,14 +386,17 @@ class TrainConfig:
         """The wrapper of the run outside training: :class:`~agents.observations.WallRanges`
         with ``wall_rays``, then the residual base controller with ``base_policy`` (``None``
         when neither applies)."""
-        return training_wrapper(self.wall_rays, None, self.base_policy, self.residual_scale)
+        return training_wrapper(
+            self.wall_rays, None, self.base_policy, self.residual_scale, self.base_cruise
+        )
 
     def train_wrapper(self) -> Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None:
         """The wrapper of the training envs: :meth:`wrapper` and then the reward preset's
         shaping terms (:func:`agents.rewards.shaping_weights`; evaluation uses :meth:`wrapper`
         only, so its return is the env's)."""
         return training_wrapper(
-            self.wall_rays, self.shaping_weights(), self.base_policy, self.residual_scale
+            self.wall_rays, self.shaping_weights(), self.base_policy, self.residual_scale,
+            self.base_cruise,
         )
 
     def shaping_weights(self) -> dict[str, float]:
@@ -473,11 +486,12 @@ def _wrap(
     shaping: dict[str, float],
     base_policy: str | None = None,
     residual_scale: float = 1.0,
+    base_cruise: float = 1.0,
 ) -> gym.Env[Any, Any]:
     if wall_rays > 0:
         env = WallRanges(env, n_rays=wall_rays)
     if base_policy is not None:
-        env = residual_wrapper(base_policy, residual_scale)(env)
+        env = residual_wrapper(base_policy, residual_scale, base_cruise)(env)
     if shaping.get("clearance", 0.0) > 0:
         env = ClearanceShaping(env, weight=shaping["clearance"])
     if shaping.get("residual", 0.0) > 0:
@@ -490,6 +504,7 @@ def training_wrapper(
     shaping: dict[str, float] | None = None,
     base_policy: str | None = None,
     residual_scale: float = 1.0,
+    base_cruise: float = 1.0,
 ) -> Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None:
     """The training env wrapper: :class:`~agents.observations.WallRanges` with
     ``wall_rays > 0``, then the residual base controller (:mod:`agents.residual`) with a
@@ -508,6 +523,7 @@ def training_wrapper(
         shaping=shaping,
         base_policy=base_policy,
         residual_scale=residual_scale,
+        base_cruise=base_cruise,
     )
 
 
@@ -521,6 +537,7 @@ def make_env(
     shaping: dict[str, float] | None = None,
     base_policy: str | None = None,
     residual_scale: float = 1.0,
+    base_cruise: float = 1.0,
 ) -> VecEnv:
     """``n_envs`` ``GRRSlam-v0`` envs in a ``Monitor`` each (and a
     :class:`~agents.observations.WallRanges` wrapper with ``wall_rays > 0``, then the residual
@@ -555,7 +572,9 @@ def make_env(
         vec_env_cls=SubprocVecEnv if use_subproc else DummyVecEnv,
         vec_env_kwargs={"start_method": start_method} if use_subproc else None,
         monitor_kwargs={"info_keywords": MONITOR_KEYS},
-        wrapper_class=training_wrapper(wall_rays, shaping, base_policy, residual_scale),
+        wrapper_class=training_wrapper(
+            wall_rays, shaping, base_policy, residual_scale, base_cruise
+        ),
     )
 
 
@@ -646,6 +665,7 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
         config.shaping_weights(),
         config.base_policy,
         config.residual_scale,
+        config.base_cruise,
     )
     try:
         tb = str(out / "tb") if config.tensorboard else None

@@ -336,3 +336,50 @@ def test_train_cli_passes_shaping_to_the_config(
     assert exc.value.code == 2
     assert "needs base_policy" in capsys.readouterr().err
     assert not (tmp_path / "model.zip").exists()
+
+
+def test_cruise_scales_the_explorers_speed_and_nothing_else() -> None:
+    """``cruise=c`` commands ``c`` times the default explorer's speed from the same belief, with
+    the same steering geometry (pure pursuit: the unicycle turn rate scales with the speed, the
+    bicycle's steering angle does not); ``cruise=1`` is the default explorer bit for bit."""
+    env = gym.make("GRRSlam-v0", n_particles=5, config={"max_steps": 60})
+    obs, _ = env.reset(seed=3)
+    spec = env.unwrapped.drive_spec()
+    default, slow, one = (GreedyExplorer.from_env(env, **kw)
+                          for kw in ({}, {"cruise": 0.6}, {"cruise": 1.0}))  # fmt: skip
+    for step in range(40):
+        start = np.array([step == 0])
+        a, _ = default.predict(obs, episode_start=start)
+        b, _ = slow.predict(obs, episode_start=start)
+        c, _ = one.predict(obs, episode_start=start)
+        np.testing.assert_array_equal(a, c)
+        ca, cb = spec.action_to_command(a), spec.action_to_command(b)
+        np.testing.assert_allclose(cb[0], 0.6 * ca[0], rtol=1e-5, atol=1e-6)
+        if spec.sim.motion == "bicycle":
+            np.testing.assert_allclose(cb[1], ca[1], rtol=1e-5, atol=1e-6)
+        obs, *_ = env.step(a)
+
+
+def test_base_cruise_reaches_the_explorer_and_is_validated(tmp_path: Path) -> None:
+    """``TrainConfig.base_cruise`` is the wrapper's explorer's ``cruise`` (so evaluation and
+    the safe loader rebuild the run's base), survives ``config.json``, defaults to 1 in configs
+    written before it, and is refused outside (0, 1] or without a base policy."""
+    cfg = TrainConfig(base_policy="greedy", base_cruise=0.8, wall_rays=0,
+                      env_kwargs={"config": SHORT, "n_particles": 5})  # fmt: skip
+    cfg.validate()
+    env = cfg.make_single_env()
+    env.reset(seed=0)
+    assert isinstance(env, GreedyResidual)
+    assert env._explorer is not None and env._explorer.cruise == 0.8
+    again = TrainConfig.from_dict(cfg.to_dict())
+    assert again.base_cruise == 0.8
+    old = cfg.to_dict()
+    del old["base_cruise"]
+    assert TrainConfig.from_dict(old).base_cruise == 1.0
+    for bad in (0.0, 1.5, float("nan"), True):
+        with pytest.raises(ValueError, match="base_cruise"):
+            TrainConfig(base_policy="greedy", base_cruise=bad).validate()
+    with pytest.raises(ValueError, match="needs base_policy"):
+        TrainConfig(base_cruise=0.8).validate()
+    with pytest.raises(ValueError, match="cruise"):
+        GreedyExplorer.from_env(gym.make("GRRSlam-v0", n_particles=5), cruise=0.0)
