@@ -314,6 +314,47 @@ def model_policy(
     )
 
 
+class ZeroResidual:
+    """The zero action: on a residual run's wrapper (:class:`agents.residual.GreedyResidual`)
+    the env receives exactly the base controller's action, so this is the base alone."""
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.shape = tuple(shape)
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], None]:
+        """``(zeros(shape), None)`` for one observation."""
+        return np.zeros(self.shape, dtype=np.float32), None
+
+
+def base_policy(path: str | Path) -> PolicySpec:
+    """The :class:`PolicySpec` of a residual run's base controller alone (name ``"base"``): the
+    run's env arguments and wrapper (its ``config.json``: ``base_policy``, ``base_cruise``, the
+    observation) with a zero residual, so a comparison with the run shows what the learned
+    residual adds to its base. Needs only the run's ``config.json``; ``ValueError`` when the
+    run has none or no ``base_policy``."""
+    from agents.train import MODEL_FILE, read_run_config  # torch only when a run is used
+
+    p = Path(path)
+    cfg = read_run_config(p / MODEL_FILE if p.is_dir() else p)
+    if cfg is None or cfg.base_policy is None:
+        raise ValueError(f"{path}: not a residual run (no config.json with a base_policy)")
+
+    def factory(env: gym.Env[Any, Any], seed: int) -> Policy:
+        shape = env.action_space.shape
+        assert shape is not None
+        return ZeroResidual(shape)
+
+    return PolicySpec(
+        name="base", factory=factory, env_kwargs=cfg.resolved_env_kwargs(), wrapper=cfg.wrapper()
+    )
+
+
 def resolve_policy(name_or_path: str | Path, algo: str | None = None) -> PolicySpec:
     """A baseline name or a model path (see :func:`baseline`, :func:`model_policy`)."""
     if isinstance(name_or_path, str) and name_or_path in BASELINES:
@@ -591,6 +632,8 @@ __all__ = [
     "PairedReport",
     "Policy",
     "PolicySpec",
+    "ZeroResidual",
+    "base_policy",
     "baseline",
     "baseline_env_kwargs",
     "comparison_env_kwargs",

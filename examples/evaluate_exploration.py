@@ -18,7 +18,11 @@ validation, seeds 100,000+):
 
 1. the policy, greedy and random on random worlds (``--random-episodes``) and on the paper world
    (``--paper-episodes``), paired by seed (same world, same start, same noise stream);
-2. the policy with RSR and with GRR belief on random worlds (``--filter-episodes``).
+2. the policy with RSR and with GRR belief on random worlds (``--filter-episodes``);
+3. with ``--reflex``, the explorer with the scripted wall reflex; with ``--base``, a residual
+   run's base controller alone (its residual set to zero, :func:`agents.evaluate.base_policy`),
+   on the same episodes: policy − comparator and comparator − greedy, over equal driving time
+   too.
 
 Greedy and random read the ``belief`` observation (they need world coordinates), the policy its
 own (``egocentric``); the rewards are the same for all (the env's, without training-only shaping
@@ -78,6 +82,7 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     from agents.evaluate import (
+        base_policy,
         baseline_env_kwargs,
         comparison_env_kwargs,
         evaluate,
@@ -93,6 +98,9 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
         from agents.reflex import reflex_policy
 
         spec = reflex_policy(_model_env_kwargs(MODEL_PATH[0]))
+        own = spec.env_kwargs
+    elif policy == "base":  # the model's base controller alone (a zero residual)
+        spec = base_policy(MODEL_PATH[0])
         own = spec.env_kwargs
     elif baseline:
         spec = resolve_policy(policy)
@@ -113,7 +121,9 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
            "version": BASELINE_VERSIONS.get(policy)}
     if world == "random" and policy not in ("greedy", "random"):
         key["pairing"] = PAIRING_VERSION
-    if not baseline:  # a model is keyed by its files' contents, not by where it lies
+    if policy == "base":  # the base depends on the run's config.json only
+        key["policy"] = "base of " + _model_digest(str(Path(MODEL_PATH[0]) / "config.json"))
+    elif not baseline:  # a model is keyed by its files' contents, not by where it lies
         key["policy"] = "model " + _model_digest(policy)
     digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
     name = f"{label.replace('/', '_')}_{seed}_{episodes}_{digest[:12]}.json"
@@ -233,28 +243,51 @@ def _table(world: str, res: dict[str, dict[str, Any]], lines: list[str]) -> dict
     return out
 
 
-def _reflex_table(done: dict[str, dict[str, Any]], lines: list[str]) -> dict[str, Any]:
-    """The explorer with the scripted wall reflex against the policy and the plain explorer."""
+#: The comparators a run can be set beside (``--reflex``, ``--base``): label and table title.
+COMPARATORS: dict[str, str] = {
+    "reflex": "The explorer with the scripted wall reflex (`agents/reflex.py`)",
+    "base": "The run's base controller alone (its residual set to zero: what the learned "
+            "residual adds)",
+}
+
+
+def _comparator_table(done: dict[str, dict[str, Any]], name: str,
+                      lines: list[str]) -> dict[str, Any]:
+    """Comparator ``name`` (:data:`COMPARATORS`) against the policy and the plain explorer,
+    with the random-world equal-time pose errors of both pairs (kept for pooling)."""
     from grr_env.study.stats import paired_mean_difference
 
     out: dict[str, Any] = {}
-    lines.append("\n### The explorer with the scripted wall reflex (`agents/reflex.py`)\n")
-    lines.append("| world | metric | greedy + reflex | policy − reflex [95% CI], p "
-                 "| reflex − greedy [95% CI], p |")
+    lines.append(f"\n### {COMPARATORS[name]}\n")
+    lines.append(f"| world | metric | {name} | policy − {name} [95% CI], p "
+                 f"| {name} − greedy [95% CI], p |")
     lines.append("|---|---|---|---|---|")
     for world in ("random", "paper"):
-        rf, pol, gr = (done[f"{world}/{p}"] for p in ("reflex", "policy", "greedy"))
+        alt, pol, gr = (done[f"{world}/{p}"] for p in (name, "policy", "greedy"))
         for m, label, fmt in ROWS[:3]:
-            d1 = paired_mean_difference(_values(pol, m), _values(rf, m))
-            d2 = paired_mean_difference(_values(rf, m), _values(gr, m))
+            d1 = paired_mean_difference(_values(pol, m), _values(alt, m))
+            d2 = paired_mean_difference(_values(alt, m), _values(gr, m))
             lines.append(
-                f"| {world} | {label} | {_values(rf, m).mean():{fmt}} | "
+                f"| {world} | {label} | {_values(alt, m).mean():{fmt}} | "
                 f"{d1.diff:+{fmt}} [{d1.diff_low:+{fmt}}, {d1.diff_high:+{fmt}}], p = {d1.p:.2g} | "
                 f"{d2.diff:+{fmt}} [{d2.diff_low:+{fmt}}, {d2.diff_high:+{fmt}}], p = {d2.p:.2g} |"
             )
-            out.setdefault(world, {})[m] = {"policy_vs_reflex": d1.as_dict(),
-                                            "reflex_vs_greedy": d2.as_dict()}
-        out[world]["collisions"] = int(sum(e["collided"] for e in rf["episodes"]))
+            out.setdefault(world, {})[m] = {f"policy_vs_{name}": d1.as_dict(),
+                                            f"{name}_vs_greedy": d2.as_dict()}
+        out[world]["collisions"] = int(sum(e["collided"] for e in alt["episodes"]))
+    alt, pol, gr = (done[f"random/{p}"] for p in (name, "policy", "greedy"))
+    pa, ap, _ = _equal_time(pol, alt)
+    ag, ga, _ = _equal_time(alt, gr)
+    d1, d2 = paired_mean_difference(pa, ap), paired_mean_difference(ag, ga)
+    lines.append(
+        f"| random | RMS pose error, equal driving time [m] | {d2.treatment:.3f} | "
+        f"{d1.diff:+.3f} [{d1.diff_low:+.3f}, {d1.diff_high:+.3f}], p = {d1.p:.2g} | "
+        f"{d2.diff:+.3f} [{d2.diff_low:+.3f}, {d2.diff_high:+.3f}], p = {d2.p:.2g} |"
+    )
+    out["random"]["equal_time_pose_rms"] = {
+        f"policy_vs_{name}": {"policy": pa.tolist(), name: ap.tolist()},
+        f"{name}_vs_greedy": {name: ag.tolist(), "greedy": ga.tolist()},
+    }
     return out
 
 
@@ -282,6 +315,9 @@ def main() -> None:
                     help="baseline results are cached here (they do not depend on the model)")
     ap.add_argument("--only-baselines", action="store_true",
                     help="run (and cache) the baseline evaluations only")
+    ap.add_argument("--base", action="store_true",
+                    help="also evaluate a residual run's base controller alone (a zero "
+                         "residual on the run's wrapper: agents.evaluate.base_policy)")
     ap.add_argument("--reflex", action="store_true",
                     help="also evaluate the explorer with the scripted wall reflex on the "
                          "proximity ring (agents/reflex.py), the baseline of a policy that "
@@ -291,7 +327,7 @@ def main() -> None:
         args.out = Path("docs/results/exploration") / f"seeds{args.seed}"
 
     m = args.model
-    jobs = [
+    jobs: list[tuple[str, str, str, int, int, str | None]] = [
         ("random/policy", m, "random", args.random_episodes, args.seed, None),
         ("random/greedy", "greedy", "random", args.random_episodes, args.seed, None),
         ("random/random", "random", "random", args.random_episodes, args.seed, None),
@@ -308,6 +344,11 @@ def main() -> None:
         jobs += [
             ("random/reflex", "reflex", "random", args.random_episodes, args.seed, None),
             ("paper/reflex", "reflex", "paper", args.paper_episodes, args.seed, None),
+        ]
+    if args.base:
+        jobs += [
+            ("random/base", "base", "random", args.random_episodes, args.seed, None),
+            ("paper/base", "base", "paper", args.paper_episodes, args.seed, None),
         ]
     if args.only_baselines:
         jobs = [j for j in jobs if j[1] in ("greedy", "random", "reflex")]
@@ -326,8 +367,9 @@ def main() -> None:
     for world in ("random", "paper"):
         res = {p: done[f"{world}/{p}"] for p in ("policy", "greedy", "random")}
         summary[world] = _table(world, res, lines)
-    if args.reflex:
-        summary["reflex"] = _reflex_table(done, lines)
+    for name in COMPARATORS:
+        if f"random/{name}" in done:
+            summary[name] = _comparator_table(done, name, lines)
     if args.filter_episodes:
         from grr_env.study.stats import paired_mean_difference
 

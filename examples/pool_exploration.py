@@ -9,7 +9,9 @@ evaluated by ``examples/evaluate_exploration.py --seed S --out DIR``)::
 Every comparison is paired by episode seed (the sets must not overlap). Rows: landmarks,
 collisions, RMS pose error and the RMS pose error over equal driving time (per episode pair, the
 first ``K`` steps, ``K`` the shorter episode) on random worlds; landmarks on the paper world;
-and, where the sets were run with ``--reflex``, the explorer with the scripted wall reflex.
+and, where the sets were run with ``--reflex`` or ``--base``, the explorer with the scripted
+wall reflex or the run's base controller alone (over equal driving time too, where the sets
+recorded it).
 Differences are :func:`grr_env.study.stats.paired_mean_difference` (mean, bootstrap 95%
 interval, Wilcoxon signed-rank p). The goal (issue 13): on random worlds at least greedy's
 landmarks, at most its collisions, an RMS pose error at most 1.25x greedy's and, over equal
@@ -28,6 +30,12 @@ from typing import Any
 import numpy as np
 
 from agents.evaluate import episode_env_kwargs, unpaired_runs
+
+#: Table titles of the comparators a set may carry (``evaluate_exploration.py --reflex/--base``).
+COMPARATORS: dict[str, str] = {
+    "reflex": "the explorer + scripted wall reflex",
+    "base": "the run's base controller alone",
+}
 
 
 def _episodes(doc: dict[str, Any], label: str) -> list[dict[str, Any]]:
@@ -87,7 +95,7 @@ def main() -> None:
         if "equal_time_pose_rms" not in d["summary"]["random"]:
             raise SystemExit(f"{path}: no per-episode equal-time errors (re-run "
                              "evaluate_exploration.py, which writes them)")
-    reflex = all("random/reflex" in d["runs"] for d in docs)
+    comparators = [n for n in ("reflex", "base") if all(f"random/{n}" in d["runs"] for d in docs)]
 
     def diff(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
         return paired_mean_difference(a, b).as_dict()
@@ -144,23 +152,32 @@ def main() -> None:
     res["goals"] = goals
     res["goal_met"] = all(goals.values())
     lines.append(f"\nIssue 13's goal on the pool: **{'met' if res['goal_met'] else 'not met'}**.")
-    if reflex:
-        lines.append("\n| the explorer + scripted wall reflex | reflex | policy − reflex, p "
-                     "| reflex − greedy, p |")
+    for name in comparators:
+        lines.append(f"\n| {COMPARATORS[name]} | {name} | policy − {name}, p "
+                     f"| {name} − greedy, p |")
         lines.append("|---|---|---|---|")
-        res["reflex"] = {}
+        res[name] = {}
         for world in ("random", "paper"):
-            pol, gr, rf = (_pool(docs, f"{world}/{p}") for p in ("policy", "greedy", "reflex"))
-            _check_paired(pol, rf)
+            pol, gr, alt = (_pool(docs, f"{world}/{p}") for p in ("policy", "greedy", name))
+            _check_paired(pol, alt)
             for m in ("landmarks", "collided", "pose_rms"):
-                d1 = diff(_v(pol, m), _v(rf, m))
-                d2 = diff(_v(rf, m), _v(gr, m))
+                d1 = diff(_v(pol, m), _v(alt, m))
+                d2 = diff(_v(alt, m), _v(gr, m))
                 f = ".3f" if m == "pose_rms" else ".2f"
                 lines.append(f"| {world}: {m} | {d1['baseline']:{f}} | {fmt(d1, f)} | "
                              f"{fmt(d2, f)} |")
-                res["reflex"].setdefault(world, {})[m] = {"policy_vs_reflex": d1,
-                                                          "reflex_vs_greedy": d2}
-            res["reflex"][world]["collisions"] = int(_v(rf, "collided").sum())
+                res[name].setdefault(world, {})[m] = {f"policy_vs_{name}": d1,
+                                                      f"{name}_vs_greedy": d2}
+            res[name][world]["collisions"] = int(_v(alt, "collided").sum())
+        ets = [d["summary"].get(name, {}).get("random", {}).get("equal_time_pose_rms")
+               for d in docs]
+        if all(e is not None for e in ets):  # recorded since round 17
+            pair1, pair2 = f"policy_vs_{name}", f"{name}_vs_greedy"
+            d1 = diff(*(np.concatenate([e[pair1][k] for e in ets]) for k in ("policy", name)))
+            d2 = diff(*(np.concatenate([e[pair2][k] for e in ets]) for k in (name, "greedy")))
+            lines.append(f"| random: RMS pose error, equal driving time | {d2['treatment']:.3f} "
+                         f"| {fmt(d1, '.3f')} | {fmt(d2, '.3f')} |")
+            res[name]["random"]["equal_time_pose_rms"] = {pair1: d1, pair2: d2}
     text = "\n".join(lines) + "\n"
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)

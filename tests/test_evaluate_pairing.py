@@ -245,3 +245,36 @@ def test_the_pool_refuses_sets_of_different_models(
     monkeypatch.setattr(sys, "argv", ["pool", *dirs, "--out", str(tmp_path / "out")])
     with pytest.raises(SystemExit, match="2 different models"):
         pool.main()
+
+
+@pytest.mark.parametrize("cruise", [1.0, 0.7])
+def test_the_harness_runs_a_runs_base_alone_on_greedys_episodes(
+    cruise: float, tmp_path: Path
+) -> None:
+    """``--base``: a residual run's base controller alone (its config.json only, a zero
+    residual) is the explorer with the run's ``base_cruise``: greedy's episodes step for step at
+    1, and the slower explorer's at 0.7, on greedy's worlds and noise either way."""
+    import json
+
+    from agents.greedy import GreedyExplorer
+    from agents.train import TrainConfig
+
+    run = tmp_path / "run"
+    run.mkdir()
+    cfg = TrainConfig(env_kwargs=copy.deepcopy(MODEL_KW), wall_rays=0, base_policy="greedy",
+                      residual_scale=0.5, base_cruise=cruise)  # fmt: skip
+    (run / "config.json").write_text(json.dumps({"train": cfg.to_dict()}))
+    h = _harness()
+    h._init(str(run), str(tmp_path / "cache"))
+    base = h._job(("random/base", "base", "random", 2, SEED, None))
+    greedy = h._job(("random/greedy", "greedy", "random", 2, SEED, None))
+    h._check_pairs({"random/base": base, "random/greedy": greedy})  # does not raise
+    slow = PolicySpec(name="slow", factory=lambda env, seed: GreedyExplorer.from_env(
+        env, cruise=cruise))  # fmt: skip
+    want = evaluate(slow, 2, SEED, env_kwargs=greedy["env_kwargs"])
+    assert base["pose_errors"] == [list(e) for e in _errors(want)]
+    assert (base["pose_errors"] == greedy["pose_errors"]) == (cruise == 1.0)
+    with pytest.raises(ValueError, match="not a residual run"):
+        from agents.evaluate import base_policy
+
+        base_policy(tmp_path)
