@@ -278,3 +278,53 @@ def test_the_harness_runs_a_runs_base_alone_on_greedys_episodes(
         from agents.evaluate import base_policy
 
         base_policy(tmp_path)
+
+
+def test_the_pool_pools_a_comparators_equal_time_errors(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``pool_exploration.py`` over sets run with ``--base``: the comparator's rows are pooled
+    by seed, and its equal-time differences are those of the concatenated per-episode errors."""
+    import json
+
+    path = ROOT / "examples" / "pool_exploration.py"
+    spec = importlib.util.spec_from_file_location("_pool_exploration3", path)
+    assert spec is not None and spec.loader is not None
+    pool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pool)
+    rng = np.random.default_rng(0)
+    dirs, want1, want2 = [], [], []
+    for i in range(2):
+        runs: dict[str, Any] = {}
+        for world in ("random", "paper"):
+            kw = comparison_env_kwargs(MODEL_KW, world)
+            for who in ("policy", "greedy", "base"):
+                eps = [{"seed": 1000 * i + j, "landmarks": float(rng.integers(10, 30)),
+                        "collided": bool(rng.integers(2)), "pose_rms": float(rng.random())}
+                       for j in range(5)]  # fmt: skip
+                runs[f"{world}/{who}"] = {
+                    "env_kwargs": baseline_env_kwargs(kw) if who == "greedy" else kw,
+                    "episodes": eps,
+                }
+        et = {k: rng.random(5).tolist() for k in ("p1", "b1", "b2", "g2", "p", "g")}
+        want1 += list(np.subtract(et["p1"], et["b1"]))
+        want2 += list(np.subtract(et["b2"], et["g2"]))
+        summary = {"random": {"equal_time_pose_rms": {"policy": et["p"], "greedy": et["g"]}},
+                   "base": {"random": {"equal_time_pose_rms": {
+                       "policy_vs_base": {"policy": et["p1"], "base": et["b1"]},
+                       "base_vs_greedy": {"base": et["b2"], "greedy": et["g2"]}}}}}
+        d = tmp_path / f"seeds{i}"
+        d.mkdir()
+        (d / "results.json").write_text(json.dumps({"summary": summary, "runs": runs}))
+        dirs.append(str(d))
+    monkeypatch.setattr(sys, "argv", ["pool", *dirs, "--out", str(tmp_path / "out")])
+    pool.main()
+    res = json.loads((tmp_path / "out" / "pooled.json").read_text())
+    et = res["base"]["random"]["equal_time_pose_rms"]
+    assert et["policy_vs_base"]["diff"] == pytest.approx(np.mean(want1))
+    assert et["base_vs_greedy"]["diff"] == pytest.approx(np.mean(want2))
+    assert res["base"]["random"]["collisions"] == sum(
+        e["collided"] for d in dirs
+        for e in json.loads((Path(d) / "results.json").read_text())["runs"]["random/base"][
+            "episodes"]
+    )
