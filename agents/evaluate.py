@@ -267,7 +267,7 @@ def unpaired_runs(runs: dict[str, dict[str, Any]]) -> list[str]:
         if greedy is None:
             continue
         ref = episode_env_kwargs(greedy["env_kwargs"], drop_observation=True)
-        for other in ("policy", "random", "reflex"):
+        for other in ("policy", "random", "reflex", "base"):
             run = runs.get(f"{world}/{other}")
             if run is not None and episode_env_kwargs(run["env_kwargs"], True) != ref:
                 bad.append(f"{world}/{other}")

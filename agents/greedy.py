@@ -246,9 +246,9 @@ class GreedyExplorer:
             Relocalising), ``on > off >= 0``; ``None`` (default): no relocalisation, and
             ``wall_mismatch`` is ignored.
         cruise: the cruise speed as a fraction of the env's (``sim.speed``), in ``(0, 1]``;
-            the default 1 drives at the env's cruise speed. A slower explorer sees each
-            stretch of wall for more steps and has more time to turn (module docstring,
-            Steering).
+            the default 1 drives at the env's cruise speed. The planned paths and the
+            pure-pursuit curvature do not depend on it; a slower explorer takes more steps,
+            sensor readings and filter updates per metre (module docstring, Steering).
 
     Build it with :meth:`from_env` from an env, a Gymnasium vector env or an SB3 ``VecEnv``.
     With ``world="random"`` the world changes at every reset: rebuild the explorer then.

@@ -35,8 +35,10 @@ Wilcoxon signed-rank p). The RMS pose error is also compared over equal driving 
 Writes ``OUT/results.json`` and ``OUT/results.md`` (the tables; ``OUT`` defaults to
 ``docs/results/exploration/seeds<seed>``). Every evaluation is cached in
 ``--cache``, one file each, keyed by the policy (a baseline's name and behaviour version, a
-model's file contents), the env arguments, episodes and seed; the baselines do not depend on the
-model, so ``--only-baselines`` fills the cache while a model trains.
+model's file contents, a base's run settings, the ``train`` section of its ``config.json``, and
+the explorer's behaviour version), the env arguments, episodes and seed; greedy, random and the
+reflex do not depend on the model, so ``--only-baselines`` fills the cache while a model
+trains.
 """
 
 from __future__ import annotations
@@ -121,8 +123,9 @@ def _job(args: tuple[str, str, str, int, int, str | None]) -> dict[str, Any]:
            "version": BASELINE_VERSIONS.get(policy)}
     if world == "random" and policy not in ("greedy", "random"):
         key["pairing"] = PAIRING_VERSION
-    if policy == "base":  # the base depends on the run's config.json only
-        key["policy"] = "base of " + _model_digest(str(Path(MODEL_PATH[0]) / "config.json"))
+    if policy == "base":  # the explorer with the run's settings: its train config, not weights
+        key["policy"] = "base of " + _train_digest(MODEL_PATH[0])
+        key["version"] = BASELINE_VERSIONS["greedy"]
     elif not baseline:  # a model is keyed by its files' contents, not by where it lies
         key["policy"] = "model " + _model_digest(policy)
     digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
@@ -158,6 +161,13 @@ def _model_digest(model: str) -> str:
     for f in files:
         h.update(f.read_bytes())
     return h.hexdigest()
+
+
+def _train_digest(model: str) -> str:
+    """SHA-1 of the ``train`` section of a run's ``config.json`` (its settings, without the
+    training record: time, status, versions)."""
+    doc = json.loads((Path(model) / "config.json").read_text())
+    return hashlib.sha1(json.dumps(doc["train"], sort_keys=True).encode()).hexdigest()
 
 
 def _model_env_kwargs(model: str) -> dict[str, Any]:
@@ -352,6 +362,10 @@ def main() -> None:
         ]
     if args.only_baselines:
         jobs = [j for j in jobs if j[1] in ("greedy", "random", "reflex")]
+    elif args.base:
+        from agents.evaluate import base_policy
+
+        base_policy(m)  # a run without a base controller fails here, before any job
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(m, args.cache)) as pool:
         done = {r["label"]: r for r in pool.map(_job, jobs)}

@@ -95,7 +95,7 @@ def main() -> None:
         if "equal_time_pose_rms" not in d["summary"]["random"]:
             raise SystemExit(f"{path}: no per-episode equal-time errors (re-run "
                              "evaluate_exploration.py, which writes them)")
-    comparators = [n for n in ("reflex", "base") if all(f"random/{n}" in d["runs"] for d in docs)]
+    comparators = [n for n in COMPARATORS if all(f"random/{n}" in d["runs"] for d in docs)]
 
     def diff(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
         return paired_mean_difference(a, b).as_dict()
@@ -171,7 +171,11 @@ def main() -> None:
             res[name][world]["collisions"] = int(_v(alt, "collided").sum())
         ets = [d["summary"].get(name, {}).get("random", {}).get("equal_time_pose_rms")
                for d in docs]
-        if all(e is not None for e in ets):  # recorded since round 17
+        lacking = [str(p) for p, e in zip(args.dirs, ets, strict=True) if e is None]
+        if lacking:  # recorded since round 17
+            lines.append(f"\n({name}: no equal-time errors recorded in {', '.join(lacking)}; "
+                         "re-run evaluate_exploration.py for that row)")
+        else:
             pair1, pair2 = f"policy_vs_{name}", f"{name}_vs_greedy"
             d1 = diff(*(np.concatenate([e[pair1][k] for e in ets]) for k in ("policy", name)))
             d2 = diff(*(np.concatenate([e[pair2][k] for e in ets]) for k in (name, "greedy")))

@@ -274,6 +274,16 @@ def test_the_harness_runs_a_runs_base_alone_on_greedys_episodes(
     want = evaluate(slow, 2, SEED, env_kwargs=greedy["env_kwargs"])
     assert base["pose_errors"] == [list(e) for e in _errors(want)]
     assert (base["pose_errors"] == greedy["pose_errors"]) == (cruise == 1.0)
+    # the cache is keyed by the run's settings: another cruise in the same run is re-run
+    other = TrainConfig(**{**cfg.to_dict(), "base_cruise": 0.5})
+    (run / "config.json").write_text(json.dumps({"train": other.to_dict(), "status": "done"}))
+    again = h._job(("random/base", "base", "random", 2, SEED, None))
+    assert again["pose_errors"] != base["pose_errors"]
+    # a base run on other episodes than greedy's is named by the pairing check
+    from agents.evaluate import unpaired_runs
+
+    moved = {**base, "env_kwargs": {**base["env_kwargs"], "n_particles": 7}}
+    assert unpaired_runs({"random/base": moved, "random/greedy": greedy}) == ["random/base"]
     with pytest.raises(ValueError, match="not a residual run"):
         from agents.evaluate import base_policy
 

@@ -341,18 +341,15 @@ def test_train_cli_passes_shaping_to_the_config(
 def test_cruise_scales_the_explorers_speed_and_nothing_else() -> None:
     """``cruise=c`` commands ``c`` times the default explorer's speed from the same belief, with
     the same steering geometry (pure pursuit: the unicycle turn rate scales with the speed, the
-    bicycle's steering angle does not); ``cruise=1`` is the default explorer bit for bit."""
+    bicycle's steering angle does not)."""
     env = gym.make("GRRSlam-v0", n_particles=5, config={"max_steps": 60})
     obs, _ = env.reset(seed=3)
     spec = env.unwrapped.drive_spec()
-    default, slow, one = (GreedyExplorer.from_env(env, **kw)
-                          for kw in ({}, {"cruise": 0.6}, {"cruise": 1.0}))  # fmt: skip
+    default, slow = GreedyExplorer.from_env(env), GreedyExplorer.from_env(env, cruise=0.6)
     for step in range(40):
         start = np.array([step == 0])
         a, _ = default.predict(obs, episode_start=start)
         b, _ = slow.predict(obs, episode_start=start)
-        c, _ = one.predict(obs, episode_start=start)
-        np.testing.assert_array_equal(a, c)
         ca, cb = spec.action_to_command(a), spec.action_to_command(b)
         np.testing.assert_allclose(cb[0], 0.6 * ca[0], rtol=1e-5, atol=1e-6)
         if spec.sim.motion == "bicycle":
@@ -373,6 +370,21 @@ def test_base_cruise_reaches_the_explorer_and_is_validated(tmp_path: Path) -> No
     assert env._explorer is not None and env._explorer.cruise == 0.8
     again = TrainConfig.from_dict(cfg.to_dict())
     assert again.base_cruise == 0.8
+    # training: the wrapper crosses to SubprocVecEnv workers pickled, and make_env applies it
+    import pickle
+
+    from agents.train import make_env
+
+    wrap = pickle.loads(pickle.dumps(cfg.train_wrapper()))
+    assert wrap is not None and wrap.keywords["base_cruise"] == 0.8
+    venv = make_env(cfg.resolved_env_kwargs(), 1, 0, "dummy", None, 0, cfg.shaping_weights(),
+                    cfg.base_policy, cfg.residual_scale, cfg.base_cruise)  # fmt: skip
+    venv.reset()
+    layer = venv.envs[0]
+    while not isinstance(layer, GreedyResidual):
+        layer = layer.env
+    assert layer._explorer is not None and layer._explorer.cruise == 0.8
+    venv.close()
     old = cfg.to_dict()
     del old["base_cruise"]
     assert TrainConfig.from_dict(old).base_cruise == 1.0
