@@ -96,6 +96,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         base_policy=None if args.base_policy == "none" else args.base_policy,
         residual_scale=args.residual_scale,
         base_cruise=args.base_cruise,
+        residual_max_speedup=args.residual_max_speedup,
         max_minutes=args.max_minutes,
         validate_every=args.validate_every or None,
         validation_episodes=args.validation_episodes,
@@ -228,6 +229,13 @@ def register_train(subparsers: Any) -> None:
         default=1.0,
         help="with --base-policy: the base explorer's cruise speed as a fraction of the env's, "
         "in (0, 1] (default 1)",
+    )
+    p.add_argument(
+        "--residual-max-speedup",
+        type=float,
+        default=None,
+        help="with --base-policy: the most the residual may add to the explorer's speed action "
+        "(>= 0; 0: never faster than the explorer; default: no bound)",
     )
     p.add_argument(
         "--torch-threads",

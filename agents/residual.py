@@ -22,7 +22,9 @@ SB3 model trained on it is an ordinary policy over a ``Box(-1, 1, (2,))`` action
 * **Observation**: the wrapped env's observation dict plus ``base_action`` ``(2,)`` float32 in
   ``[-1, 1]``: the explorer's normalised action ``(speed, steering)`` for this observation.
 * **Action**: the residual ``(2,)`` in ``[-1, 1]``; the env receives ``clip(base_action + scale
-  * action, -1, 1)``. ``info["base_action"]`` and ``info["applied_action"]`` report both.
+  * action, -1, 1)``, its speed at most ``base_action[0] + max_speedup`` when ``max_speedup``
+  is set (``0``: the residual may slow the explorer down and steer, never speed it up).
+  ``info["base_action"]`` and ``info["applied_action"]`` report both.
 * **Explorer**: rebuilt from the env at every reset (the world changes at every reset with
   ``world="random"``; a fixed world's grid is reused), with its memory (coverage, target)
   cleared. It reads the belief observation (``env.unwrapped.belief_observation``), never the
@@ -78,6 +80,8 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
             action space.
         scale: residual scale; the applied action is ``clip(base + scale * action, -1, 1)``
             (``scale = 2`` lets the residual reach any action from any base action).
+        max_speedup: ``None`` (default): no bound; else the applied speed action is at most the
+            explorer's plus this (action units, ``>= 0``; ``0``: never faster than the explorer).
         explorer_kwargs: keyword arguments of :class:`~agents.greedy.GreedyExplorer`.
         relocalise: the explorer relocalises on the proximity ring's lost signal
             (:data:`RELOCALISE_THRESHOLDS`, :func:`grr_env.observation.wall_mismatch` of each
@@ -91,6 +95,7 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
         scale: float = 1.0,
         explorer_kwargs: dict[str, Any] | None = None,
         relocalise: bool = False,
+        max_speedup: float | None = None,
     ) -> None:
         super().__init__(env)
         if not (isinstance(scale, int | float) and math.isfinite(scale) and scale > 0):
@@ -104,6 +109,13 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
         if not (isinstance(act, spaces.Box) and act.shape == (2,)):
             raise TypeError(f"env: expected a Box action space of shape (2,), got {act!r}")
         self.scale = float(scale)
+        if max_speedup is not None and (
+            isinstance(max_speedup, bool) or not isinstance(max_speedup, int | float)
+            or not (math.isfinite(max_speedup) and max_speedup >= 0)
+        ):
+            raise ValueError(f"max_speedup: expected None or a finite number >= 0, got "
+                             f"{max_speedup!r}")  # fmt: skip
+        self.max_speedup = None if max_speedup is None else float(max_speedup)
         self.explorer_kwargs = dict(explorer_kwargs or {})
         self._ring_range: float | None = None
         if relocalise:
@@ -175,7 +187,10 @@ class GreedyResidual(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, 
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action: expected finite values, got {a.tolist()}")
         a = np.clip(a, self._low, self._high)
-        return np.clip(self._base + np.float32(self.scale) * a, self._low, self._high)
+        out = np.clip(self._base + np.float32(self.scale) * a, self._low, self._high)
+        if self.max_speedup is not None:
+            out[0] = min(out[0], self._base[0] + np.float32(self.max_speedup))
+        return out
 
     def step(self, action: Any) -> tuple[dict[str, Any], SupportsFloat, bool, bool, dict[str, Any]]:
         """Step with ``clip(base + scale * action)``; plan the next base action."""
@@ -230,18 +245,19 @@ class ResidualCost(gym.Wrapper[dict[str, Any], NDArray[np.float32], dict[str, An
 
 
 def residual_wrapper(
-    base: str, scale: float = 1.0, cruise: float = 1.0
+    base: str, scale: float = 1.0, cruise: float = 1.0, max_speedup: float | None = None
 ) -> type[GreedyResidual] | Any:  # a callable env -> env
     """The wrapper of base controller ``base`` (:data:`BASE_POLICIES`), ``ValueError`` else;
     ``cruise`` is the explorer's cruise speed as a fraction of the env's
-    (:class:`~agents.greedy.GreedyExplorer`)."""
+    (:class:`~agents.greedy.GreedyExplorer`), ``max_speedup`` :class:`GreedyResidual`'s."""
     if base not in BASE_POLICIES:
         raise ValueError(f"base_policy: unknown {base!r}; valid: {', '.join(BASE_POLICIES)}")
     kwargs = {} if cruise == 1.0 else {"cruise": cruise}
 
     def wrap(env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:
         return GreedyResidual(
-            env, scale=scale, explorer_kwargs=kwargs, relocalise=base == "greedy_relocalise"
+            env, scale=scale, explorer_kwargs=kwargs, relocalise=base == "greedy_relocalise",
+            max_speedup=max_speedup,
         )
 
     return wrap

@@ -199,6 +199,8 @@ class TrainConfig:
         residual_scale: the residual's scale (applied action ``clip(base + scale * action)``).
         base_cruise: the base explorer's cruise speed as a fraction of the env's, in ``(0, 1]``
             (:class:`agents.greedy.GreedyExplorer`'s ``cruise``; only with a ``base_policy``).
+        residual_max_speedup: ``None``, or the most the residual may add to the explorer's speed
+            action (``>= 0``; :class:`agents.residual.GreedyResidual`'s ``max_speedup``).
         max_minutes: stop training at the first rollout step after this many minutes of wall
             clock (``None``: run all ``timesteps``); ``config.json`` records the timesteps done,
             and rerunning with ``timesteps`` set to that count (and no limit) reproduces the
@@ -235,6 +237,7 @@ class TrainConfig:
     base_policy: str | None = None
     residual_scale: float = 1.0
     base_cruise: float = 1.0
+    residual_max_speedup: float | None = None
     max_minutes: float | None = None
     validate_every: int | None = None
     validation_episodes: int = 20
@@ -351,6 +354,16 @@ class TrainConfig:
             raise ValueError(f"base_cruise: expected a fraction in (0, 1], got {bc!r}")
         if bc != 1.0 and self.base_policy is None:
             raise ValueError("base_cruise: the cruise speed of a base controller needs base_policy")
+        ms = self.residual_max_speedup
+        if ms is not None:
+            if isinstance(ms, bool) or not isinstance(ms, int | float) or not (
+                math.isfinite(ms) and ms >= 0
+            ):
+                raise ValueError(
+                    f"residual_max_speedup: expected None or a finite number >= 0, got {ms!r}"
+                )
+            if self.base_policy is None:
+                raise ValueError("residual_max_speedup: bounds a residual, it needs base_policy")
         wr = self.wall_rays
         if isinstance(wr, bool) or not isinstance(wr, int) or wr < 0:
             raise ValueError(f"wall_rays: expected an int >= 0, got {wr!r}")
@@ -387,7 +400,8 @@ class TrainConfig:
         with ``wall_rays``, then the residual base controller with ``base_policy`` (``None``
         when neither applies)."""
         return training_wrapper(
-            self.wall_rays, None, self.base_policy, self.residual_scale, self.base_cruise
+            self.wall_rays, None, self.base_policy, self.residual_scale, self.base_cruise,
+            self.residual_max_speedup,
         )
 
     def train_wrapper(self) -> Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None:
@@ -396,7 +410,7 @@ class TrainConfig:
         only, so its return is the env's)."""
         return training_wrapper(
             self.wall_rays, self.shaping_weights(), self.base_policy, self.residual_scale,
-            self.base_cruise,
+            self.base_cruise, self.residual_max_speedup,
         )
 
     def shaping_weights(self) -> dict[str, float]:
@@ -487,11 +501,12 @@ def _wrap(
     base_policy: str | None = None,
     residual_scale: float = 1.0,
     base_cruise: float = 1.0,
+    max_speedup: float | None = None,
 ) -> gym.Env[Any, Any]:
     if wall_rays > 0:
         env = WallRanges(env, n_rays=wall_rays)
     if base_policy is not None:
-        env = residual_wrapper(base_policy, residual_scale, base_cruise)(env)
+        env = residual_wrapper(base_policy, residual_scale, base_cruise, max_speedup)(env)
     if shaping.get("clearance", 0.0) > 0:
         env = ClearanceShaping(env, weight=shaping["clearance"])
     if shaping.get("residual", 0.0) > 0:
@@ -505,6 +520,7 @@ def training_wrapper(
     base_policy: str | None = None,
     residual_scale: float = 1.0,
     base_cruise: float = 1.0,
+    max_speedup: float | None = None,
 ) -> Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None:
     """The training env wrapper: :class:`~agents.observations.WallRanges` with
     ``wall_rays > 0``, then the residual base controller (:mod:`agents.residual`) with a
@@ -524,6 +540,7 @@ def training_wrapper(
         base_policy=base_policy,
         residual_scale=residual_scale,
         base_cruise=base_cruise,
+        max_speedup=max_speedup,
     )
 
 
@@ -538,6 +555,7 @@ def make_env(
     base_policy: str | None = None,
     residual_scale: float = 1.0,
     base_cruise: float = 1.0,
+    max_speedup: float | None = None,
 ) -> VecEnv:
     """``n_envs`` ``GRRSlam-v0`` envs in a ``Monitor`` each (and a
     :class:`~agents.observations.WallRanges` wrapper with ``wall_rays > 0``, then the residual
@@ -573,7 +591,7 @@ def make_env(
         vec_env_kwargs={"start_method": start_method} if use_subproc else None,
         monitor_kwargs={"info_keywords": MONITOR_KEYS},
         wrapper_class=training_wrapper(
-            wall_rays, shaping, base_policy, residual_scale, base_cruise
+            wall_rays, shaping, base_policy, residual_scale, base_cruise, max_speedup
         ),
     )
 
@@ -666,6 +684,7 @@ def train(config: TrainConfig, out_dir: str | Path) -> TrainResult:
         config.base_policy,
         config.residual_scale,
         config.base_cruise,
+        config.residual_max_speedup,
     )
     try:
         tb = str(out / "tb") if config.tensorboard else None

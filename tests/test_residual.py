@@ -395,3 +395,35 @@ def test_base_cruise_reaches_the_explorer_and_is_validated(tmp_path: Path) -> No
         TrainConfig(base_cruise=0.8).validate()
     with pytest.raises(ValueError, match="cruise"):
         GreedyExplorer.from_env(gym.make("GRRSlam-v0", n_particles=5), cruise=0.0)
+
+
+def test_max_speedup_bounds_only_the_speed_the_residual_adds() -> None:
+    """``max_speedup=0``: any residual leaves the applied speed at most the explorer's, slowing
+    down and steering stay free; ``max_speedup=None`` is the plain clip; bad bounds and a bound
+    without a base policy are refused; the bound survives config.json."""
+    kw = {"n_particles": 5, "config": SHORT}
+    free = GreedyResidual(gym.make("GRRSlam-v0", **kw), scale=0.5)
+    capped = GreedyResidual(gym.make("GRRSlam-v0", **kw), scale=0.5, max_speedup=0.0)
+    free.reset(seed=1)
+    obs, _ = capped.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(25):
+        base = obs[BASE_KEY]
+        r = rng.uniform(-1, 1, 2).astype(np.float32)
+        a, want = capped.applied(r), np.clip(base + np.float32(0.5) * r, -1, 1)
+        assert a[0] <= base[0]
+        assert a[0] == min(want[0], base[0])
+        assert a[1] == want[1]
+        obs, *_ = capped.step(np.array([1.0, r[1]], dtype=np.float32))  # full throttle asked
+    np.testing.assert_array_equal(free.applied([1.0, 0.0]),
+                                  np.clip(free.base_action + np.float32(0.5) * np.array(
+                                      [1.0, 0.0], dtype=np.float32), -1, 1))  # fmt: skip
+    for bad in (-0.1, float("nan"), True):
+        with pytest.raises(ValueError, match="max_speedup"):
+            GreedyResidual(gym.make("GRRSlam-v0", n_particles=5), max_speedup=bad)
+    with pytest.raises(ValueError, match="needs base_policy"):
+        TrainConfig(residual_max_speedup=0.0).validate()
+    cfg = TrainConfig(base_policy="greedy", residual_max_speedup=0.0, wall_rays=0,
+                      env_kwargs={"config": SHORT, "n_particles": 5})  # fmt: skip
+    env = TrainConfig.from_dict(cfg.to_dict()).make_single_env()
+    assert isinstance(env, GreedyResidual) and env.max_speedup == 0.0
