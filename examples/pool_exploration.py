@@ -9,9 +9,10 @@ evaluated by ``examples/evaluate_exploration.py --seed S --out DIR``)::
 Every comparison is paired by episode seed (the sets must not overlap). Rows: landmarks,
 collisions, RMS pose error and the RMS pose error over equal driving time (per episode pair, the
 first ``K`` steps, ``K`` the shorter episode) on random worlds; landmarks on the paper world;
-and, where the sets were run with ``--reflex`` or ``--base``, the explorer with the scripted
-wall reflex or the run's base controller alone (over equal driving time too, where the sets
-recorded it).
+the random policy; and, where the sets were run with ``--reflex`` or ``--base``, the explorer
+with the scripted wall reflex or the run's base controller alone (over equal driving time too,
+where the sets recorded it); and, where the sets were run with ``--filter-episodes``, the policy
+with GRR against RSR belief.
 Differences are :func:`grr_env.study.stats.paired_mean_difference` (mean, bootstrap 95%
 interval, Wilcoxon signed-rank p). The goal (issue 13): on random worlds at least greedy's
 landmarks, at most its collisions, an RMS pose error at most 1.25x greedy's and, over equal
@@ -35,7 +36,15 @@ from agents.evaluate import episode_env_kwargs, unpaired_runs
 COMPARATORS: dict[str, str] = {
     "reflex": "the explorer + scripted wall reflex",
     "base": "the run's base controller alone",
+    "random": "the random policy",
 }
+
+#: Comparators whose sets record the equal-time pose error (the random policy's do not: it
+#: crashes within about 120 steps, so its "equal time" would be a few metres of driving).
+EQUAL_TIME_COMPARATORS: frozenset[str] = frozenset({"reflex", "base"})
+
+#: Where a comparator's rows go in ``pooled.json`` (its name, unless that is a world's key).
+RESULT_KEYS: dict[str, str] = {"random": "random_policy"}
 
 
 def _episodes(doc: dict[str, Any], label: str) -> list[dict[str, Any]]:
@@ -156,7 +165,8 @@ def main() -> None:
         lines.append(f"\n| {COMPARATORS[name]} | {name} | policy − {name}, p "
                      f"| {name} − greedy, p |")
         lines.append("|---|---|---|---|")
-        res[name] = {}
+        key = RESULT_KEYS.get(name, name)
+        res[key] = {}
         for world in ("random", "paper"):
             pol, gr, alt = (_pool(docs, f"{world}/{p}") for p in ("policy", "greedy", name))
             _check_paired(pol, alt)
@@ -166,9 +176,11 @@ def main() -> None:
                 f = ".3f" if m == "pose_rms" else ".2f"
                 lines.append(f"| {world}: {m} | {d1['baseline']:{f}} | {fmt(d1, f)} | "
                              f"{fmt(d2, f)} |")
-                res[name].setdefault(world, {})[m] = {f"policy_vs_{name}": d1,
-                                                      f"{name}_vs_greedy": d2}
-            res[name][world]["collisions"] = int(_v(alt, "collided").sum())
+                res[key].setdefault(world, {})[m] = {f"policy_vs_{name}": d1,
+                                                     f"{name}_vs_greedy": d2}
+            res[key][world]["collisions"] = int(_v(alt, "collided").sum())
+        if name not in EQUAL_TIME_COMPARATORS:
+            continue
         ets = [d["summary"].get(name, {}).get("random", {}).get("equal_time_pose_rms")
                for d in docs]
         lacking = [str(p) for p, e in zip(args.dirs, ets, strict=True) if e is None]
@@ -181,7 +193,19 @@ def main() -> None:
             d2 = diff(*(np.concatenate([e[pair2][k] for e in ets]) for k in (name, "greedy")))
             lines.append(f"| random: RMS pose error, equal driving time | {d2['treatment']:.3f} "
                          f"| {fmt(d1, '.3f')} | {fmt(d2, '.3f')} |")
-            res[name]["random"]["equal_time_pose_rms"] = {pair1: d1, pair2: d2}
+            res[key]["random"]["equal_time_pose_rms"] = {pair1: d1, pair2: d2}
+    if all(f"filter/{f}" in d["runs"] for d in docs for f in ("rsr", "grr")):
+        grr, rsr = _pool(docs, "filter/grr"), _pool(docs, "filter/rsr")
+        _check_paired(grr, rsr)
+        lines.append(f"\n| the policy with GRR against RSR belief, random worlds ({len(grr)}) "
+                     "| GRR | RSR | GRR − RSR [95% CI], p |")
+        lines.append("|---|---|---|---|")
+        res["filter"] = {}
+        for m in ("landmarks", "collided", "pose_rms"):
+            d = diff(_v(grr, m), _v(rsr, m))
+            f = ".3f" if m == "pose_rms" else ".2f"
+            lines.append(f"| {m} | {d['treatment']:{f}} | {d['baseline']:{f}} | {fmt(d, f)} |")
+            res["filter"][m] = d
     text = "\n".join(lines) + "\n"
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)

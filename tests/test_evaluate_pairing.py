@@ -338,3 +338,55 @@ def test_the_pool_pools_a_comparators_equal_time_errors(
         for e in json.loads((Path(d) / "results.json").read_text())["runs"]["random/base"][
             "episodes"]
     )
+
+
+def test_the_pool_pools_the_random_policy_without_overwriting_the_world(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every set carries the random policy: the pool reports policy − random per world under
+    ``random_policy``, and the random world's goal rows stay under ``random``; sets with the
+    filter runs give GRR − RSR under ``filter``."""
+    import json
+
+    path = ROOT / "examples" / "pool_exploration.py"
+    spec = importlib.util.spec_from_file_location("_pool_exploration4", path)
+    assert spec is not None and spec.loader is not None
+    pool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pool)
+    rng = np.random.default_rng(1)
+    runs: dict[str, Any] = {}
+    for world in ("random", "paper"):
+        kw = comparison_env_kwargs(MODEL_KW, world)
+        for who in ("policy", "greedy", "random"):
+            eps = [{"seed": j, "landmarks": float(rng.integers(2, 30)),
+                    "collided": bool(rng.integers(2)), "pose_rms": float(rng.random())}
+                   for j in range(6)]  # fmt: skip
+            runs[f"{world}/{who}"] = {
+                "env_kwargs": kw if who == "policy" else baseline_env_kwargs(kw),
+                "episodes": eps,
+            }
+    for f in ("rsr", "grr"):  # the policy with RSR and GRR belief (--filter-episodes)
+        runs[f"filter/{f}"] = {"env_kwargs": {}, "episodes": [
+            {"seed": j, "landmarks": 1.0, "collided": False, "pose_rms": float(rng.random())}
+            for j in range(4)]}  # fmt: skip
+    et = {"policy": rng.random(6).tolist(), "greedy": rng.random(6).tolist()}
+    d = tmp_path / "seeds0"
+    d.mkdir()
+    doc = {"summary": {"random": {"equal_time_pose_rms": et}}, "runs": runs}
+    (d / "results.json").write_text(json.dumps(doc))
+    monkeypatch.setattr(sys, "argv", ["pool", str(d), "--out", str(tmp_path / "out")])
+    pool.main()
+    res = json.loads((tmp_path / "out" / "pooled.json").read_text())
+    assert res["random"]["episodes"] == 6 and "equal_time_pose_rms" in res["random"]
+    for world in ("random", "paper"):
+        lm = res["random_policy"][world]["landmarks"]["policy_vs_random"]
+        want = np.mean([p["landmarks"] - r["landmarks"] for p, r in zip(
+            runs[f"{world}/policy"]["episodes"], runs[f"{world}/random"]["episodes"],
+            strict=True)])  # fmt: skip
+        assert lm["diff"] == pytest.approx(want)
+        assert res["random_policy"][world]["collisions"] == sum(
+            e["collided"] for e in runs[f"{world}/random"]["episodes"])
+    assert "equal_time_pose_rms" not in res["random_policy"]["random"]
+    g, r = ([e["pose_rms"] for e in runs[f"filter/{f}"]["episodes"]] for f in ("grr", "rsr"))
+    assert res["filter"]["pose_rms"]["diff"] == pytest.approx(np.mean(np.subtract(g, r)))
+    assert "the random policy" in (tmp_path / "out" / "pooled.md").read_text()

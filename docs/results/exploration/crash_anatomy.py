@@ -1,9 +1,9 @@
-"""What the shipped policy and the greedy explorer do in the steps before they crash (issue 13).
+"""What the policy shipped in rounds 6-17 and the greedy explorer do in the steps before they crash (issue 13).
 
     .venv/bin/python docs/results/exploration/crash_anatomy.py --episodes 40 \
         --out docs/results/exploration/crash_anatomy.md
 
-Runs ``agents/pretrained/exploration`` (deterministic actions) and the greedy explorer on the
+Runs that policy (``docs/results/exploration/residual_prox_acc02``, deterministic actions) and the greedy explorer on the
 same random-world episodes, seeds 900000+ (used by no training, validation or evaluation run;
 the env arguments are the evaluation's, ``examples/evaluate_exploration.py``), and reports for
 every crash:
@@ -33,7 +33,7 @@ import torch
 from agents.evaluate import ENV_ID, baseline_env_kwargs, evaluate, model_policy, resolve_policy
 from agents.train import TrainConfig
 
-MODEL = "agents/pretrained/exploration"
+MODEL = "docs/results/exploration/residual_prox_acc02"
 LAST = 10
 #: Position error [m] above which a step counts as driven on a lost estimate.
 LOST = 0.5

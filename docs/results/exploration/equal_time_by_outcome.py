@@ -3,7 +3,7 @@
     .venv/bin/python docs/results/exploration/equal_time_by_outcome.py \
         --out docs/results/exploration/equal_time_by_outcome.md
 
-Reads the stored evaluations of the shipped policy (``residual_prox_acc02/seeds*/results.json``,
+Reads the stored evaluations of the policy shipped in rounds 6-17 (``residual_prox_acc02/seeds*/results.json``,
 the random-world episodes paired with the greedy explorer; nothing is re-run) and splits the
 paired equal-time RMS pose error difference (policy - greedy, :func:`agents.evaluate.
 equal_time_pose_rms`: both over the first ``K`` steps, ``K`` the shorter episode) by how the two

@@ -1,9 +1,10 @@
-"""What the shipped residual policy changes in the explorer's action (issue 13).
+"""What a residual policy changes in the explorer's action (issue 13).
 
     .venv/bin/python docs/results/exploration/residual_action.py --episodes 40 \
         --out docs/results/exploration/residual_action.md
 
-Runs ``agents/pretrained/exploration`` (deterministic actions) on random-world episodes of its
+Runs ``--model`` (default the policy shipped in rounds 6-17,
+``docs/results/exploration/residual_prox_acc02``; deterministic actions) on random-world episodes of its
 training distribution (``cfg.make_single_env()``: mirrored at random; no baseline runs beside
 it, so nothing is paired) with seeds 900000+ (used by no training, validation or evaluation
 run) and reports, per step, the
@@ -29,7 +30,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--episodes", type=int, default=40)
     p.add_argument("--seed", type=int, default=900000)
-    p.add_argument("--model", default="agents/pretrained/exploration")
+    p.add_argument("--model", default="docs/results/exploration/residual_prox_acc02")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args()
     model, cfg = load_model(args.model)
