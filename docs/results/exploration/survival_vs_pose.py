@@ -12,8 +12,9 @@ base explorer alone), sets against greedy on the same random-world episodes:
   script therefore cannot split the excess further; ``equal_time_by_outcome.py`` does that for
   one record.
 
-It then fits ``rms_ratio = a + b * step_ratio`` by least squares over the records' learned
-policies. Usage: ``python docs/results/exploration/survival_vs_pose.py [--out FILE]``.
+It then fits ``rms_ratio = a + b * step_ratio`` by least squares over the learned policies on
+record before round 18's rule, and shows the later ones against that line.
+Usage: ``python docs/results/exploration/survival_vs_pose.py [--out FILE]``.
 Deterministic (no randomness); reads only files in the repository.
 """
 
@@ -30,6 +31,9 @@ from agents.evaluate import unpaired_runs
 
 HERE = Path(__file__).resolve().parent
 DRIVERS = ("policy", "reflex", "base")
+#: Records trained after round 18's rule (PREREG.txt, 2026-12-24 09:49 UTC), which used the fit
+#: of the records before it: shown against that line, not fitted.
+AFTER_RULE = frozenset({"residual_scale025"})
 
 
 def load_sets(root: Path) -> dict[str, list[dict[str, Any]]]:
@@ -99,6 +103,7 @@ def main() -> None:
     ]
     fit_x: list[float] = []
     fit_y: list[float] = []
+    fit_names: list[str] = []
     for name, sets in records.items():
         for driver in DRIVERS:
             s = driver_stats(sets, driver)
@@ -112,22 +117,31 @@ def main() -> None:
             if driver == "policy":
                 fit_x.append(s["step_ratio"])
                 fit_y.append(s["rms_ratio"])
+                fit_names.append(name)
     x, y = np.asarray(fit_x), np.asarray(fit_y)
-    b, a = np.polyfit(x, y, 1)
-    resid = y - (a + b * x)
-    r = float(np.corrcoef(x, y)[0, 1])
+    before = np.array([n not in AFTER_RULE for n in fit_names])
+    b, a = np.polyfit(x[before], y[before], 1)
+    resid = y[before] - (a + b * x[before])
+    r = float(np.corrcoef(x[before], y[before])[0, 1])
     lines += [
         "",
-        f"Least squares over the {len(x)} learned policies: RMS ratio = {a:+.2f} + {b:.2f} x step"
-        f" ratio (Pearson r = {r:.2f}, largest residual {np.abs(resid).max():.3f}). At the"
-        f" 1.25x goal the step ratio is {(1.25 - a) / b:.3f}. Four records, so this is a"
-        " description, not a law. Among the learned residual policies, how much longer a"
-        " policy keeps driving than greedy sets its whole-episode pose error. The scripted"
-        " reflex does not fit: it drives about 1.1x as long at about 1.4x the error, because it"
-        " survives lost spells it cannot end. The slower base does not fit either: it drives"
-        " 1.07-1.09x as long at 0.96-0.97x the error, because it is more accurate per unit"
-        " time.",
+        f"Least squares over the {int(before.sum())} learned policies on record before round"
+        f" 18's rule: RMS ratio = {a:+.2f} + {b:.2f} x step ratio (Pearson r = {r:.2f},"
+        f" largest residual {np.abs(resid).max():.3f}). At the 1.25x goal the step ratio is"
+        f" {(1.25 - a) / b:.3f}. That is few records, so this is a description, not a law. Among"
+        " those residual policies, how much longer a policy keeps driving than greedy sets its"
+        " whole-episode pose error. The scripted reflex does not fit: it drives about 1.1x as"
+        " long at about 1.4x the error, because it survives lost spells it cannot end. The"
+        " slower base does not fit either: it drives 1.07-1.09x as long at 0.96-0.97x the"
+        " error, because it is more accurate per unit time.",
     ]
+    for n, xi, yi in zip(fit_names, x, y, strict=True):
+        if n in AFTER_RULE:
+            lines.append(
+                f"\n{n} (round 18, after the rule): step ratio {xi:.2f}, RMS ratio {yi:.2f}x,"
+                f" {yi - (a + b * xi):+.3f} from the line: it drives as much longer as the"
+                " earlier policies did, with less of the error they gathered."
+            )
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
