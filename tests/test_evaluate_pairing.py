@@ -107,6 +107,16 @@ def test_a_greedy_policy_run_for_comparison_meets_greedys_episodes() -> None:
     assert all(a[:5] != b[:5] for a, b in zip(_errors(old), _errors(greedy), strict=True))
 
 
+def _pool_script() -> Any:
+    """``examples/pool_exploration.py`` as a module (a fresh copy per call)."""
+    path = ROOT / "examples" / "pool_exploration.py"
+    spec = importlib.util.spec_from_file_location("_pool_exploration", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def _harness() -> Any:
     path = ROOT / "examples" / "evaluate_exploration.py"
     spec = importlib.util.spec_from_file_location("_evaluate_exploration", path)
@@ -187,11 +197,7 @@ def test_the_harness_runs_a_model_on_greedys_episodes(
 def test_the_pool_refuses_unpaired_sets(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import json
 
-    path = ROOT / "examples" / "pool_exploration.py"
-    spec = importlib.util.spec_from_file_location("_pool_exploration", path)
-    assert spec is not None and spec.loader is not None
-    pool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(pool)
+    pool = _pool_script()
     kw = comparison_env_kwargs(MODEL_KW, "random")
     runs = {
         "random/policy": {"env_kwargs": MODEL_KW, "episodes": []},  # the old harness's record
@@ -230,11 +236,7 @@ def test_the_pool_refuses_sets_of_different_models(
 ) -> None:
     import json
 
-    path = ROOT / "examples" / "pool_exploration.py"
-    spec = importlib.util.spec_from_file_location("_pool_exploration2", path)
-    assert spec is not None and spec.loader is not None
-    pool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(pool)
+    pool = _pool_script()
     dirs = []
     for i, sha in enumerate(("a" * 40, "b" * 40)):
         d = tmp_path / f"seeds{i}"
@@ -297,11 +299,7 @@ def test_the_pool_pools_a_comparators_equal_time_errors(
     by seed, and its equal-time differences are those of the concatenated per-episode errors."""
     import json
 
-    path = ROOT / "examples" / "pool_exploration.py"
-    spec = importlib.util.spec_from_file_location("_pool_exploration3", path)
-    assert spec is not None and spec.loader is not None
-    pool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(pool)
+    pool = _pool_script()
     rng = np.random.default_rng(0)
     dirs, want1, want2 = [], [], []
     for i in range(2):
@@ -348,11 +346,7 @@ def test_the_pool_pools_the_random_policy_without_overwriting_the_world(
     filter runs give GRR − RSR under ``filter``."""
     import json
 
-    path = ROOT / "examples" / "pool_exploration.py"
-    spec = importlib.util.spec_from_file_location("_pool_exploration4", path)
-    assert spec is not None and spec.loader is not None
-    pool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(pool)
+    pool = _pool_script()
     rng = np.random.default_rng(1)
     runs: dict[str, Any] = {}
     for world in ("random", "paper"):
