@@ -33,7 +33,7 @@ HERE = Path(__file__).resolve().parent
 DRIVERS = ("policy", "reflex", "base")
 #: Records trained after round 18's rule (PREREG.txt, 2026-12-24 09:49 UTC), which used the fit
 #: of the records before it: shown against that line, not fitted.
-AFTER_RULE = frozenset({"residual_scale025"})
+AFTER_RULE = frozenset({"residual_scale025", "residual_scale025_seed4"})
 
 
 def load_sets(root: Path) -> dict[str, list[dict[str, Any]]]:
