@@ -1,12 +1,12 @@
-"""What the policy shipped in rounds 6-17 and the greedy explorer do in the steps before they crash (issue 13).
+"""What the policy shipped in rounds 6-17 and the greedy explorer do before they crash (issue 13).
 
     .venv/bin/python docs/results/exploration/crash_anatomy.py --episodes 40 \
         --out docs/results/exploration/crash_anatomy.md
 
-Runs that policy (``docs/results/exploration/residual_prox_acc02``, deterministic actions) and the greedy explorer on the
-same random-world episodes, seeds 900000+ (used by no training, validation or evaluation run;
-the env arguments are the evaluation's, ``examples/evaluate_exploration.py``), and reports for
-every crash:
+Runs that policy (``docs/results/exploration/residual_prox_acc02``, deterministic actions) and
+the greedy explorer on the same random-world episodes, seeds 900000+ (used by no training,
+validation or evaluation run; the env arguments are the evaluation's,
+``examples/evaluate_exploration.py``), and reports for every crash:
 
 * the position error [m] at the crash against the episode's largest and median error (is a
   crash an estimation failure, the robot steering by a lost estimate?), and how many steps the

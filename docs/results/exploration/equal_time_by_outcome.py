@@ -1,17 +1,18 @@
-"""Where the shipped policy's equal-time pose-error excess comes from (issue 13).
+"""Where the rounds 6-17 policy's equal-time pose-error excess comes from (issue 13).
 
     .venv/bin/python docs/results/exploration/equal_time_by_outcome.py \
         --out docs/results/exploration/equal_time_by_outcome.md
 
-Reads the stored evaluations of the policy shipped in rounds 6-17 (``residual_prox_acc02/seeds*/results.json``,
-the random-world episodes paired with the greedy explorer; nothing is re-run) and splits the
-paired equal-time RMS pose error difference (policy - greedy, :func:`agents.evaluate.
-equal_time_pose_rms`: both over the first ``K`` steps, ``K`` the shorter episode) by how the two
-episodes on a seed ended: both drove the whole episode, only one crashed, or both crashed. Each
-group's share of the pooled mean difference is ``n_group * mean_group / n_all``, so the shares
-add up to the pooled mean the README's goal row reports. A crash in this env is almost always an
-estimation failure (the robot steers by its estimate), so the split shows whether the excess
-comes from the policy's driving where both estimates hold, or from lost estimates.
+Reads the stored evaluations of the policy shipped in rounds 6-17
+(``residual_prox_acc02/seeds*/results.json``, the random-world episodes paired with the greedy
+explorer; nothing is re-run) and splits the paired equal-time RMS pose error difference (the
+policy minus greedy, :func:`agents.evaluate.equal_time_pose_rms`: both over the first ``K``
+steps, ``K`` the shorter episode) by how the two episodes on a seed ended: both drove the whole
+episode, only one crashed, or both crashed. Each group's share of the pooled mean difference is
+``n_group * mean_group / n_all``, so the shares add up to the pooled mean the README's goal row
+reports. A crash in this env is almost always an estimation failure (the robot steers by its
+estimate), so the split shows whether the excess comes from the policy's driving where both
+estimates hold, or from lost estimates.
 """
 
 from __future__ import annotations

@@ -4,16 +4,16 @@
         --out docs/results/exploration/residual_action.md
 
 Runs ``--model`` (default the policy shipped in rounds 6-17,
-``docs/results/exploration/residual_prox_acc02``; deterministic actions) on random-world episodes of its
-training distribution (``cfg.make_single_env()``: mirrored at random; no baseline runs beside
-it, so nothing is paired) with seeds 900000+ (used by no training, validation or evaluation
-run) and reports, per step, the
-residual's change of the explorer's proposal (``info["applied_action"] - info["base_action"]``,
-in the env's action units: speed -1 = stopped, +1 = full speed (1 m/s), so 0.02 is 0.01 m/s;
-steering +-1 = +-30 degrees, so 0.1 is 3 degrees), overall and split by
-the proximity ring's nearest wall (the true distance the policy reads, capped at 2 m). Shows
-whether the policy's larger pose error over equal driving time could come from driving faster
-than the explorer (a faster robot gathers more drift per second) or from steering elsewhere.
+``docs/results/exploration/residual_prox_acc02``; deterministic actions) on random-world
+episodes of its training distribution (``cfg.make_single_env()``: mirrored at random; no
+baseline runs beside it, so nothing is paired) with seeds 900000+ (used by no training,
+validation or evaluation run) and reports, per step, the residual's change of the explorer's
+proposal (``info["applied_action"] - info["base_action"]``, in the env's action units: speed -1
+= stopped, +1 = full speed (1 m/s), so 0.02 is 0.01 m/s; steering +-1 = +-30 degrees, so 0.1 is
+3 degrees), overall and split by the proximity ring's nearest wall (the true distance the policy
+reads, capped at 2 m). Shows whether the policy's larger pose error over equal driving time
+could come from driving faster than the explorer (a faster robot gathers more drift per second)
+or from steering elsewhere.
 """
 
 from __future__ import annotations

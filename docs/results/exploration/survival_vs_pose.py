@@ -139,8 +139,8 @@ def main() -> None:
         if n in AFTER_RULE:
             lines.append(
                 f"\n{n} (round 18, after the rule): step ratio {xi:.2f}, RMS ratio {yi:.2f}x,"
-                f" {yi - (a + b * xi):+.3f} from the line: it drives as much longer as the"
-                " earlier policies did, with less of the error they gathered."
+                f" {yi - (a + b * xi):+.3f} from the line (the line gives"
+                f" {a + b * xi:.2f}x at that step ratio)."
             )
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
