@@ -27,6 +27,25 @@ pass the per-particle helpers scalars and tuples only: every array argument of a
 costs two atomic reference-count operations, and per particle they had taken 8% of the
 vector env's step at K = 32 (round 16, ``docs/vector_env.md``; the same bits as before, but
 for the sign of a NaN that a NaN input produces).
+
+Round 19: the hot loops over particles are vectorised by LLVM (8 particles per AVX-512
+instruction). :func:`_refine`, :func:`fuse` and the sampling of :func:`fs2_propose_sample` run
+over blocks of :data:`_BLOCK` particles with the observations outside and the particles inside,
+each particle's state in a fixed-width scratch (rows of ``_BLOCK`` columns, padded to whole
+vectors, :func:`_pad_lanes`). What kept the loops scalar, and what replaced it:
+
+- the C library's ``atan2``, an opaque call: :func:`filters.angles.atan2`, arithmetic within
+  1 ulp of it (the one change of bits; the recorded references of ``tests/data`` still
+  reproduce to their 1e-9, every resampling decision the same);
+- ``_wrap``'s float modulo: a floor, the same bits for the angles the kernels meet;
+- logarithms: the EKF's and the Gaussians' terms are computed in the vectorised loop
+  (:func:`_ekf_core_s`, :func:`_chol3_quad_s`) and their logarithms in a loop of their own;
+- numba's ZeroDivisionError checks (``error_model="numpy"``: IEEE results, which the
+  non-finite check then drops) and negative-index wraparound (unsigned particle indices);
+- helpers LLVM would not inline (``inline="always"`` on those the loops call).
+
+Every particle still gets the scalar helpers' arithmetic in the same order, so a block equals
+one particle at a time bit for bit (``tests/test_kernels_vectorised.py``).
 """
 
 from __future__ import annotations
@@ -37,6 +56,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from filters.angles import atan2
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 Tuple4 = tuple[float, float, float, float]
@@ -46,7 +67,33 @@ BICYCLE = 0
 UNICYCLE = 1
 _LOG_2PI = math.log(2.0 * math.pi)
 
-_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+_jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+#: Helpers called in the loops over particles that LLVM must vectorise: inlined by numba
+#: (LLVM's own inliner leaves them out of line, being too large, and a call stops the loop).
+_jit_inline = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy",
+                         inline="always")
+#: Particles per block of the vectorised loops (their scratch has this fixed width, so LLVM
+#: knows the distance between its rows).
+_BLOCK = 64
+#: Lanes the vectorised loops are padded to (a whole number of AVX-512 vectors of doubles),
+#: so that no particle of a block is left to a scalar remainder loop.
+_LANES = 8
+
+
+@_jit
+def _padded(nb: int) -> int:
+    """``nb`` rounded up to a whole number of :data:`_LANES`."""
+    return (nb + _LANES - 1) // _LANES * _LANES
+
+
+@_jit
+def _pad_lanes(scratch: FloatArray, nb: int, nbp: int) -> None:
+    """Columns ``nb .. nbp - 1`` of a block's scratch ``(rows, _BLOCK)`` become copies of
+    column 0 (a real particle), so the padded lanes compute finite values that are never
+    read back."""
+    for i in range(scratch.shape[0]):
+        for j in range(nb, nbp):
+            scratch[i, j] = scratch[i, 0]
 
 
 @_jit
@@ -55,7 +102,10 @@ def _wrap(a: float) -> float:
     if 0.0 < x < 2.0 * math.pi:
         # the common case, without the float modulo (which returns x itself here): same bits
         return x - math.pi
-    return x % (2.0 * math.pi) - math.pi
+    # the rare case, branch-free so that loops calling this vectorise: the same bits as
+    # Python's ``x % (2 pi)`` for -4 pi <= x < 6 pi, i.e. |a| < 5 pi (both round the same
+    # exact value once there)
+    return x - 2.0 * math.pi * math.floor(x / (2.0 * math.pi)) - math.pi
 
 
 # ---------------------------------------------------------------------------------------------
@@ -185,7 +235,7 @@ def _inv3s(
     )
 
 
-@_jit
+@_jit_inline
 def _chol3s(
     m00: float, m01: float, m02: float, m11: float, m12: float, m22: float
 ) -> tuple[float, float, float, float, float, float]:
@@ -202,19 +252,36 @@ def _chol3s(
     return l00, l10, l20, l11, l21, l22
 
 
+@_jit_inline
+def _chol3_quad_s(
+    l00: float, l10: float, l20: float, l11: float, l21: float, l22: float, d0: float,
+    d1: float, d2: float,
+) -> tuple[float, float]:
+    """``(d^T (L L^T)^-1 d, l00 l11 l22)``: the two terms of :func:`_chol3_logpdf_s`
+    before its logarithm (so that a loop calling this vectorises)."""
+    y0 = d0 / l00
+    y1 = (d1 - l10 * y0) / l11
+    y2 = (d2 - l20 * y0 - l21 * y1) / l22
+    return y0 * y0 + y1 * y1 + y2 * y2, l00 * l11 * l22
+
+
+@_jit
+def _gauss3_logpdf(quad: float, diag: float) -> float:
+    """``log N(d; 0, L L^T)`` from :func:`_chol3_quad_s`'s terms."""
+    return -0.5 * quad - math.log(diag) - 1.5 * _LOG_2PI
+
+
 @_jit
 def _chol3_logpdf_s(
     l00: float, l10: float, l20: float, l11: float, l21: float, l22: float, d0: float,
     d1: float, d2: float,
 ) -> float:
     """``log N(d; 0, L L^T)`` from the lower factor ``L`` (:func:`_chol3s`)."""
-    y0 = d0 / l00
-    y1 = (d1 - l10 * y0) / l11
-    y2 = (d2 - l20 * y0 - l21 * y1) / l22
-    return -0.5 * (y0 * y0 + y1 * y1 + y2 * y2) - math.log(l00 * l11 * l22) - 1.5 * _LOG_2PI
+    quad, diag = _chol3_quad_s(l00, l10, l20, l11, l21, l22, d0, d1, d2)
+    return _gauss3_logpdf(quad, diag)
 
 
-@_jit
+@_jit_inline
 def _terms_s(
     mx: float, my: float, pa: float, pb: float, pc: float, x: float, y: float, th: float,
     z0: float, z1: float, r00: float, r01: float, r11: float,
@@ -228,7 +295,7 @@ def _terms_s(
     d = math.sqrt(d2)
     f00, f01, f10, f11 = dx / d, dy / d, -dy / d2, dx / d2
     v0 = z0 - d
-    v1 = _wrap(z1 - _wrap(math.atan2(dy, dx) - th))
+    v1 = _wrap(z1 - _wrap(atan2(dy, dx) - th))
     m00 = pa * f00 + pb * f01
     m01 = pa * f10 + pb * f11
     m10 = pb * f00 + pc * f01
@@ -277,13 +344,14 @@ def _solve_s(
     return j00, j01, j02, j11, j12, j22, xv0, xv1, xv2
 
 
-@_jit
-def _ekf_s(
+@_jit_inline
+def _ekf_core_s(
     m0: float, m1: float, pa: float, pb: float, pc: float, v0: float, v1: float, m00: float,
     m01: float, m10: float, m11: float, s00: float, s01: float, s11: float,
-) -> tuple[float, float, float, float, float, float]:
-    """:func:`ekf_apply` on scalars: ``(mean0, mean1, c00, c01, c11, log N(v; 0, S))`` after
-    the update of the mean ``(m0, m1)`` and covariance ``(pa, pb, pc)``."""
+) -> tuple[float, float, float, float, float, float, float]:
+    """The EKF update of :func:`_ekf_s` without its logarithm (so that a loop calling it
+    vectorises): ``(mean0, mean1, c00, c01, c11, maha, det)`` with ``maha = v^T S^-1 v`` and
+    ``det = |S|`` (:func:`_ekf_loglik` turns the last two into ``log N(v; 0, S)``)."""
     det = s00 * s11 - s01 * s01
     i00, i01, i11 = s11 / det, -s01 / det, s00 / det
     k00 = m00 * i00 + m01 * i01
@@ -296,7 +364,26 @@ def _ekf_s(
     c00 = pa - (k00 * m00 + k01 * m01)
     c11 = pc - (k10 * m10 + k11 * m11)
     maha = i00 * v0 * v0 + 2.0 * i01 * v0 * v1 + i11 * v1 * v1
-    return mean0, mean1, c00, n01, c11, -0.5 * maha - 0.5 * math.log(det) - _LOG_2PI
+    return mean0, mean1, c00, n01, c11, maha, det
+
+
+@_jit
+def _ekf_loglik(maha: float, det: float) -> float:
+    """``log N(v; 0, S)`` from ``maha = v^T S^-1 v`` and ``det = |S|`` (2-D)."""
+    return -0.5 * maha - 0.5 * math.log(det) - _LOG_2PI
+
+
+@_jit
+def _ekf_s(
+    m0: float, m1: float, pa: float, pb: float, pc: float, v0: float, v1: float, m00: float,
+    m01: float, m10: float, m11: float, s00: float, s01: float, s11: float,
+) -> tuple[float, float, float, float, float, float]:
+    """:func:`ekf_apply` on scalars: ``(mean0, mean1, c00, c01, c11, log N(v; 0, S))`` after
+    the update of the mean ``(m0, m1)`` and covariance ``(pa, pb, pc)``."""
+    mean0, mean1, c00, n01, c11, maha, det = _ekf_core_s(
+        m0, m1, pa, pb, pc, v0, v1, m00, m01, m10, m11, s00, s01, s11
+    )
+    return mean0, mean1, c00, n01, c11, _ekf_loglik(maha, det)
 
 
 @_jit
@@ -472,52 +559,98 @@ def _refine(
     ``sample_proposal``): one observation at a time, each linearised at the mean the previous
     ones refined, ``Pv <- (Pv^-1 + Hv^T Sf^-1 Hv)^-1``, ``xv <- xv + Pv Hv^T Sf^-1 v``
     (heading wrapped after each). For one observation the two are the same arithmetic.
-    The loop over particles is here, not in the caller, so the arrays are not passed per
-    particle (see :func:`_priors`)."""
+
+    Vectorised across particles (round 19): blocks of :data:`_BLOCK` particles, the
+    observations in the outer loop and the particles in the inner one, each particle's state
+    (mean, information matrix and vector, covariance) in the rows of a fixed-width scratch
+    ``st (21, _BLOCK)``. Every particle's arithmetic is the scalar helpers', in the same order
+    as one particle at a time."""
     n = prior.shape[0]
     k = ids.shape[0]
     r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
     out = np.empty((n, 9))
-    for p in range(n):
-        x0, x1, x2 = prior[p, 0], prior[p, 1], prior[p, 2]
-        n00, n01, n02 = prior[p, 3], prior[p, 4], prior[p, 5]
-        n10, n11, n12 = prior[p, 6], prior[p, 7], prior[p, 8]
-        n20, n21, n22 = prior[p, 9], prior[p, 10], prior[p, 11]
-        p00, p01, p02, p11, p12, p22 = n00, n01, n02, n11, n12, n22
-        i00, i01, i02, i11, i12, i22 = _inv3s(n00, n01, n02, n10, n11, n12, n20, n21, n22)
-        e0 = e1 = e2 = 0.0
-        a00, a01, a02, a10, a11, a12 = i00, i01, i02, i01, i11, i12
-        a20, a21, a22 = i02, i12, i22
+    st = np.empty((21, _BLOCK))
+    lm = np.empty((5, _BLOCK))
+    for b0 in range(0, n, _BLOCK):
+        nb = min(_BLOCK, n - b0)
+        nbp = _padded(nb)
+        for j in range(nb):
+            p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
+            n00, n01, n02 = prior[p, 3], prior[p, 4], prior[p, 5]
+            n10, n11, n12 = prior[p, 6], prior[p, 7], prior[p, 8]
+            n20, n21, n22 = prior[p, 9], prior[p, 10], prior[p, 11]
+            i00, i01, i02, i11, i12, i22 = _inv3s(n00, n01, n02, n10, n11, n12, n20, n21, n22)
+            st[0, j], st[1, j], st[2, j] = prior[p, 0], prior[p, 1], prior[p, 2]
+            st[3, j], st[4, j], st[5, j] = i00, i01, i02
+            st[6, j], st[7, j], st[8, j] = i01, i11, i12
+            st[9, j], st[10, j], st[11, j] = i02, i12, i22
+            st[12, j] = 0.0
+            st[13, j] = 0.0
+            st[14, j] = 0.0
+            st[15, j], st[16, j], st[17, j] = n00, n01, n02
+            st[18, j], st[19, j], st[20, j] = n11, n12, n22
+        _pad_lanes(st, nb, nbp)
         for o in range(k):
             lid = ids[o]
-            pb = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
-            v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = _terms_s(
-                lm_mean[p, lid, 0], lm_mean[p, lid, 1], lm_cov[p, lid, 0, 0], pb,
-                lm_cov[p, lid, 1, 1], x0, x1, x2, z[o, 0], z[o, 1], r00, r01, r11,
-            )
-            d = _information_s(v0, v1, f00, f01, f10, f11, s00, s01, s11)
-            a00, a01, a02 = a00 + d[0], a01 + d[1], a02 + d[2]
-            a10, a11, a12 = a10 + d[3], a11 + d[4], a12 + d[5]
-            a20, a21, a22 = a20 + d[6], a21 + d[7], a22 + d[8]
-            e0, e1, e2 = e0 + d[9], e1 + d[10], e2 + d[11]
-            if sequential:
-                p00, p01, p02, p11, p12, p22, x0, x1, x2 = _solve_s(
-                    a00, a01, a02, a10, a11, a12, a20, a21, a22, e0, e1, e2, x0, x1, x2
+            z0, z1 = z[o, 0], z[o, 1]
+            for j in range(nb):
+                p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
+                lm[0, j] = lm_mean[p, lid, 0]
+                lm[1, j] = lm_mean[p, lid, 1]
+                lm[2, j] = lm_cov[p, lid, 0, 0]
+                lm[3, j] = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
+                lm[4, j] = lm_cov[p, lid, 1, 1]
+            _pad_lanes(lm, nb, nbp)
+            for j in range(nbp):
+                v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = _terms_s(
+                    lm[0, j], lm[1, j], lm[2, j], lm[3, j], lm[4, j], st[0, j], st[1, j],
+                    st[2, j], z0, z1, r00, r01, r11,
                 )
-                if o + 1 < k:
-                    i00, i01, i02, i11, i12, i22 = _inv3s(
-                        p00, p01, p02, p01, p11, p12, p02, p12, p22
+                d = _information_s(v0, v1, f00, f01, f10, f11, s00, s01, s11)
+                st[3, j], st[4, j], st[5, j] = st[3, j] + d[0], st[4, j] + d[1], st[5, j] + d[2]
+                st[6, j], st[7, j], st[8, j] = st[6, j] + d[3], st[7, j] + d[4], st[8, j] + d[5]
+                st[9, j], st[10, j], st[11, j] = (
+                    st[9, j] + d[6], st[10, j] + d[7], st[11, j] + d[8]
+                )
+                st[12, j], st[13, j], st[14, j] = (
+                    st[12, j] + d[9], st[13, j] + d[10], st[14, j] + d[11]
+                )
+            if sequential:  # a loop of its own: the batch form's loop does none of this
+                reinvert = o + 1 < k
+                for j in range(nbp):
+                    p00, p01, p02, p11, p12, p22, x0, x1, x2 = _solve_s(
+                        st[3, j], st[4, j], st[5, j], st[6, j], st[7, j], st[8, j], st[9, j],
+                        st[10, j], st[11, j], st[12, j], st[13, j], st[14, j], st[0, j],
+                        st[1, j], st[2, j],
                     )
-                    a00, a01, a02, a10, a11, a12 = i00, i01, i02, i01, i11, i12
-                    a20, a21, a22 = i02, i12, i22
-                    e0 = e1 = e2 = 0.0
-        if not sequential:
-            p00, p01, p02, p11, p12, p22, x0, x1, x2 = _solve_s(
-                a00, a01, a02, a10, a11, a12, a20, a21, a22, e0, e1, e2, x0, x1, x2
-            )
-        out[p, 0], out[p, 1], out[p, 2] = p00, p01, p02
-        out[p, 3], out[p, 4], out[p, 5] = p11, p12, p22
-        out[p, 6], out[p, 7], out[p, 8] = x0, x1, x2
+                    st[0, j], st[1, j], st[2, j] = x0, x1, x2
+                    st[15, j], st[16, j], st[17, j] = p00, p01, p02
+                    st[18, j], st[19, j], st[20, j] = p11, p12, p22
+                    if reinvert:
+                        i00, i01, i02, i11, i12, i22 = _inv3s(
+                            p00, p01, p02, p01, p11, p12, p02, p12, p22
+                        )
+                        st[3, j], st[4, j], st[5, j] = i00, i01, i02
+                        st[6, j], st[7, j], st[8, j] = i01, i11, i12
+                        st[9, j], st[10, j], st[11, j] = i02, i12, i22
+                        st[12, j] = 0.0
+                        st[13, j] = 0.0
+                        st[14, j] = 0.0
+        for j in range(nb):
+            p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
+            if sequential:
+                p00, p01, p02 = st[15, j], st[16, j], st[17, j]
+                p11, p12, p22 = st[18, j], st[19, j], st[20, j]
+                x0, x1, x2 = st[0, j], st[1, j], st[2, j]
+            else:
+                p00, p01, p02, p11, p12, p22, x0, x1, x2 = _solve_s(
+                    st[3, j], st[4, j], st[5, j], st[6, j], st[7, j], st[8, j], st[9, j],
+                    st[10, j], st[11, j], st[12, j], st[13, j], st[14, j], st[0, j], st[1, j],
+                    st[2, j],
+                )
+            out[p, 0], out[p, 1], out[p, 2] = p00, p01, p02
+            out[p, 3], out[p, 4], out[p, 5] = p11, p12, p22
+            out[p, 6], out[p, 7], out[p, 8] = x0, x1, x2
     return out
 
 
@@ -615,7 +748,7 @@ def _proposal(
     return x_pred, pv0, xv, pv
 
 
-@_jit
+@_jit_inline
 def _sample_s(
     x0: float, x1: float, x2: float, p00: float, p01: float, p02: float, p11: float,
     p12: float, p22: float, e0: float, e1: float, e2: float,
@@ -629,6 +762,27 @@ def _sample_s(
     )
 
 
+@_jit_inline
+def _log_ratio_terms_s(
+    s0: float, s1: float, s2: float, xp0: float, xp1: float, xp2: float, q00: float,
+    q01: float, q02: float, q11: float, q12: float, q22: float, xv0: float, xv1: float,
+    xv2: float, l00: float, l10: float, l20: float, l11: float, l21: float, l22: float,
+) -> tuple[float, float, float, float]:
+    """:func:`_chol3_quad_s` of the sample ``xs = (s0, s1, s2)`` under the prior ``N(x_pred,
+    Pv0)`` (``Pv0`` by its upper triangle ``q..``) and under the proposal ``N(xv, Pv)`` (by
+    its factor ``l..``): ``(quad, diag)`` of each, for :func:`_log_ratio_from_terms`."""
+    k00, k10, k20, k11, k21, k22 = _chol3s(q00, q01, q02, q11, q12, q22)
+    qa, da = _chol3_quad_s(k00, k10, k20, k11, k21, k22, s0 - xp0, s1 - xp1, _wrap(s2 - xp2))
+    qb, db = _chol3_quad_s(l00, l10, l20, l11, l21, l22, s0 - xv0, s1 - xv1, _wrap(s2 - xv2))
+    return qa, da, qb, db
+
+
+@_jit
+def _log_ratio_from_terms(qa: float, da: float, qb: float, db: float) -> float:
+    """``log N(xs; x_pred, Pv0) - log N(xs; xv, Pv)`` from :func:`_log_ratio_terms_s`."""
+    return _gauss3_logpdf(qa, da) - _gauss3_logpdf(qb, db)
+
+
 @_jit
 def _log_ratio_s(
     s0: float, s1: float, s2: float, xp0: float, xp1: float, xp2: float, q00: float,
@@ -637,12 +791,11 @@ def _log_ratio_s(
 ) -> float:
     """``log N(xs; x_pred, Pv0) - log N(xs; xv, Pv)`` of one sample ``xs = (s0, s1, s2)``:
     the prior ``Pv0`` by its upper triangle ``q..``, the proposal by its factor ``l..``."""
-    k00, k10, k20, k11, k21, k22 = _chol3s(q00, q01, q02, q11, q12, q22)
-    log_prior = _chol3_logpdf_s(
-        k00, k10, k20, k11, k21, k22, s0 - xp0, s1 - xp1, _wrap(s2 - xp2)
+    qa, da, qb, db = _log_ratio_terms_s(
+        s0, s1, s2, xp0, xp1, xp2, q00, q01, q02, q11, q12, q22, xv0, xv1, xv2, l00, l10, l20,
+        l11, l21, l22,
     )
-    log_prop = _chol3_logpdf_s(l00, l10, l20, l11, l21, l22, s0 - xv0, s1 - xv1, _wrap(s2 - xv2))
-    return log_prior - log_prop
+    return _log_ratio_from_terms(qa, da, qb, db)
 
 
 @_jit
@@ -692,26 +845,40 @@ def fs2_propose_sample(
         ref = np.empty((0, 9))
     else:
         ref = _refine(s, lm_mean, lm_cov, ids, z, r, sequential)
-    for p in range(n):
-        e0, e1, e2 = eps[p, 0], eps[p, 1], eps[p, 2]
-        if k == 0:  # no mapped landmark observed: sample from the prior (full Pv0)
+    if k == 0:  # no mapped landmark observed: sample from the prior (full Pv0)
+        for p in range(n):
             x0, x1, x2, _, _, _, _, _, _ = _sample_s(
                 s[p, 0], s[p, 1], s[p, 2], s[p, 3], s[p, 4], s[p, 5], s[p, 7], s[p, 8],
-                s[p, 11], e0, e1, e2,
+                s[p, 11], eps[p, 0], eps[p, 1], eps[p, 2],
             )
-        else:
-            v0, v1, v2 = ref[p, 6], ref[p, 7], ref[p, 8]
+            poses[p, 0] = x0
+            poses[p, 1] = x1
+            poses[p, 2] = x2
+        return
+    # vectorised across particles in blocks: the samples and the Gaussians' terms, then their
+    # logarithms (a C library call) in a loop of their own
+    t = np.empty((7, _BLOCK))
+    for b0 in range(0, n, _BLOCK):
+        nb = min(_BLOCK, n - b0)
+        for j in range(nb):
+            pj = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
+            v0, v1, v2 = ref[pj, 6], ref[pj, 7], ref[pj, 8]
             x0, x1, x2, l00, l10, l20, l11, l21, l22 = _sample_s(
-                v0, v1, v2, ref[p, 0], ref[p, 1], ref[p, 2], ref[p, 3], ref[p, 4], ref[p, 5],
-                e0, e1, e2,
+                v0, v1, v2, ref[pj, 0], ref[pj, 1], ref[pj, 2], ref[pj, 3], ref[pj, 4], ref[pj, 5],
+                eps[pj, 0], eps[pj, 1], eps[pj, 2],
             )
-            corr[p] = _log_ratio_s(
-                x0, x1, x2, s[p, 0], s[p, 1], s[p, 2], s[p, 3], s[p, 4], s[p, 5], s[p, 7],
-                s[p, 8], s[p, 11], v0, v1, v2, l00, l10, l20, l11, l21, l22,
+            qa, da, qb, db = _log_ratio_terms_s(
+                x0, x1, x2, s[pj, 0], s[pj, 1], s[pj, 2], s[pj, 3], s[pj, 4], s[pj, 5], s[pj, 7],
+                s[pj, 8], s[pj, 11], v0, v1, v2, l00, l10, l20, l11, l21, l22,
             )
-        poses[p, 0] = x0
-        poses[p, 1] = x1
-        poses[p, 2] = x2
+            t[0, j], t[1, j], t[2, j], t[3, j] = qa, da, qb, db
+            t[4, j], t[5, j], t[6, j] = x0, x1, x2
+        for j in range(nb):
+            pj = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
+            poses[pj, 0] = t[4, j]
+            poses[pj, 1] = t[5, j]
+            poses[pj, 2] = t[6, j]
+            corr[pj] = _log_ratio_from_terms(t[0, j], t[1, j], t[2, j], t[3, j])
 
 
 @_jit
@@ -725,36 +892,68 @@ def fuse(
     (``S = Hf P Hf^T + R``, ``K = P Hf^T S^-1``, ``mu += K v``, ``P -= K S K^T``) and add
     ``log N(v; 0, S)``; the others initialise it from the inverse observation with covariance
     ``Gz R Gz^T``. Every id must occur at most once in a call.
+
+    Vectorised across particles: blocks of :data:`_BLOCK` particles, one observation at a
+    time, the landmark's moments copied into a fixed-width scratch (``lm``), the EKF
+    arithmetic in one loop and its logarithms in the next. Each particle's log-likelihood
+    adds its observations' terms in row order, as a loop over observations per particle
+    would.
     """
     n = poses.shape[0]
     k = ids.shape[0]
     loglik = np.zeros(n)
     r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
-    for p in range(n):
-        x, y, th = poses[p, 0], poses[p, 1], poses[p, 2]
-        acc = 0.0
+    ps = np.empty((4, _BLOCK))
+    lm = np.empty((7, _BLOCK))
+    for b0 in range(0, n, _BLOCK):
+        nb = min(_BLOCK, n - b0)
+        nbp = _padded(nb)
+        for j in range(nb):
+            p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
+            ps[0, j], ps[1, j], ps[2, j] = poses[p, 0], poses[p, 1], poses[p, 2]
+            ps[3, j] = 0.0
+        _pad_lanes(ps, nb, nbp)
         for o in range(k):
             lid = ids[o]
+            z0, z1 = z[o, 0], z[o, 1]
             if known[o]:
-                mx, my = lm_mean[p, lid, 0], lm_mean[p, lid, 1]
-                pa, pc = lm_cov[p, lid, 0, 0], lm_cov[p, lid, 1, 1]
-                pb = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
-                v0, v1, _, _, _, _, m00, m01, m10, m11, s00, s01, s11 = _terms_s(
-                    mx, my, pa, pb, pc, x, y, th, z[o, 0], z[o, 1], r00, r01, r11
-                )
-                m0, m1, c00, c01, c11, ll = _ekf_s(
-                    mx, my, pa, pb, pc, v0, v1, m00, m01, m10, m11, s00, s01, s11
-                )
-                acc += ll
+                for j in range(nb):
+                    p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
+                    lm[0, j] = lm_mean[p, lid, 0]
+                    lm[1, j] = lm_mean[p, lid, 1]
+                    lm[2, j] = lm_cov[p, lid, 0, 0]
+                    lm[3, j] = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
+                    lm[4, j] = lm_cov[p, lid, 1, 1]
+                _pad_lanes(lm, nb, nbp)
+                for j in range(nbp):
+                    mx, my, pa, pb, pc = lm[0, j], lm[1, j], lm[2, j], lm[3, j], lm[4, j]
+                    v0, v1, _, _, _, _, m00, m01, m10, m11, s00, s01, s11 = _terms_s(
+                        mx, my, pa, pb, pc, ps[0, j], ps[1, j], ps[2, j], z0, z1, r00, r01,
+                        r11,
+                    )
+                    m0, m1, c00, c01, c11, maha, det = _ekf_core_s(
+                        mx, my, pa, pb, pc, v0, v1, m00, m01, m10, m11, s00, s01, s11
+                    )
+                    lm[0, j], lm[1, j], lm[2, j], lm[3, j], lm[4, j] = m0, m1, c00, c01, c11
+                    lm[5, j], lm[6, j] = maha, det
+                for j in range(nb):  # the logarithms: a C library call, a loop of their own
+                    ps[3, j] += _ekf_loglik(lm[5, j], lm[6, j])
             else:
-                m0, m1, c00, c01, c11 = _init_s(x, y, th, z[o, 0], z[o, 1], r00, r01, r11)
-            lm_mean[p, lid, 0] = m0
-            lm_mean[p, lid, 1] = m1
-            lm_cov[p, lid, 0, 0] = c00
-            lm_cov[p, lid, 0, 1] = c01
-            lm_cov[p, lid, 1, 0] = c01
-            lm_cov[p, lid, 1, 1] = c11
-        loglik[p] = acc
+                for j in range(nb):
+                    m0, m1, c00, c01, c11 = _init_s(
+                        ps[0, j], ps[1, j], ps[2, j], z0, z1, r00, r01, r11
+                    )
+                    lm[0, j], lm[1, j], lm[2, j], lm[3, j], lm[4, j] = m0, m1, c00, c01, c11
+            for j in range(nb):
+                p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
+                lm_mean[p, lid, 0] = lm[0, j]
+                lm_mean[p, lid, 1] = lm[1, j]
+                lm_cov[p, lid, 0, 0] = lm[2, j]
+                lm_cov[p, lid, 0, 1] = lm[3, j]
+                lm_cov[p, lid, 1, 0] = lm[3, j]
+                lm_cov[p, lid, 1, 1] = lm[4, j]
+        for j in range(nb):
+            loglik[b0 + j] = ps[3, j]
     return loglik
 
 

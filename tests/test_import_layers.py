@@ -11,7 +11,7 @@ import filters
 
 PKG = Path(filters.__file__).parent
 LOWER = {
-    "batch_kernels", "belief", "grr", "kdtree", "kernels", "kernels_ml", "landmark_store",
+    "angles", "batch_kernels", "belief", "grr", "kdtree", "kernels", "kernels_ml", "landmark_store",
     "landmarks", "motion",
     "resampling", "validation", "weights",
 }  # fmt: skip

@@ -1,0 +1,86 @@
+"""Angles for the compiled FastSLAM kernels: a two-argument arctangent that vectorises.
+
+The FastSLAM 2.0 step computes one bearing, ``atan2(dy, dx)``, per particle and observed
+landmark twice (the proposal's refinement and the map update): 383 calls per env-step of the
+vector env's benchmark. The C library's ``atan2`` is an opaque call, about 11–24 ns each on
+this project's machines, and a call inside a loop keeps LLVM from vectorising that loop, so the
+loops over particles ran one particle at a time (``docs/vector_env.md``, rounds 10–16). Before
+round 19 ``atan2`` alone was 17–19% of the vector env's step.
+
+:func:`atan2` here is plain arithmetic that LLVM inlines and vectorises across particles
+(8 lanes with AVX-512): about 1 ns per call in a vectorised loop against 24 ns for the C
+library's. The method is Cephes' ``atan`` (S. L. Moshier, *Methods and Programs for
+Mathematical Functions*, 1989; the rational approximation ``atan(x) = x + x z P(z)/Q(z)``,
+``z = x^2``, degree 4/5, on ``|x| <= 0.66``), reached by the usual reductions:
+
+1. the octant: ``t = min(|x|, |y|) / max(|x|, |y|)`` in ``[0, 1]``;
+2. for ``t > 0.66``, ``atan(t) = pi/4 + atan((n - d) / (n + d))`` (computed from the numerator
+   ``n`` and denominator ``d`` directly, one rounding);
+3. back to the quadrant: ``pi/2 - r`` when ``|y| > |x|``, ``pi - r`` when ``x < 0``, the sign
+   of ``y``. The constants ``pi/4``, ``pi/2`` and ``pi`` enter as a high and a low double.
+
+Accuracy: within 1 ulp of the C library's ``atan2`` on 400,000 random arguments spread over
+twelve orders of magnitude (81% identical; ``tests/test_angles.py``). Special values follow
+the C library where a filter can meet them: ``atan2(±0, x > 0) = ±0``, ``atan2(y, 0) = ±pi/2``,
+NaN in gives NaN out. Where they differ, the inputs are already a broken particle: an infinite
+argument pair (``atan2(inf, inf)``) gives NaN instead of ``pi/4``, and ``atan2(±0, -0)`` gives
+``±0`` instead of ``±pi`` (a landmark exactly at the particle, whose Jacobian divides by zero
+anyway); the kernels drop such particles as non-finite.
+
+The filter's results are reproducible bit for bit (the same arithmetic on every machine with
+IEEE doubles), but they are not the bits of the C library's ``atan2`` that rounds 1–18
+recorded; ``tests/data`` was recorded again with this function (round 19).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+_jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+
+# Cephes atan.c: atan(x) = x + x z P(z) / Q(z), z = x^2, |x| <= 0.66 (Q monic)
+_P0 = -8.750608600031904122785e-1
+_P1 = -1.615753718733365076637e1
+_P2 = -7.500855792314704667340e1
+_P3 = -1.228866684490136173410e2
+_P4 = -6.485021904942025371773e1
+_Q0 = 2.485846490142306297962e1
+_Q1 = 1.650270098316988542046e2
+_Q2 = 4.328810604912902668951e2
+_Q3 = 4.853903996359136964868e2
+_Q4 = 1.945506571482613964425e2
+# pi/4, pi/2 and pi as the nearest double plus the remainder
+_PIO4_HI = 0.7853981633974483
+_PIO4_LO = 3.061616997868383e-17
+_PIO2_HI = 1.5707963267948966
+_PIO2_LO = 6.123233995736766e-17
+_PI_HI = 3.141592653589793
+_PI_LO = 1.2246467991473532e-16
+
+
+@_jit
+def atan2(y: float, x: float) -> float:
+    """The angle [rad] in ``[-pi, pi]`` of the vector ``(x, y)``, like ``math.atan2(y, x)``
+    within 1 ulp (module docstring), as branch-free arithmetic that vectorises."""
+    ax = abs(x)
+    ay = abs(y)
+    swap = ay > ax
+    num = ax if swap else ay
+    den = ay if swap else ax
+    big = num > 0.66 * den
+    if big:
+        xr = (num - den) / (num + den)
+    else:
+        xr = num / den if den != 0.0 else 0.0
+    z = xr * xr
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    w = xr * (z * p / q)
+    r = (_PIO4_HI + (xr + (w + _PIO4_LO))) if big else (xr + w)
+    if swap:
+        r = _PIO2_HI - (r - _PIO2_LO)
+    if x < 0.0:
+        r = _PI_HI - (r - _PI_LO)
+    return math.copysign(r, y)
