@@ -84,3 +84,52 @@ def atan2(y: float, x: float) -> float:
     if x < 0.0:
         r = _PI_HI - (r - _PI_LO)
     return math.copysign(r, y)
+
+
+# Cephes sin.c: sin(z) = z + z^3 S(z^2), cos(z) = 1 - z^2/2 + z^4 C(z^2) on |z| <= pi/4
+_S0 = 1.58962301576546568060e-10
+_S1 = -2.50507477628578072866e-8
+_S2 = 2.75573136213857245213e-6
+_S3 = -1.98412698295895385996e-4
+_S4 = 8.33333333332211858878e-3
+_S5 = -1.66666666666666307295e-1
+_C0 = -1.13585365213876817300e-11
+_C1 = 2.08757008419747316778e-9
+_C2 = -2.75573141792967388112e-7
+_C3 = 2.48015872888517045348e-5
+_C4 = -1.38888888888730564116e-3
+_C5 = 4.16666666666665929218e-2
+_FOPI = 1.27323954473516268615  # 4 / pi
+# pi/4 in three parts (Cody-Waite): DP1 + DP2 + DP3
+_DP1 = 7.85398125648498535156e-1
+_DP2 = 3.77489470793079817668e-8
+_DP3 = 2.69515142907905952645e-15
+
+
+@_jit
+def sincos(x: float) -> tuple[float, float]:
+    """``(sin x, cos x)`` for an angle ``x`` [rad], as branch-free arithmetic that vectorises:
+    Cephes' ``sin``/``cos`` (the octant of ``|x|`` by ``pi/4`` in three parts, then the
+    degree-6 polynomials on ``|z| <= pi/4``). Within 2 ulp of the C library's ``sin`` and
+    ``cos`` for ``|x| <= 10^4`` (75% identical; ``tests/test_angles.py``); the kernels pass
+    headings plus a step's turn, ``|x| < 2 pi``. The octant is kept in floating point (no integer
+    conversion), so NaN in gives NaN out."""
+    ax = abs(x)
+    y = float(math.floor(ax * _FOPI))
+    y = y + (y - 2.0 * math.floor(0.5 * y))  # an odd octant moves up by one
+    j = y - 8.0 * math.floor(0.125 * y)  # 0, 2, 4 or 6
+    z = ((ax - y * _DP1) - y * _DP2) - y * _DP3
+    zz = z * z
+    ps = z + z * (zz * (((((_S0 * zz + _S1) * zz + _S2) * zz + _S3) * zz + _S4) * zz + _S5))
+    pc = 1.0 - 0.5 * zz + zz * zz * (((((_C0 * zz + _C1) * zz + _C2) * zz + _C3) * zz + _C4)
+                                     * zz + _C5)  # fmt: skip
+    swap = (j == 2.0) | (j == 6.0)
+    s = pc if swap else ps
+    c = ps if swap else pc
+    if j >= 4.0:
+        s = -s
+    if (j == 2.0) | (j == 4.0):
+        c = -c
+    if x < 0.0:
+        s = -s
+    return s, c

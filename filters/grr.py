@@ -147,6 +147,50 @@ def _select_left(order: NDArray[np.int64], s: int, m: int, left: int, key: Float
             return
 
 
+#: Blocks of at most this many particles are split by :func:`_select_left_by_rank`.
+_RANK_MAX = 64
+
+
+@numba.njit(cache=True, nogil=True)
+def _select_left_by_rank(
+    order: NDArray[np.int64], s: int, m: int, left: int, key: FloatArray, scratch: FloatArray
+) -> bool:
+    """:func:`_select_left` for a small block (``m <= _RANK_MAX``), without branches that
+    depend on the data: each member's rank by ``(key, particle index)`` is counted against
+    every other member (``m^2`` comparisons in a loop that vectorises, against Hoare's
+    mispredicted branches), then the ``left`` lowest ranks move to the front, each part in
+    its old order. The same members as :func:`_select_left` on each side (the split of a
+    strict total order is unique); the order within a side differs, which no caller reads.
+    Returns False, leaving ``order`` as it was, for a NaN key (no total order: the caller
+    falls back to :func:`_select_left`); ``scratch (3, >= m)`` is a work buffer."""
+    kb = scratch[0]
+    ib = scratch[1]
+    rk = scratch[2]
+    for i in range(m):
+        o = order[s + i]
+        if math.isnan(key[o]):
+            return False
+        kb[i] = key[o]
+        ib[i] = float(o)  # exact: particle indices are far below 2**53
+    for i in range(m):
+        ki = kb[i]
+        ii = ib[i]
+        c = 0  # an integer count: its sum vectorises (a float sum would not, unreordered)
+        for j in range(m):
+            c += 1 if (kb[j] < ki) | ((kb[j] == ki) & (ib[j] < ii)) else 0
+        rk[i] = float(c)
+    a = s
+    b = s + left
+    for i in range(m):
+        if rk[i] < left:
+            order[a] = np.int64(ib[i])
+            a += 1
+        else:
+            order[b] = np.int64(ib[i])
+            b += 1
+    return True
+
+
 @numba.njit(cache=True, nogil=True)
 def _kd_blocks(
     poses: FloatArray, levels: int
@@ -164,6 +208,7 @@ def _kd_blocks(
     x = poses[:, 0]
     y = poses[:, 1]
     order = np.arange(n)
+    scratch = np.empty((3, min(n, _RANK_MAX)))
     n_cells = 1 << levels
     starts = np.zeros(n_cells, dtype=np.int64)
     sizes = np.zeros(n_cells, dtype=np.int64)
@@ -176,7 +221,8 @@ def _kd_blocks(
             s = starts[b]
             m = sizes[b]
             left = (m + 1) // 2
-            if m > 1:
+            small = m <= _RANK_MAX
+            if m > 1 and not (small and _select_left_by_rank(order, s, m, left, key, scratch)):
                 _select_left(order, s, m, left, key)
             starts[2 * b] = s
             sizes[2 * b] = left

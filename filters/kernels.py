@@ -51,12 +51,13 @@ one particle at a time bit for bit (``tests/test_kernels_vectorised.py``).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from filters.angles import atan2
+from filters.angles import atan2, sincos
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -86,7 +87,7 @@ def _padded(nb: int) -> int:
     return (nb + _LANES - 1) // _LANES * _LANES
 
 
-@_jit
+@_jit_inline
 def _pad_lanes(scratch: FloatArray, nb: int, nbp: int) -> None:
     """Columns ``nb .. nbp - 1`` of a block's scratch ``(rows, _BLOCK)`` become copies of
     column 0 (a real particle), so the padded lanes compute finite values that are never
@@ -158,7 +159,7 @@ def _gqg(
     return acc
 
 
-@_jit
+@_jit_inline
 def _prior_s(
     x: float, y: float, th: float, carry: bool, pv_prev: Tuple9, v: float, g: float,
     dt: float, wb: float, model: int, q: Tuple4, floor: Tuple9, sg: float, cg: float,
@@ -172,8 +173,7 @@ def _prior_s(
     bit (adding exact zeros). ``(sg, cg)``: ``sin g``, ``cos g`` of the control
     (:func:`_predict_s`). Tuples, not arrays: a numba array argument costs two atomic
     reference-count operations per call (``docs/vector_env.md``, round 16)."""
-    a = _motion_angle(th, g, dt, model)
-    ca, sa = math.cos(a), math.sin(a)
+    sa, ca = sincos(_motion_angle(th, g, dt, model))
     xn, yn, tn, u00, u01, u10, u11, u20, u21 = _predict_s(
         x, y, th, v, g, dt, wb, model, ca, sa, sg, cg
     )
@@ -391,8 +391,7 @@ def _init_s(
     x: float, y: float, th: float, z0: float, z1: float, r00: float, r01: float, r11: float
 ) -> tuple[float, float, float, float, float]:
     """:func:`init_landmark` on scalars: ``(mean0, mean1, c00, c01, c11)``."""
-    a = th + z1
-    ca, sa = math.cos(a), math.sin(a)
+    sa, ca = sincos(th + z1)
     g00, g01, g10, g11 = ca, -z0 * sa, sa, z0 * ca
     t00 = r00 * g00 + r01 * g01
     t01 = r00 * g10 + r01 * g11
@@ -519,29 +518,83 @@ def _priors(
     poses: FloatArray, carry: bool, pv_prev: FloatArray, u: FloatArray, dt: float, wb: float,
     model: int, q: FloatArray, floor: FloatArray,
 ) -> FloatArray:
-    """:func:`_prior_s` of every particle: ``(N, 12)`` rows ``(x', y', th', P00, ..., P22)``
-    from ``poses (N, 3)``, with ``pv_prev (N, 3, 3)`` the carried covariances if ``carry``
-    (not read otherwise). The per-particle helper takes scalars and tuples only, and the
-    arrays are read here: a numba array argument costs two atomic reference-count operations
-    per call (``docs/vector_env.md``, round 16)."""
+    """:func:`_prior_s` of every particle: ``(12, N)``, rows ``(x', y', th', P00, ..., P22)``
+    over the particles (a row per quantity: the vectorised loops reading it load whole
+    vectors), from ``poses (N, 3)``, with ``pv_prev (N, 3, 3)`` the carried covariances if
+    ``carry`` (not read otherwise).
+
+    In blocks of :data:`_BLOCK` particles: the inputs are copied into fixed-width scratch,
+    the priors computed there (a loop LLVM vectorises: reading the ``(N, 3)`` and
+    ``(N, 3, 3)`` arrays inside it instead had made it 3× slower) and copied out."""
     n = poses.shape[0]
-    out = np.empty((n, 12))
+    out = np.empty((12, n))
     qt = (q[0, 0], q[0, 1], q[1, 0], q[1, 1])
     ft = (floor[0, 0], floor[0, 1], floor[0, 2], floor[1, 0], floor[1, 1], floor[1, 2],
           floor[2, 0], floor[2, 1], floor[2, 2])  # fmt: skip
     zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     sg, cg = math.sin(u[1]), math.cos(u[1])
-    for p in range(n):
-        pvp = zero
-        if carry:
-            pvp = (pv_prev[p, 0, 0], pv_prev[p, 0, 1], pv_prev[p, 0, 2], pv_prev[p, 1, 0],
-                   pv_prev[p, 1, 1], pv_prev[p, 1, 2], pv_prev[p, 2, 0], pv_prev[p, 2, 1],
-                   pv_prev[p, 2, 2])  # fmt: skip
-        s = _prior_s(poses[p, 0], poses[p, 1], poses[p, 2], carry, pvp, u[0], u[1], dt, wb,
-                     model, qt, ft, sg, cg)  # fmt: skip
-        for i in range(12):
-            out[p, i] = s[i]
+    u0, u1 = u[0], u[1]
+    scratch = np.empty((24, _BLOCK))  # one allocation, three parts
+    ps, pb, sc = scratch[0:3], scratch[3:12], scratch[12:24]
+    for b0 in range(0, n, _BLOCK):
+        nb = min(_BLOCK, n - b0)
+        _load_cols(ps, poses, b0, nb)
+        if carry:  # two loops, so that neither reads the other case's values
+            for j in range(nb):
+                pu = np.uintp(b0 + j)
+                for i in range(3):
+                    for c in range(3):
+                        pb[3 * i + c, j] = pv_prev[pu, i, c]
+            for j in range(nb):
+                pvp = (pb[0, j], pb[1, j], pb[2, j], pb[3, j], pb[4, j], pb[5, j], pb[6, j],
+                       pb[7, j], pb[8, j])  # fmt: skip
+                _store12(sc, j, _prior_s(ps[0, j], ps[1, j], ps[2, j], True, pvp, u0, u1, dt,
+                                         wb, model, qt, ft, sg, cg))  # fmt: skip
+        else:
+            for j in range(nb):
+                _store12(sc, j, _prior_s(ps[0, j], ps[1, j], ps[2, j], False, zero, u0, u1, dt,
+                                         wb, model, qt, ft, sg, cg))  # fmt: skip
+        _store_rows(out, sc, b0, nb)
     return out
+
+
+@_jit_inline
+def _store12(
+    out: FloatArray, p: int | np.integer[Any],
+    s: tuple[float, float, float, float, float, float, float, float, float, float, float,
+             float],
+) -> None:
+    """Column ``p`` of ``out (12, N)`` becomes ``s`` (spelt out: a tuple indexed by a loop
+    variable would keep the loop scalar)."""
+    out[0, p], out[1, p], out[2, p], out[3, p] = s[0], s[1], s[2], s[3]
+    out[4, p], out[5, p], out[6, p], out[7, p] = s[4], s[5], s[6], s[7]
+    out[8, p], out[9, p], out[10, p], out[11, p] = s[8], s[9], s[10], s[11]
+
+
+@_jit_inline
+def _load_cols(dst: FloatArray, src: FloatArray, b0: int, nb: int) -> None:
+    """``dst[c, j] = src[b0 + j, c]``: columns of an ``(N, C)`` array into a block's
+    fixed-width scratch ``(C, _BLOCK)``."""
+    for j in range(nb):
+        pu = np.uintp(b0 + j)
+        for c in range(dst.shape[0]):
+            dst[c, j] = src[pu, c]
+
+
+@_jit_inline
+def _load_rows(dst: FloatArray, src: FloatArray, b0: int, nb: int) -> None:
+    """``dst[i, j] = src[i, b0 + j]``: a block of an ``(R, N)`` array into scratch."""
+    for i in range(dst.shape[0]):
+        for j in range(nb):
+            dst[i, j] = src[i, np.uintp(b0 + j)]
+
+
+@_jit_inline
+def _store_rows(dst: FloatArray, src: FloatArray, b0: int, nb: int) -> None:
+    """``dst[i, b0 + j] = src[i, j]``: a block's scratch into an ``(R, N)`` array."""
+    for i in range(src.shape[0]):
+        for j in range(nb):
+            dst[i, np.uintp(b0 + j)] = src[i, j]
 
 
 @_jit
@@ -549,9 +602,9 @@ def _refine(
     prior: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, z: FloatArray,
     r: FloatArray, sequential: bool,
 ) -> FloatArray:
-    """Every particle's FastSLAM 2.0 proposal ``(N, 9)`` rows ``(p00, p01, p02, p11, p12,
-    p22, xv0, xv1, xv2)`` from its prior ``N(x, P)`` (``prior (N, 12)`` rows of
-    :func:`_priors`) and the observations ``ids``/``z`` of its mapped landmarks
+    """Every particle's FastSLAM 2.0 proposal ``(9, N)``, rows ``(p00, p01, p02, p11, p12,
+    p22, xv0, xv1, xv2)`` over the particles, from its prior ``N(x, P)`` (``prior (12, N)``
+    of :func:`_priors`) and the observations ``ids``/``z`` of its mapped landmarks
     ``lm_mean (N, F, 2)``, ``lm_cov (N, F, 2, 2)`` (at least one).
 
     ``sequential=False`` (``refine="batch"``): information form, every Jacobian and innovation
@@ -565,22 +618,22 @@ def _refine(
     (mean, information matrix and vector, covariance) in the rows of a fixed-width scratch
     ``st (21, _BLOCK)``. Every particle's arithmetic is the scalar helpers', in the same order
     as one particle at a time."""
-    n = prior.shape[0]
+    n = prior.shape[1]
     k = ids.shape[0]
     r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
-    out = np.empty((n, 9))
-    st = np.empty((21, _BLOCK))
-    lm = np.empty((5, _BLOCK))
+    out = np.empty((9, n))
+    scratch = np.empty((47, _BLOCK))  # one allocation, four parts
+    st, lm, pr, res = scratch[0:21], scratch[21:26], scratch[26:38], scratch[38:47]
     for b0 in range(0, n, _BLOCK):
         nb = min(_BLOCK, n - b0)
         nbp = _padded(nb)
+        _load_rows(pr, prior, b0, nb)
         for j in range(nb):
-            p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
-            n00, n01, n02 = prior[p, 3], prior[p, 4], prior[p, 5]
-            n10, n11, n12 = prior[p, 6], prior[p, 7], prior[p, 8]
-            n20, n21, n22 = prior[p, 9], prior[p, 10], prior[p, 11]
+            n00, n01, n02 = pr[3, j], pr[4, j], pr[5, j]
+            n10, n11, n12 = pr[6, j], pr[7, j], pr[8, j]
+            n20, n21, n22 = pr[9, j], pr[10, j], pr[11, j]
             i00, i01, i02, i11, i12, i22 = _inv3s(n00, n01, n02, n10, n11, n12, n20, n21, n22)
-            st[0, j], st[1, j], st[2, j] = prior[p, 0], prior[p, 1], prior[p, 2]
+            st[0, j], st[1, j], st[2, j] = pr[0, j], pr[1, j], pr[2, j]
             st[3, j], st[4, j], st[5, j] = i00, i01, i02
             st[6, j], st[7, j], st[8, j] = i01, i11, i12
             st[9, j], st[10, j], st[11, j] = i02, i12, i22
@@ -637,7 +690,6 @@ def _refine(
                         st[13, j] = 0.0
                         st[14, j] = 0.0
         for j in range(nb):
-            p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
             if sequential:
                 p00, p01, p02 = st[15, j], st[16, j], st[17, j]
                 p11, p12, p22 = st[18, j], st[19, j], st[20, j]
@@ -648,9 +700,10 @@ def _refine(
                     st[10, j], st[11, j], st[12, j], st[13, j], st[14, j], st[0, j], st[1, j],
                     st[2, j],
                 )
-            out[p, 0], out[p, 1], out[p, 2] = p00, p01, p02
-            out[p, 3], out[p, 4], out[p, 5] = p11, p12, p22
-            out[p, 6], out[p, 7], out[p, 8] = x0, x1, x2
+            res[0, j], res[1, j], res[2, j] = p00, p01, p02
+            res[3, j], res[4, j], res[5, j] = p11, p12, p22
+            res[6, j], res[7, j], res[8, j] = x0, x1, x2
+        _store_rows(out, res, b0, nb)
     return out
 
 
@@ -683,11 +736,11 @@ def fs2_carry(
         ok = True
         for i in range(3):
             for j in range(3):
-                acc = s[p, 3 + 3 * i + j]
+                acc = s[3 + 3 * i + j, p]
                 pv[p, i, j] = acc
                 ok = ok and math.isfinite(acc)
         for i in range(3):
-            poses[p, i] = s[p, i] if ok else math.nan
+            poses[p, i] = s[i, p] if ok else math.nan
 
 
 @_jit
@@ -722,29 +775,29 @@ def _proposal(
     pv = np.empty((n, 3, 3))
     s = _priors(poses, carry, pv_acc, u, dt, wb, model, q, floor)
     if k == 0:
-        ref = np.empty((0, 9))
+        ref = np.empty((9, 0))
     else:
         ref = _refine(s, lm_mean, lm_cov, ids, z, r, sequential)
     for p in range(n):
         for i in range(3):
-            x_pred[p, i] = s[p, i]
+            x_pred[p, i] = s[i, p]
             for j in range(3):
-                pv0[p, i, j] = s[p, 3 + 3 * i + j]
+                pv0[p, i, j] = s[3 + 3 * i + j, p]
         if k == 0:
             for i in range(3):
-                xv[p, i] = s[p, i]
+                xv[p, i] = s[i, p]
                 for j in range(3):
-                    pv[p, i, j] = s[p, 3 + 3 * i + j]
+                    pv[p, i, j] = s[3 + 3 * i + j, p]
             continue
-        pv[p, 0, 0] = ref[p, 0]
-        pv[p, 0, 1] = pv[p, 1, 0] = ref[p, 1]
-        pv[p, 0, 2] = pv[p, 2, 0] = ref[p, 2]
-        pv[p, 1, 1] = ref[p, 3]
-        pv[p, 1, 2] = pv[p, 2, 1] = ref[p, 4]
-        pv[p, 2, 2] = ref[p, 5]
-        xv[p, 0] = ref[p, 6]
-        xv[p, 1] = ref[p, 7]
-        xv[p, 2] = ref[p, 8]
+        pv[p, 0, 0] = ref[0, p]
+        pv[p, 0, 1] = pv[p, 1, 0] = ref[1, p]
+        pv[p, 0, 2] = pv[p, 2, 0] = ref[2, p]
+        pv[p, 1, 1] = ref[3, p]
+        pv[p, 1, 2] = pv[p, 2, 1] = ref[4, p]
+        pv[p, 2, 2] = ref[5, p]
+        xv[p, 0] = ref[6, p]
+        xv[p, 1] = ref[7, p]
+        xv[p, 2] = ref[8, p]
     return x_pred, pv0, xv, pv
 
 
@@ -837,19 +890,19 @@ def fs2_propose_sample(
     in place: ``poses (N, 3)`` become the samples and ``corr[p]`` is set to ``log prior /
     proposal`` when ``ids`` is not empty (left as is otherwise). The same arithmetic as those
     three, bit for bit, without their ``(N, 3, 3)`` intermediates (the filter's hot path; its
-    scratch is the ``(N, 12)`` priors and ``(N, 9)`` proposals)."""
+    scratch is the ``(12, N)`` priors and ``(9, N)`` proposals)."""
     n = poses.shape[0]
     k = ids.shape[0]
     s = _priors(poses, carry, pv_acc, u, dt, wb, model, q, floor)
     if k == 0:
-        ref = np.empty((0, 9))
+        ref = np.empty((9, 0))
     else:
         ref = _refine(s, lm_mean, lm_cov, ids, z, r, sequential)
     if k == 0:  # no mapped landmark observed: sample from the prior (full Pv0)
         for p in range(n):
             x0, x1, x2, _, _, _, _, _, _ = _sample_s(
-                s[p, 0], s[p, 1], s[p, 2], s[p, 3], s[p, 4], s[p, 5], s[p, 7], s[p, 8],
-                s[p, 11], eps[p, 0], eps[p, 1], eps[p, 2],
+                s[0, p], s[1, p], s[2, p], s[3, p], s[4, p], s[5, p], s[7, p], s[8, p],
+                s[11, p], eps[p, 0], eps[p, 1], eps[p, 2],
             )
             poses[p, 0] = x0
             poses[p, 1] = x1
@@ -857,24 +910,27 @@ def fs2_propose_sample(
         return
     # vectorised across particles in blocks: the samples and the Gaussians' terms, then their
     # logarithms (a C library call) in a loop of their own
-    t = np.empty((7, _BLOCK))
+    scratch = np.empty((31, _BLOCK))  # one allocation, four parts
+    t, sp, rf, ep = scratch[0:7], scratch[7:19], scratch[19:28], scratch[28:31]
     for b0 in range(0, n, _BLOCK):
         nb = min(_BLOCK, n - b0)
+        _load_rows(sp, s, b0, nb)
+        _load_rows(rf, ref, b0, nb)
+        _load_cols(ep, eps, b0, nb)
         for j in range(nb):
-            pj = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
-            v0, v1, v2 = ref[pj, 6], ref[pj, 7], ref[pj, 8]
+            v0, v1, v2 = rf[6, j], rf[7, j], rf[8, j]
             x0, x1, x2, l00, l10, l20, l11, l21, l22 = _sample_s(
-                v0, v1, v2, ref[pj, 0], ref[pj, 1], ref[pj, 2], ref[pj, 3], ref[pj, 4], ref[pj, 5],
-                eps[pj, 0], eps[pj, 1], eps[pj, 2],
+                v0, v1, v2, rf[0, j], rf[1, j], rf[2, j], rf[3, j], rf[4, j], rf[5, j],
+                ep[0, j], ep[1, j], ep[2, j],
             )
             qa, da, qb, db = _log_ratio_terms_s(
-                x0, x1, x2, s[pj, 0], s[pj, 1], s[pj, 2], s[pj, 3], s[pj, 4], s[pj, 5], s[pj, 7],
-                s[pj, 8], s[pj, 11], v0, v1, v2, l00, l10, l20, l11, l21, l22,
+                x0, x1, x2, sp[0, j], sp[1, j], sp[2, j], sp[3, j], sp[4, j], sp[5, j],
+                sp[7, j], sp[8, j], sp[11, j], v0, v1, v2, l00, l10, l20, l11, l21, l22,
             )
             t[0, j], t[1, j], t[2, j], t[3, j] = qa, da, qb, db
             t[4, j], t[5, j], t[6, j] = x0, x1, x2
         for j in range(nb):
-            pj = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
+            pj = np.uintp(b0 + j)
             poses[pj, 0] = t[4, j]
             poses[pj, 1] = t[5, j]
             poses[pj, 2] = t[6, j]
@@ -903,8 +959,8 @@ def fuse(
     k = ids.shape[0]
     loglik = np.zeros(n)
     r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
-    ps = np.empty((4, _BLOCK))
-    lm = np.empty((7, _BLOCK))
+    scratch = np.empty((11, _BLOCK))  # one allocation, two parts
+    ps, lm = scratch[0:4], scratch[4:11]
     for b0 in range(0, n, _BLOCK):
         nb = min(_BLOCK, n - b0)
         nbp = _padded(nb)
@@ -962,20 +1018,25 @@ def nonfinite_particles(
     poses: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, ids: IntArray, logw: FloatArray
 ) -> NDArray[np.bool_]:
     """``(N,)`` particles whose pose, touched landmarks (``ids``) or log-weight went NaN/inf
-    (a log-weight of ``-inf`` is a legitimate zero weight and not flagged)."""
+    (a log-weight of ``-inf`` is a legitimate zero weight and not flagged). The particles are
+    the inner loop and the tests are combined without short-circuits, so the loops
+    vectorise."""
     n = poses.shape[0]
-    bad = np.zeros(n, dtype=np.bool_)
+    ok = np.empty(n, dtype=np.bool_)
     for p in range(n):
-        ok = not math.isnan(logw[p]) and logw[p] != math.inf
-        for i in range(3):
-            ok = ok and math.isfinite(poses[p, i])
-        for o in range(ids.shape[0]):
-            lid = ids[o]
-            ok = ok and math.isfinite(lm_mean[p, lid, 0]) and math.isfinite(lm_mean[p, lid, 1])
-            ok = ok and math.isfinite(lm_cov[p, lid, 0, 0]) and math.isfinite(lm_cov[p, lid, 1, 1])
-            ok = ok and math.isfinite(lm_cov[p, lid, 0, 1])
-        bad[p] = not ok
-    return bad
+        ok[p] = (
+            (not math.isnan(logw[p])) & (logw[p] != math.inf) & math.isfinite(poses[p, 0])
+            & math.isfinite(poses[p, 1]) & math.isfinite(poses[p, 2])
+        )
+    for o in range(ids.shape[0]):
+        lid = ids[o]
+        for p in range(n):
+            ok[p] = ok[p] & (
+                math.isfinite(lm_mean[p, lid, 0]) & math.isfinite(lm_mean[p, lid, 1])
+                & math.isfinite(lm_cov[p, lid, 0, 0]) & math.isfinite(lm_cov[p, lid, 1, 1])
+                & math.isfinite(lm_cov[p, lid, 0, 1])
+            )
+    return ~ok
 
 
 @_jit
@@ -984,13 +1045,16 @@ def pose_moments(w: FloatArray, poses: FloatArray) -> tuple[FloatArray, FloatArr
     heading) and covariance (heading differences wrapped) of ``poses (N, 3)``."""
     n = poses.shape[0]
     pm = np.zeros(3)
+    sc = np.empty((2, n))
+    for p in range(n):  # vectorised: the headings' sines and cosines
+        sc[0, p], sc[1, p] = sincos(poses[p, 2])
     sx = 0.0
     cx = 0.0
-    for p in range(n):
+    for p in range(n):  # the sums in particle order (a reduction stays scalar)
         pm[0] += w[p] * poses[p, 0]
         pm[1] += w[p] * poses[p, 1]
-        sx += w[p] * math.sin(poses[p, 2])
-        cx += w[p] * math.cos(poses[p, 2])
+        sx += w[p] * sc[0, p]
+        cx += w[p] * sc[1, p]
     pm[2] = math.atan2(sx, cx)
     pc = np.zeros((3, 3))
     d = np.empty(3)

@@ -71,7 +71,8 @@ def _fuse_one(pose, lms, covs, ids, z, known):
 
 
 def _priors(poses: np.ndarray, u: np.ndarray) -> np.ndarray:
-    return kernels._priors(poses, False, np.empty((0, 3, 3)), u, DT, WB, 1, Q, FLOOR)
+    """The priors ``(N, 12)``, one row per particle (``kernels._priors`` gives ``(12, N)``)."""
+    return kernels._priors(poses, False, np.empty((0, 3, 3)), u, DT, WB, 1, Q, FLOOR).T.copy()
 
 
 @pytest.mark.parametrize("n", COUNTS)
@@ -80,7 +81,7 @@ def test_refinement_equals_one_particle_at_a_time(n: int, sequential: bool) -> N
     poses, lms, covs, _, ids, z, u, _ = scalar_state(n, n, 4)
     poses[n // 2, 0] = math.nan  # a broken particle stays its own
     prior = _priors(poses, u)
-    got = kernels._refine(prior, lms, covs, ids, z, R, sequential)
+    got = kernels._refine(prior.T.copy(), lms, covs, ids, z, R, sequential).T
     want = np.array([_refine_one(prior[p], lms[p], covs[p], ids, z, sequential)
                      for p in range(n)])  # fmt: skip
     assert _same(got, want)
@@ -107,7 +108,7 @@ def test_sampling_equals_one_particle_at_a_time(n: int) -> None:
     ``_sample_s`` and ``_log_ratio_s`` per particle."""
     poses, lms, covs, _, ids, z, u, eps = scalar_state(n + 2, n, 3)
     prior = _priors(poses, u)
-    ref = kernels._refine(prior, lms, covs, ids, z, R, False)
+    ref = kernels._refine(prior.T.copy(), lms, covs, ids, z, R, False).T
     got, corr = poses.copy(), np.zeros(n)
     kernels.fs2_propose_sample(got, np.empty((0, 3, 3)), False, u, DT, WB, 1, Q, FLOOR, lms,
                                covs, ids, z, R, False, eps, corr)  # fmt: skip
