@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from filters import kernels
-from filters.angles import atan2
+from filters.angles import atan2, sincos
 
 
 @numba.njit(error_model="numpy")
@@ -91,3 +91,34 @@ def test_wrap_equals_python_modulo_on_the_kernels_range() -> None:
         want = (v + math.pi) % (2.0 * math.pi) - math.pi
         got = kernels._wrap(v)
         assert got == want, (v, got, want)
+
+
+@numba.njit(error_model="numpy")
+def _sincos_loop(x: np.ndarray, s: np.ndarray, c: np.ndarray) -> None:
+    for i in range(x.shape[0]):
+        s[i], c[i] = sincos(x[i])
+
+
+@numba.njit
+def _libm_sincos(x: np.ndarray, s: np.ndarray, c: np.ndarray) -> None:
+    for i in range(x.shape[0]):  # numba's math.sin / math.cos are the C library's
+        s[i] = math.sin(x[i])
+        c[i] = math.cos(x[i])
+
+
+@pytest.mark.parametrize("half_width", [2 * math.pi, 100.0, 1e4])
+def test_sincos_within_two_ulp_of_the_c_library(half_width: float) -> None:
+    x = np.random.default_rng(4).uniform(-half_width, half_width, 200_000)
+    s, c, s0, c0 = (np.empty_like(x) for _ in range(4))
+    _sincos_loop(x, s, c)
+    _libm_sincos(x, s0, c0)
+    assert _ulps(s, s0).max() <= 2.0 and _ulps(c, c0).max() <= 2.0
+    assert (s == s0).mean() > 0.6 and (c == c0).mean() > 0.6
+
+
+def test_sincos_special_values() -> None:
+    assert sincos(0.0) == (0.0, 1.0)
+    assert sincos(math.pi / 2) == pytest.approx((1.0, 0.0), abs=1e-16)
+    assert all(math.isnan(v) for v in sincos(math.nan))
+    s, c = sincos(-1.0)
+    assert s == pytest.approx(-math.sin(1.0), rel=1e-15) and c == pytest.approx(math.cos(1.0))
