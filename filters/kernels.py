@@ -367,6 +367,27 @@ def _ekf_core_s(
     return mean0, mean1, c00, n01, c11, maha, det
 
 
+#: 2^500 and ln 2: the scale steps of :func:`_scaled_product` (exact in binary)
+_SCALE = 2.0**500
+_LN2 = math.log(2.0)
+
+
+@_jit_inline
+def _scaled_product(prod: float, ex: float, det: float) -> tuple[float, float]:
+    """``(prod', ex')`` with ``prod' 2^ex' = prod 2^ex det``, ``prod'`` kept within
+    ``2^+-500`` by exact power-of-two steps (no overflow or underflow however many
+    determinants); a negative or NaN ``det`` makes the product NaN (as ``log`` of it would
+    have been), zero makes it zero (``log`` = -inf)."""
+    p = prod * det if det >= 0.0 else math.nan
+    if p > _SCALE:
+        p *= 1.0 / _SCALE
+        ex += 500.0
+    elif 0.0 < p < 1.0 / _SCALE:
+        p *= _SCALE
+        ex -= 500.0
+    return p, ex
+
+
 @_jit
 def _ekf_loglik(maha: float, det: float) -> float:
     """``log N(v; 0, S)`` from ``maha = v^T S^-1 v`` and ``det = |S|`` (2-D)."""
@@ -386,7 +407,7 @@ def _ekf_s(
     return mean0, mean1, c00, n01, c11, _ekf_loglik(maha, det)
 
 
-@_jit
+@_jit_inline
 def _init_s(
     x: float, y: float, th: float, z0: float, z1: float, r00: float, r01: float, r11: float
 ) -> tuple[float, float, float, float, float]:
@@ -950,24 +971,30 @@ def fuse(
     ``Gz R Gz^T``. Every id must occur at most once in a call.
 
     Vectorised across particles: blocks of :data:`_BLOCK` particles, one observation at a
-    time, the landmark's moments copied into a fixed-width scratch (``lm``), the EKF
-    arithmetic in one loop and its logarithms in the next. Each particle's log-likelihood
-    adds its observations' terms in row order, as a loop over observations per particle
-    would.
+    time, the landmark's moments copied into a fixed-width scratch (``lm``). A particle's
+    log-likelihood is ``-sum v^T S^-1 v / 2 - log(prod |S|) / 2 - k log(2 pi)``: the
+    determinants are multiplied in the vectorised loop (:func:`_scaled_product`) and one
+    logarithm per particle is taken at the end, rather than one per observation (the maps
+    are :func:`_ekf_s`'s bits; the log-likelihood equals the sum of its terms to rounding).
     """
     n = poses.shape[0]
     k = ids.shape[0]
     loglik = np.zeros(n)
     r00, r01, r11 = r[0, 0], 0.5 * (r[0, 1] + r[1, 0]), r[1, 1]
     scratch = np.empty((11, _BLOCK))  # one allocation, two parts
-    ps, lm = scratch[0:4], scratch[4:11]
+    ps, lm = scratch[0:6], scratch[6:11]
+    n_known = 0
+    for o in range(k):
+        n_known += 1 if known[o] else 0
     for b0 in range(0, n, _BLOCK):
         nb = min(_BLOCK, n - b0)
         nbp = _padded(nb)
         for j in range(nb):
             p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
             ps[0, j], ps[1, j], ps[2, j] = poses[p, 0], poses[p, 1], poses[p, 2]
-            ps[3, j] = 0.0
+            ps[3, j] = 0.0  # sum of -v^T S^-1 v / 2
+            ps[4, j] = 1.0  # product of |S|, scaled by 2^(-ps[5])
+            ps[5, j] = 0.0
         _pad_lanes(ps, nb, nbp)
         for o in range(k):
             lid = ids[o]
@@ -991,9 +1018,8 @@ def fuse(
                         mx, my, pa, pb, pc, v0, v1, m00, m01, m10, m11, s00, s01, s11
                     )
                     lm[0, j], lm[1, j], lm[2, j], lm[3, j], lm[4, j] = m0, m1, c00, c01, c11
-                    lm[5, j], lm[6, j] = maha, det
-                for j in range(nb):  # the logarithms: a C library call, a loop of their own
-                    ps[3, j] += _ekf_loglik(lm[5, j], lm[6, j])
+                    ps[3, j] += -0.5 * maha
+                    ps[4, j], ps[5, j] = _scaled_product(ps[4, j], ps[5, j], det)
             else:
                 for j in range(nb):
                     m0, m1, c00, c01, c11 = _init_s(
@@ -1008,8 +1034,10 @@ def fuse(
                 lm_cov[p, lid, 0, 1] = lm[3, j]
                 lm_cov[p, lid, 1, 0] = lm[3, j]
                 lm_cov[p, lid, 1, 1] = lm[4, j]
-        for j in range(nb):
-            loglik[b0 + j] = ps[3, j]
+        for j in range(nb):  # one logarithm per particle (a C library call)
+            loglik[b0 + j] = (
+                ps[3, j] - 0.5 * (math.log(ps[4, j]) + ps[5, j] * _LN2) - n_known * _LOG_2PI
+            )
     return loglik
 
 

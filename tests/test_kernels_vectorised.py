@@ -99,7 +99,50 @@ def test_map_update_equals_one_particle_at_a_time(n: int) -> None:
     got = kernels.fuse(poses, lm_a, cov_a, ids, z, known, R)
     lm_b, cov_b = lms.copy(), covs.copy()
     want = np.array([_fuse_one(poses[p], lm_b[p], cov_b[p], ids, z, known) for p in range(n)])
-    assert _same(got, want) and _same(lm_a, lm_b) and _same(cov_a, cov_b)
+    assert _same(lm_a, lm_b) and _same(cov_a, cov_b)  # the maps: bit for bit
+    # the log-likelihood: one logarithm of the determinants' product, not one per observation
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-12, equal_nan=True)
+    assert np.array_equal(np.isnan(got), np.isnan(want))
+
+
+def test_log_likelihood_of_many_observations_neither_underflows_nor_overflows() -> None:
+    """300 observations of landmarks with tiny innovation covariances (|S| ~ 1e-14 each, a
+    product of 1e-4200): the log-likelihood still equals the sum of the per-observation
+    terms, through the product's exact power-of-two rescaling."""
+    n, f = 5, 300
+    rng = np.random.default_rng(9)
+    poses = np.zeros((n, 3))
+    ang = rng.uniform(-np.pi, np.pi, f)
+    rad = rng.uniform(2.0, 8.0, f)
+    lms = np.broadcast_to(np.column_stack([rad * np.cos(ang), rad * np.sin(ang)]),
+                          (n, f, 2)).copy()  # fmt: skip
+    covs = np.broadcast_to(np.eye(2) * 1e-8, (n, f, 2, 2)).copy()
+    r = np.diag([1e-7, 1e-7])
+    z = np.column_stack([rad + 1e-4, ang - 1e-4])
+    ids = np.arange(f, dtype=np.intp)
+    known = np.ones(f, bool)
+    got = kernels.fuse(poses, lms.copy(), covs.copy(), ids, z, known, r)
+    terms = []
+    for o in range(f):
+        t = kernels._terms_s(lms[0, o, 0], lms[0, o, 1], 1e-8, 0.0, 1e-8, 0.0, 0.0, 0.0,
+                             z[o, 0], z[o, 1], 1e-7, 0.0, 1e-7)  # fmt: skip
+        terms.append(kernels._ekf_s(lms[0, o, 0], lms[0, o, 1], 1e-8, 0.0, 1e-8, t[0], t[1],
+                                    *t[6:13])[5])  # fmt: skip
+    assert np.isfinite(got).all()
+    np.testing.assert_allclose(got, np.full(n, math.fsum(terms)), rtol=1e-12)
+
+
+def test_scaled_product_of_a_non_positive_determinant() -> None:
+    """As ``log`` of the determinant would be: negative or NaN gives a NaN product, zero a
+    zero one (``log`` = -inf: the log-likelihood is +inf and the particle is dropped as
+    non-finite); large and small products are rescaled by exact powers of two."""
+    assert math.isnan(kernels._scaled_product(1.0, 0.0, -1e-6)[0])
+    assert math.isnan(kernels._scaled_product(1.0, 0.0, math.nan)[0])
+    assert kernels._scaled_product(1.0, 0.0, 0.0) == (0.0, 0.0)
+    p, ex = kernels._scaled_product(2.0**-499, 0.0, 2.0**-10)
+    assert (p, ex) == (2.0**-9, -500.0)
+    p, ex = kernels._scaled_product(2.0**499, 7.0, 2.0**10)
+    assert (p, ex) == (2.0**9, 507.0)
 
 
 @pytest.mark.parametrize("n", COUNTS)
