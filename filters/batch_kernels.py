@@ -45,9 +45,6 @@ Int32Array = NDArray[np.int32]
 Int64Array = NDArray[np.int64]
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
-#: Per-env helpers of :func:`propose_and_fuse` inlined by numba (no atomic reference counts
-#: for their array arguments, round 19).
-_jit_inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 #: Filter kinds of the kernels.
 FS1 = 1
@@ -105,7 +102,7 @@ def fs1_move(
     return out
 
 
-@_jit_inline
+@_jit
 def _mark_far(poses: FloatArray) -> None:
     """:func:`filters.fastslam.mark_far_poses` of one env's freshly sampled poses ``(N, 3)``:
     a particle beyond ``|x|, |y| <= MAX_COORDINATE`` (or non-finite) becomes NaN, in place."""

@@ -163,30 +163,29 @@ def _select_left_by_rank(
     strict total order is unique); the order within a side differs, which no caller reads.
     Returns False, leaving ``order`` as it was, for a NaN key (no total order: the caller
     falls back to :func:`_select_left`); ``scratch (3, >= m)`` is a work buffer."""
-    kb = scratch[0]
-    ib = scratch[1]
-    rk = scratch[2]
+    # rows of scratch: 0 the keys, 1 the particles, 2 the ranks (indexed directly: a row
+    # view would cost atomic reference counts per call)
     for i in range(m):
         o = order[s + i]
         if math.isnan(key[o]):
             return False
-        kb[i] = key[o]
-        ib[i] = float(o)  # exact: particle indices are far below 2**53
+        scratch[0, i] = key[o]
+        scratch[1, i] = float(o)  # exact: particle indices are far below 2**53
     for i in range(m):
-        ki = kb[i]
-        ii = ib[i]
+        ki = scratch[0, i]
+        ii = scratch[1, i]
         c = 0  # an integer count: its sum vectorises (a float sum would not, unreordered)
         for j in range(m):
-            c += 1 if (kb[j] < ki) | ((kb[j] == ki) & (ib[j] < ii)) else 0
-        rk[i] = float(c)
+            c += 1 if (scratch[0, j] < ki) | ((scratch[0, j] == ki) & (scratch[1, j] < ii)) else 0
+        scratch[2, i] = float(c)
     a = s
     b = s + left
     for i in range(m):
-        if rk[i] < left:
-            order[a] = np.int64(ib[i])
+        if scratch[2, i] < left:
+            order[a] = np.int64(scratch[1, i])
             a += 1
         else:
-            order[b] = np.int64(ib[i])
+            order[b] = np.int64(scratch[1, i])
             b += 1
     return True
 

@@ -50,9 +50,6 @@ Int64Array = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
-#: Small helpers called per block: inlined by numba, so their array arguments cost no
-#: atomic reference counts per call (``docs/vector_env.md``, rounds 16 and 19).
-_jit_inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 #: Landmarks per block of a filter's maps (``docs/scale.md``: the step time against ``B`` at
 #: F = 50 ... 50,000).
@@ -102,7 +99,7 @@ def gather(
                         wc[p, j, a, c] = pool_cov[b, s, a, c]
 
 
-@_jit_inline
+@_jit
 def _copy_block(pool_mean: FloatArray, pool_cov: FloatArray, src: int, dst: int) -> None:
     """Block ``dst`` of the pool becomes a copy of block ``src`` (``src < 0``: the reset
     value, zeros)."""
