@@ -27,9 +27,13 @@ argument pair (``atan2(inf, inf)``) gives NaN instead of ``pi/4``, and ``atan2(�
 ``±0`` instead of ``±pi`` (a landmark exactly at the particle, whose Jacobian divides by zero
 anyway); the kernels drop such particles as non-finite.
 
-The filter's results are reproducible bit for bit (the same arithmetic on every machine with
-IEEE doubles), but they are not the bits of the C library's ``atan2`` that rounds 1–18
-recorded; ``tests/data`` was recorded again with this function (round 19).
+:func:`sincos` is the same idea for the heading's sine and cosine (Cephes' ``sin``/``cos``).
+
+Both are plain IEEE arithmetic, so the filters' results stay reproducible bit for bit (one
+seed, one result, on any machine with IEEE doubles), but they are not the bits the C library's
+functions gave in rounds 1–18. The recorded references of ``tests/data`` still reproduce to
+their tolerance (``tests/reproduce.py``: 1e-9 relative, every resampling decision the same),
+and the paper study's summary is unchanged to its printed digits.
 """
 
 from __future__ import annotations

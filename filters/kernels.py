@@ -29,23 +29,31 @@ vector env's step at K = 32 (round 16, ``docs/vector_env.md``; the same bits as 
 for the sign of a NaN that a NaN input produces).
 
 Round 19: the hot loops over particles are vectorised by LLVM (8 particles per AVX-512
-instruction). :func:`_refine`, :func:`fuse` and the sampling of :func:`fs2_propose_sample` run
-over blocks of :data:`_BLOCK` particles with the observations outside and the particles inside,
-each particle's state in a fixed-width scratch (rows of ``_BLOCK`` columns, padded to whole
-vectors, :func:`_pad_lanes`). What kept the loops scalar, and what replaced it:
+instruction). :func:`_priors`, :func:`_refine`, :func:`fuse` and the sampling of
+:func:`fs2_propose_sample` run over blocks of :data:`_BLOCK` particles, the observations
+outside and the particles inside. A vectorised loop reads and writes only fixed-width scratch
+(rows of ``_BLOCK`` columns, padded to whole vectors by :func:`_pad_lanes`); separate simple
+loops copy the ``(N, ...)`` arrays in and out (reading them inside the arithmetic loop made
+LLVM fall back to gathers or scalar code: the priors ran 3x slower so). The priors and
+proposals are ``(12, N)`` and ``(9, N)``, a row per quantity. What kept the loops scalar, and
+what replaced it:
 
-- the C library's ``atan2``, an opaque call: :func:`filters.angles.atan2`, arithmetic within
-  1 ulp of it (the one change of bits; the recorded references of ``tests/data`` still
-  reproduce to their 1e-9, every resampling decision the same);
+- the C library's ``atan2``, ``sin`` and ``cos``, opaque calls: :func:`filters.angles.atan2`
+  and :func:`filters.angles.sincos`, arithmetic within 1 and 2 ulp of them (the change of
+  bits; the recorded references of ``tests/data`` still reproduce to their 1e-9, every
+  resampling decision the same);
 - ``_wrap``'s float modulo: a floor, the same bits for the angles the kernels meet;
-- logarithms: the EKF's and the Gaussians' terms are computed in the vectorised loop
-  (:func:`_ekf_core_s`, :func:`_chol3_quad_s`) and their logarithms in a loop of their own;
+- logarithms: the Gaussians' terms are computed in the vectorised loop
+  (:func:`_chol3_quad_s`) and their logarithms in a loop of their own; the map update
+  multiplies its innovation determinants (:func:`_scaled_product`) and takes one logarithm
+  per particle instead of one per observation;
 - numba's ZeroDivisionError checks (``error_model="numpy"``: IEEE results, which the
   non-finite check then drops) and negative-index wraparound (unsigned particle indices);
 - helpers LLVM would not inline (``inline="always"`` on those the loops call).
 
-Every particle still gets the scalar helpers' arithmetic in the same order, so a block equals
-one particle at a time bit for bit (``tests/test_kernels_vectorised.py``).
+Every particle gets the scalar helpers' arithmetic in the same order, so a block equals one
+particle at a time bit for bit (``tests/test_kernels_vectorised.py``; the map update's
+log-likelihood to rounding, being one logarithm of a product).
 """
 
 from __future__ import annotations
