@@ -19,8 +19,11 @@ Mathematical Functions*, 1989; the rational approximation ``atan(x) = x + x z P(
 3. back to the quadrant: ``pi/2 - r`` when ``|y| > |x|``, ``pi - r`` when ``x < 0``, the sign
    of ``y``. The constants ``pi/4``, ``pi/2`` and ``pi`` enter as a high and a low double.
 
-Accuracy: within 1 ulp of the C library's ``atan2`` on 400,000 random arguments spread over
-twelve orders of magnitude (81% identical; ``tests/test_angles.py``). Special values follow
+Accuracy: within 2 ulp of the C library's ``atan2`` (about 1.5 ulp at worst, where
+``|y| ~ |x|``; 1 ulp on 400,000 random arguments spread over twelve orders of magnitude, 81%
+identical; ``tests/test_angles.py`` checks both against the C library itself). Arguments above
+``2^1000`` are scaled down by an exact power of two first, so ``n + d`` cannot overflow.
+Special values follow
 the C library where a filter can meet them: ``atan2(±0, x > 0) = ±0``, ``atan2(y, 0) = ±pi/2``,
 NaN in gives NaN out. Where they differ, the inputs are already a broken particle: an infinite
 argument pair (``atan2(inf, inf)``) gives NaN instead of ``pi/4``, and ``atan2(±0, -0)`` gives
@@ -41,6 +44,7 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 
@@ -62,14 +66,18 @@ _PIO2_HI = 1.5707963267948966
 _PIO2_LO = 6.123233995736766e-17
 _PI_HI = 3.141592653589793
 _PI_LO = 1.2246467991473532e-16
+_HUGE = 2.0**1000
 
 
 @_jit
 def atan2(y: float, x: float) -> float:
     """The angle [rad] in ``[-pi, pi]`` of the vector ``(x, y)``, like ``math.atan2(y, x)``
-    within 1 ulp (module docstring), as branch-free arithmetic that vectorises."""
+    within 2 ulp (module docstring), as branch-free arithmetic that vectorises."""
     ax = abs(x)
     ay = abs(y)
+    if (ax > _HUGE) | (ay > _HUGE):  # exact scaling: n + d below must not overflow
+        ax *= 1.0 / _HUGE
+        ay *= 1.0 / _HUGE
     swap = ay > ax
     num = ax if swap else ay
     den = ay if swap else ax
@@ -108,20 +116,26 @@ _FOPI = 1.27323954473516268615  # 4 / pi
 _DP1 = 7.85398125648498535156e-1
 _DP2 = 3.77489470793079817668e-8
 _DP3 = 2.69515142907905952645e-15
+#: Beyond this |x| [rad] the three-part reduction is no longer accurate (Cephes' ``lossth``):
+#: :func:`sincos` gives NaN there, so a broken heading is reported, not used.
+_SINCOS_MAX = 1.073741824e9
 
 
 @_jit
 def sincos(x: float) -> tuple[float, float]:
     """``(sin x, cos x)`` for an angle ``x`` [rad], as branch-free arithmetic that vectorises:
     Cephes' ``sin``/``cos`` (the octant of ``|x|`` by ``pi/4`` in three parts, then the
-    degree-6 polynomials on ``|z| <= pi/4``). Within 2 ulp of the C library's ``sin`` and
-    ``cos`` for ``|x| <= 10^4`` (75% identical; ``tests/test_angles.py``); the kernels pass
-    headings plus a step's turn, ``|x| < 2 pi``. The octant is kept in floating point (no integer
-    conversion), so NaN in gives NaN out."""
+    degree-6 polynomials on ``|z| <= pi/4``). Against the C library's ``sin`` and ``cos``
+    for ``|x| <= 2 pi`` (the kernels pass headings plus a step's turn; 2 million arguments,
+    ``tests/test_angles.py``): absolute error at most ``2.2e-16``, within 2 ulp where the
+    value exceeds ``1e-3`` in magnitude (75% identical), up to 10 ulp near a zero, where the
+    ulp is tiny (absolute error below ``1e-18`` there). Larger ``|x|`` lose accuracy with the
+    reduction; beyond ``_SINCOS_MAX`` (``2^30``) the result is NaN, as for NaN or infinite
+    ``x``."""
     ax = abs(x)
-    y = float(math.floor(ax * _FOPI))
-    y = y + (y - 2.0 * math.floor(0.5 * y))  # an odd octant moves up by one
-    j = y - 8.0 * math.floor(0.125 * y)  # 0, 2, 4 or 6
+    y = float(np.floor(ax * _FOPI))  # np.floor: a float (math.floor is an int64 in numba)
+    y = y + (y - 2.0 * float(np.floor(0.5 * y)))  # an odd octant moves up by one
+    j = y - 8.0 * float(np.floor(0.125 * y))  # 0, 2, 4 or 6
     z = ((ax - y * _DP1) - y * _DP2) - y * _DP3
     zz = z * z
     ps = z + z * (zz * (((((_S0 * zz + _S1) * zz + _S2) * zz + _S3) * zz + _S4) * zz + _S5))
@@ -136,4 +150,7 @@ def sincos(x: float) -> tuple[float, float]:
         c = -c
     if x < 0.0:
         s = -s
+    if not ax <= _SINCOS_MAX:  # the reduction has lost the angle (or x is NaN / inf)
+        s = math.nan
+        c = math.nan
     return s, c

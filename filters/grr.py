@@ -162,7 +162,9 @@ def _select_left_by_rank(
     its old order. The same members as :func:`_select_left` on each side (the split of a
     strict total order is unique); the order within a side differs, which no caller reads.
     Returns False, leaving ``order`` as it was, for a NaN key (no total order: the caller
-    falls back to :func:`_select_left`); ``scratch (3, >= m)`` is a work buffer."""
+    falls back to :func:`_select_left`, whose split of NaN keys depends on the order it is
+    given, which may differ from before round 19; the filters pass finite poses only);
+    ``scratch (3, >= m)`` is a work buffer."""
     # rows of scratch: 0 the keys, 1 the particles, 2 the ranks (indexed directly: a row
     # view would cost atomic reference counts per call)
     for i in range(m):

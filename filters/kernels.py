@@ -39,7 +39,7 @@ proposals are ``(12, N)`` and ``(9, N)``, a row per quantity. What kept the loop
 what replaced it:
 
 - the C library's ``atan2``, ``sin`` and ``cos``, opaque calls: :func:`filters.angles.atan2`
-  and :func:`filters.angles.sincos`, arithmetic within 1 and 2 ulp of them (the change of
+  and :func:`filters.angles.sincos`, arithmetic within 2 ulp of them (the change of
   bits; the recorded references of ``tests/data`` still reproduce to their 1e-9, every
   resampling decision the same);
 - ``_wrap``'s float modulo: a floor, the same bits for the angles the kernels meet;
@@ -113,8 +113,11 @@ def _wrap(a: float) -> float:
         return x - math.pi
     # the rare case, branch-free so that loops calling this vectorise: the same bits as
     # Python's ``x % (2 pi)`` for -4 pi <= x < 6 pi, i.e. |a| < 5 pi (both round the same
-    # exact value once there)
-    return x - 2.0 * math.pi * math.floor(x / (2.0 * math.pi)) - math.pi
+    # exact value once there); np.floor, not math.floor (an int64 in numba, undefined for
+    # huge x). Beyond about 1e15 rad the product 2 pi k has lost the angle: NaN, which the
+    # filters report as a non-finite particle, rather than a finite value out of range.
+    r = x - 2.0 * math.pi * float(np.floor(x / (2.0 * math.pi))) - math.pi
+    return r if abs(r) <= 4.0 else math.nan
 
 
 # ---------------------------------------------------------------------------------------------
@@ -375,25 +378,43 @@ def _ekf_core_s(
     return mean0, mean1, c00, n01, c11, maha, det
 
 
-#: 2^500 and ln 2: the scale steps of :func:`_scaled_product` (exact in binary)
-_SCALE = 2.0**500
+#: The scale step of :func:`_scaled_product`, 2^256 (exact in binary), and ln 2.
+_SCALE = 2.0**256
 _LN2 = math.log(2.0)
 
 
 @_jit_inline
 def _scaled_product(prod: float, ex: float, det: float) -> tuple[float, float]:
-    """``(prod', ex')`` with ``prod' 2^ex' = prod 2^ex det``, ``prod'`` kept within
-    ``2^+-500`` by exact power-of-two steps (no overflow or underflow however many
-    determinants); a negative or NaN ``det`` makes the product NaN (as ``log`` of it would
-    have been), zero makes it zero (``log`` = -inf)."""
-    p = prod * det if det >= 0.0 else math.nan
+    """``(prod', ex')`` with ``prod' 2^ex' = prod 2^ex det`` for a running product ``prod``
+    within ``2^+-256``, which ``prod'`` stays within: ``det`` is brought into ``2^+-256``
+    first (up to two exact power-of-two steps each way), so the product cannot overflow or
+    underflow however many determinants it collects. A negative, NaN or infinite ``det``, or
+    one beyond ``2^+-768`` (about ``10^+-231``), makes the product NaN (the particle is then
+    reported as non-finite); zero makes it zero (``log`` = -inf, a log-likelihood of +inf,
+    reported likewise)."""
+    d = det
+    e = 0.0
+    if d > _SCALE:
+        d *= 1.0 / _SCALE
+        e += 256.0
+    if d > _SCALE:
+        d *= 1.0 / _SCALE
+        e += 256.0
+    if 0.0 < d < 1.0 / _SCALE:
+        d *= _SCALE
+        e -= 256.0
+    if 0.0 < d < 1.0 / _SCALE:
+        d *= _SCALE
+        e -= 256.0
+    in_range = (d == 0.0) | ((d >= 1.0 / _SCALE) & (d <= _SCALE))
+    p = prod * d if in_range else math.nan  # NaN det: in_range is False
     if p > _SCALE:
         p *= 1.0 / _SCALE
-        ex += 500.0
+        e += 256.0
     elif 0.0 < p < 1.0 / _SCALE:
         p *= _SCALE
-        ex -= 500.0
-    return p, ex
+        e -= 256.0
+    return p, ex + e
 
 
 @_jit

@@ -135,26 +135,44 @@ def test_log_likelihood_of_many_observations_neither_underflows_nor_overflows() 
 def test_scaled_product_of_a_non_positive_determinant() -> None:
     """As ``log`` of the determinant would be: negative or NaN gives a NaN product, zero a
     zero one (``log`` = -inf: the log-likelihood is +inf and the particle is dropped as
-    non-finite); large and small products are rescaled by exact powers of two."""
-    assert math.isnan(kernels._scaled_product(1.0, 0.0, -1e-6)[0])
-    assert math.isnan(kernels._scaled_product(1.0, 0.0, math.nan)[0])
+    non-finite); infinite or beyond 2^+-768 gives NaN (reported, not a silent zero weight)."""
+    for det in (-1e-6, math.nan, math.inf, 1e240, 1e-240):
+        assert math.isnan(kernels._scaled_product(1.0, 0.0, det)[0]), det
     assert kernels._scaled_product(1.0, 0.0, 0.0) == (0.0, 0.0)
-    p, ex = kernels._scaled_product(2.0**-499, 0.0, 2.0**-10)
-    assert (p, ex) == (2.0**-9, -500.0)
-    p, ex = kernels._scaled_product(2.0**499, 7.0, 2.0**10)
-    assert (p, ex) == (2.0**9, 507.0)
+
+
+@pytest.mark.parametrize(
+    ("prod", "det"),
+    [(2.0**-255, 2.0**-10), (2.0**255, 2.0**10), (3e75, 1e158), (4e-76, 1e-175), (1.0, 1e200),
+     (2.0**250, 2.0**-700), (1.5, 0.7)],
+)  # fmt: skip
+def test_scaled_product_is_exact_and_stays_in_range(prod: float, det: float) -> None:
+    """``prod' 2^ex' = prod det`` exactly (power-of-two steps), ``prod'`` within 2^+-256."""
+    p, ex = kernels._scaled_product(prod, 3.0, det)
+    assert 2.0**-256 <= p <= 2.0**256
+    assert math.log2(p) + ex - 3.0 == pytest.approx(math.log2(prod) + math.log2(det), abs=1e-12)
 
 
 @pytest.mark.parametrize("n", COUNTS)
-def test_sampling_equals_one_particle_at_a_time(n: int) -> None:
-    """``fs2_propose_sample``'s vectorised sampling and weight correction = the scalar
-    ``_sample_s`` and ``_log_ratio_s`` per particle."""
-    poses, lms, covs, _, ids, z, u, eps = scalar_state(n + 2, n, 3)
-    prior = _priors(poses, u)
-    ref = kernels._refine(prior.T.copy(), lms, covs, ids, z, R, False).T
+@pytest.mark.parametrize(("carry", "sequential"), [(False, False), (True, False), (True, True)])
+def test_sampling_equals_one_particle_at_a_time(n: int, carry: bool, sequential: bool) -> None:
+    """``fs2_propose_sample``'s vectorised priors (with a carried covariance too), sampling
+    and weight correction = the scalar ``_prior_s``, ``_sample_s`` and ``_log_ratio_s`` per
+    particle."""
+    poses, lms, covs, carried, ids, z, u, eps = scalar_state(n + 2, n, 3)
+    pv = carried if carry else np.empty((0, 3, 3))
+    prior = kernels._priors(poses, carry, pv, u, DT, WB, 1, Q, FLOOR).T.copy()
+    qt, ft = (Q[0, 0], Q[0, 1], Q[1, 0], Q[1, 1]), tuple(FLOOR.ravel())
+    zero = (0.0,) * 9
+    for p in range(n):  # the priors against the scalar helper
+        pvp = tuple(carried[p].ravel()) if carry else zero
+        one = kernels._prior_s(*poses[p], carry, pvp, u[0], u[1], DT, WB, 1, qt, ft,
+                               math.sin(u[1]), math.cos(u[1]))  # fmt: skip
+        assert _same(prior[p], np.array(one))
+    ref = kernels._refine(prior.T.copy(), lms, covs, ids, z, R, sequential).T
     got, corr = poses.copy(), np.zeros(n)
-    kernels.fs2_propose_sample(got, np.empty((0, 3, 3)), False, u, DT, WB, 1, Q, FLOOR, lms,
-                               covs, ids, z, R, False, eps, corr)  # fmt: skip
+    kernels.fs2_propose_sample(got, pv, carry, u, DT, WB, 1, Q, FLOOR, lms, covs, ids, z, R,
+                               sequential, eps, corr)  # fmt: skip
     for p in range(n):
         s = kernels._sample_s(*ref[p, 6:9], *ref[p, :6], *eps[p])
         lr = kernels._log_ratio_s(*s[:3], *prior[p, :3], *prior[p, [3, 4, 5, 7, 8, 11]],
