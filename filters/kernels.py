@@ -640,6 +640,26 @@ def _load_rows(dst: FloatArray, src: FloatArray, b0: int, nb: int) -> None:
 
 
 @_jit_inline
+def _load_landmark(
+    lm: FloatArray, lm_mean: FloatArray, lm_cov: FloatArray, lid: int, b0: int, nb: int,
+    nbp: int,
+) -> None:
+    """Rows 0-4 of a block's scratch ``lm`` become landmark ``lid``'s moments in particles
+    ``b0 .. b0 + nb - 1``: the mean, then the covariance ``(c00, symmetrised c01, c11)``;
+    the padded lanes up to ``nbp`` copy lane 0 (:func:`_pad_lanes`)."""
+    for j in range(nb):
+        p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
+        lm[0, j] = lm_mean[p, lid, 0]
+        lm[1, j] = lm_mean[p, lid, 1]
+        lm[2, j] = lm_cov[p, lid, 0, 0]
+        lm[3, j] = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
+        lm[4, j] = lm_cov[p, lid, 1, 1]
+    for i in range(5):
+        for j in range(nb, nbp):
+            lm[i, j] = lm[i, 0]
+
+
+@_jit_inline
 def _store_rows(dst: FloatArray, src: FloatArray, b0: int, nb: int) -> None:
     """``dst[i, b0 + j] = src[i, j]``: a block's scratch into an ``(R, N)`` array."""
     for i in range(src.shape[0]):
@@ -696,14 +716,7 @@ def _refine(
         for o in range(k):
             lid = ids[o]
             z0, z1 = z[o, 0], z[o, 1]
-            for j in range(nb):
-                p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
-                lm[0, j] = lm_mean[p, lid, 0]
-                lm[1, j] = lm_mean[p, lid, 1]
-                lm[2, j] = lm_cov[p, lid, 0, 0]
-                lm[3, j] = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
-                lm[4, j] = lm_cov[p, lid, 1, 1]
-            _pad_lanes(lm, nb, nbp)
+            _load_landmark(lm, lm_mean, lm_cov, lid, b0, nb, nbp)
             for j in range(nbp):
                 v0, v1, f00, f01, f10, f11, _, _, _, _, s00, s01, s11 = _terms_s(
                     lm[0, j], lm[1, j], lm[2, j], lm[3, j], lm[4, j], st[0, j], st[1, j],
@@ -1029,14 +1042,7 @@ def fuse(
             lid = ids[o]
             z0, z1 = z[o, 0], z[o, 1]
             if known[o]:
-                for j in range(nb):
-                    p = np.uintp(b0 + j)  # unsigned: no negative-index wrap (the loop vectorises)
-                    lm[0, j] = lm_mean[p, lid, 0]
-                    lm[1, j] = lm_mean[p, lid, 1]
-                    lm[2, j] = lm_cov[p, lid, 0, 0]
-                    lm[3, j] = 0.5 * (lm_cov[p, lid, 0, 1] + lm_cov[p, lid, 1, 0])
-                    lm[4, j] = lm_cov[p, lid, 1, 1]
-                _pad_lanes(lm, nb, nbp)
+                _load_landmark(lm, lm_mean, lm_cov, lid, b0, nb, nbp)
                 for j in range(nbp):
                     mx, my, pa, pb, pc = lm[0, j], lm[1, j], lm[2, j], lm[3, j], lm[4, j]
                     v0, v1, _, _, _, _, m00, m01, m10, m11, s00, s01, s11 = _terms_s(
