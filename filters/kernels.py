@@ -384,6 +384,17 @@ _LN2 = math.log(2.0)
 
 
 @_jit_inline
+def _rescale_once(x: float, e: float) -> tuple[float, float]:
+    """One exact power-of-two step of ``x`` toward ``[2^-256, 2^256]``: ``(x', e')`` with
+    ``x' 2^e' = x 2^e`` (``x`` inside the range, zero, NaN or negative: unchanged)."""
+    if x > _SCALE:
+        return x * (1.0 / _SCALE), e + 256.0
+    if 0.0 < x < 1.0 / _SCALE:
+        return x * _SCALE, e - 256.0
+    return x, e
+
+
+@_jit_inline
 def _scaled_product(prod: float, ex: float, det: float) -> tuple[float, float]:
     """``(prod', ex')`` with ``prod' 2^ex' = prod 2^ex det`` for a running product ``prod``
     within ``2^+-256``, which ``prod'`` stays within: ``det`` is brought into ``2^+-256``
@@ -392,28 +403,11 @@ def _scaled_product(prod: float, ex: float, det: float) -> tuple[float, float]:
     one beyond ``2^+-768`` (about ``10^+-231``), makes the product NaN (the particle is then
     reported as non-finite); zero makes it zero (``log`` = -inf, a log-likelihood of +inf,
     reported likewise)."""
-    d = det
-    e = 0.0
-    if d > _SCALE:
-        d *= 1.0 / _SCALE
-        e += 256.0
-    if d > _SCALE:
-        d *= 1.0 / _SCALE
-        e += 256.0
-    if 0.0 < d < 1.0 / _SCALE:
-        d *= _SCALE
-        e -= 256.0
-    if 0.0 < d < 1.0 / _SCALE:
-        d *= _SCALE
-        e -= 256.0
+    d, e = _rescale_once(det, 0.0)
+    d, e = _rescale_once(d, e)
     in_range = (d == 0.0) | ((d >= 1.0 / _SCALE) & (d <= _SCALE))
     p = prod * d if in_range else math.nan  # NaN det: in_range is False
-    if p > _SCALE:
-        p *= 1.0 / _SCALE
-        e += 256.0
-    elif 0.0 < p < 1.0 / _SCALE:
-        p *= _SCALE
-        e -= 256.0
+    p, e = _rescale_once(p, e)
     return p, ex + e
 
 
