@@ -268,7 +268,7 @@ def _chol3_quad_s(
     l00: float, l10: float, l20: float, l11: float, l21: float, l22: float, d0: float,
     d1: float, d2: float,
 ) -> tuple[float, float]:
-    """``(d^T (L L^T)^-1 d, l00 l11 l22)``: the two terms of :func:`_chol3_logpdf_s`
+    """``(d^T (L L^T)^-1 d, l00 l11 l22)``: the two terms of ``log N(d; 0, L L^T)``
     before its logarithm (so that a loop calling this vectorises)."""
     y0 = d0 / l00
     y1 = (d1 - l10 * y0) / l11
@@ -280,16 +280,6 @@ def _chol3_quad_s(
 def _gauss3_logpdf(quad: float, diag: float) -> float:
     """``log N(d; 0, L L^T)`` from :func:`_chol3_quad_s`'s terms."""
     return -0.5 * quad - math.log(diag) - 1.5 * _LOG_2PI
-
-
-@_jit
-def _chol3_logpdf_s(
-    l00: float, l10: float, l20: float, l11: float, l21: float, l22: float, d0: float,
-    d1: float, d2: float,
-) -> float:
-    """``log N(d; 0, L L^T)`` from the lower factor ``L`` (:func:`_chol3s`)."""
-    quad, diag = _chol3_quad_s(l00, l10, l20, l11, l21, l22, d0, d1, d2)
-    return _gauss3_logpdf(quad, diag)
 
 
 @_jit_inline
