@@ -410,10 +410,25 @@ class FastSLAMBase:
             self.rng = seed
         else:
             self.rng = np.random.default_rng(seed)
-        self._chol_q = _cholesky(self.control_cov + 1e-300 * np.eye(2))
         self._initialised = False
         self.reset(np.zeros(3))
         self._initialised = False
+
+    @property
+    def control_cov(self) -> FloatArray:
+        """``(2, 2)`` control noise covariance Q of a step (units of the controls squared).
+
+        Assignable between steps (validated: finite, symmetric, positive semi-definite), e.g. to
+        give each step of a log with uneven steps its own ``diag(psd) / dt``
+        (:class:`grr_env.replay.robust.RobustFilter`).
+        """
+        return self._control_cov
+
+    @control_cov.setter
+    def control_cov(self, value: ArrayLike) -> None:
+        q = check_cov("control_cov", value)
+        self._chol_q = _cholesky(q + 1e-300 * np.eye(2))
+        self._control_cov = q
 
     # ------------------------------------------------------------------ state
     def reset(self, initial_pose: ArrayLike, initial_cov: ArrayLike | None = None) -> None:

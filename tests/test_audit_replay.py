@@ -131,7 +131,9 @@ def test_a_time_typo_is_an_error_not_billions_of_gap_steps(tmp_path: Path) -> No
     with pytest.raises(ValueError, match=r"timing gap of 1e\+300 s .* more than MAX_STEPS") as info:
         log_to_trace(log)
     assert f"{root / 'odometry.csv'}:3:" in str(info.value)
-    assert len(log_to_trace(log, gap_factor=None)) == 3  # the documented way out
+    assert len(log_to_trace(log, gap_factor=None, assign="interval")) == 3  # the way out
+    # cut at its three sightings, the long step stays one step of 1e300 s in pieces
+    assert len(log_to_trace(log, gap_factor=None)) == 6
 
 
 def test_a_time_step_that_overflows_names_the_row(tmp_path: Path) -> None:

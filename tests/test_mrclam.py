@@ -120,7 +120,7 @@ def dataset(tmp_path: Path) -> Path:
 
 
 def test_steps_controls_and_times(dataset: Path) -> None:
-    tr = load_mrclam(dataset, robot=1)
+    tr = load_mrclam(dataset, robot=1, assign="interval")  # exact: tests/test_replay_timing.py
     assert isinstance(tr, Trace)
     assert tr.motion_model == "unicycle"
     assert len(tr) == 4
@@ -134,7 +134,7 @@ def test_steps_controls_and_times(dataset: Path) -> None:
 
 
 def test_sightings_mapped_dropped_and_counted(dataset: Path) -> None:
-    tr = load_mrclam(dataset, robot=1)
+    tr = load_mrclam(dataset, robot=1, assign="interval")
     np.testing.assert_array_equal(tr.obs_offsets, [0, 2, 3, 4, 5])
     np.testing.assert_array_equal(tr.obs[:, 0], [1, 2, 14, 13, 0])  # subject - 6
     np.testing.assert_allclose(tr.obs[:, 1:], [[2, 0.1], [3, 0.2], [6, 0.5], [8, 0.7], [9, 0.8]])
@@ -157,7 +157,7 @@ def test_nearest_assignment(dataset: Path) -> None:
     np.testing.assert_array_equal(tr.obs_offsets, [0, 1, 2, 3, 4])
     np.testing.assert_array_equal(tr.obs[:, 0], [2, 14, 13, 0])
     assert tr.meta["sightings_outside_window"] == 2
-    with pytest.raises(ValueError, match="assign must be one of interval, nearest"):
+    with pytest.raises(ValueError, match="assign must be one of exact, interval, nearest"):
         load_mrclam(dataset, assign="closest")
 
 
@@ -170,7 +170,7 @@ def test_landmark_ground_truth(dataset: Path) -> None:
 
 
 def test_groundtruth_interpolated_by_hand(dataset: Path) -> None:
-    tr = load_mrclam(dataset)
+    tr = load_mrclam(dataset, assign="interval")
     assert tr.true_poses is not None
     # ground truth: x = t - 10, y = 2, theta = 0.1 (t - 9.9) at t = 9.9, 10.1, ..., 10.7
     t = np.array([10.0, 10.1, 10.3, 10.4, 10.6])
@@ -197,7 +197,7 @@ def test_heading_interpolated_on_the_circle() -> None:
 
 
 def test_downsample_averages_controls_over_time(dataset: Path) -> None:
-    tr = load_mrclam(dataset, downsample=3)
+    tr = load_mrclam(dataset, downsample=3, assign="interval")
     assert len(tr) == 2  # 4 intervals -> one of 3 and a shorter final one
     np.testing.assert_allclose(tr.dt, [0.4, 0.2], atol=1e-9)
     v = (0.5 * 0.1 + 1.0 * 0.2 + 1.5 * 0.1) / 0.4
@@ -212,7 +212,7 @@ def test_downsample_averages_controls_over_time(dataset: Path) -> None:
 
 
 def test_time_window(dataset: Path) -> None:
-    tr = load_mrclam(dataset, t_start=0.05, t_end=0.45)  # relative to the first odometry sample
+    tr = load_mrclam(dataset, t_start=0.05, t_end=0.45, assign="interval")  # relative to the first odometry sample
     assert tr.meta["start_time"] == pytest.approx(10.1)
     assert tr.meta["end_time"] == pytest.approx(10.4)
     np.testing.assert_allclose(tr.controls, [[1.0, 0.2], [1.5, -0.3]])
@@ -225,7 +225,7 @@ def test_odometry_beyond_groundtruth_is_cut(tmp_path: Path) -> None:
     root = make_dataset(
         tmp_path / "d", odometry=["9.800 0.1 0.0", "10.000 0.2 0.0", "10.700 0.3 0"]
     )
-    tr = load_mrclam(root)  # ground truth spans 9.9 .. 10.7
+    tr = load_mrclam(root, assign="interval")  # ground truth spans 9.9 .. 10.7
     assert len(tr) == 1
     assert tr.meta["odometry_outside_groundtruth"] == 1
     np.testing.assert_allclose(tr.controls, [[0.2, 0.0]])
@@ -240,14 +240,14 @@ def test_repeated_odometry_time_keeps_the_last_row(tmp_path: Path) -> None:
         "10.3 1.5 -0.3",
         "10.4 0 0",
     ]
-    tr = load_mrclam(make_dataset(tmp_path / "d", odometry=odo))
+    tr = load_mrclam(make_dataset(tmp_path / "d", odometry=odo), assign="interval")
     assert tr.meta["odometry_repeated_times"] == 2
     np.testing.assert_allclose(tr.dt, [0.1, 0.2, 0.1], atol=1e-9)
     np.testing.assert_allclose(tr.controls, [[0.5, 0.1], [9.0, 0.9], [1.5, -0.3]])
 
 
 def test_noise_model_in_trace(dataset: Path) -> None:
-    tr = load_mrclam(dataset)
+    tr = load_mrclam(dataset, assign="interval")
     params = tr.filter_params()
     assert params["motion"] == "unicycle"
     assert params["n_landmarks"] == 15
@@ -256,7 +256,7 @@ def test_noise_model_in_trace(dataset: Path) -> None:
         params["control_cov"],
         np.diag([noise.ODOMETRY_V_SIGMA**2, noise.ODOMETRY_OMEGA_SIGMA**2]) * 1.0 / 0.15,
     )
-    given = load_mrclam(dataset, control_cov=np.eye(2) * 0.01, obs_cov=np.diag([0.04, 0.001]))
+    given = load_mrclam(dataset, assign="interval", control_cov=np.eye(2) * 0.01, obs_cov=np.diag([0.04, 0.001]))
     np.testing.assert_allclose(given.model["control_cov"], np.eye(2) * 0.01)
     np.testing.assert_allclose(given.model["obs_cov"], np.diag([0.04, 0.001]))
     with pytest.raises(ValueError, match="obs_cov must be symmetric positive definite"):

@@ -33,6 +33,7 @@ from grr_env.replay import (
     trace_fingerprint,
 )
 from grr_env.replay.mrclam import estimate_noise
+from grr_env.replay.robust import registered_filter
 from grr_env.replay.tum import read_tum
 from grr_env.study.aggregate import Analysis
 from grr_env.study.config import run_seeds
@@ -172,7 +173,8 @@ def test_exported_tum_matches_the_summary_and_evo(replayed: Path, synthetic: Pat
     cfg = _config(synthetic)
     trace = load_trace(cfg)
     _, seed0 = run_seeds(cfg.seed, 0)
-    rec = replay(trace, cfg, "fastslam2", "rsr", seed0)
+    with registered_filter("fastslam2", cfg, trace) as (name, _):  # as the replay built it
+        rec = replay(trace, cfg, name, "rsr", seed0)
     ours = run_rms(rec["pose_error"])
     assert run_rms(np.hypot(*(est[:, :2] - true[:, :2]).T)) == pytest.approx(ours, abs=1e-9)
     pytest.importorskip("evo")
@@ -311,7 +313,8 @@ def test_final_pass_reproduces_the_record(synthetic: Path) -> None:
     cfg = _config(synthetic)
     trace = load_trace(cfg)
     _, seed = run_seeds(cfg.seed, 1)
-    rec = replay(trace, cfg, "fastslam2", "grr", seed)
+    with registered_filter("fastslam2", cfg, trace) as (name, _):  # as the replay builds it
+        rec = replay(trace, cfg, name, "grr", seed)
     extra = final_pass(trace, cfg, "fastslam2", "grr", seed)
     np.testing.assert_array_equal(extra["pass_pose_mean"], rec["pose_mean"])
     d = np.hypot(*(extra["final_landmark_means"][:6] - LANDMARKS).T)
@@ -377,7 +380,7 @@ def test_dead_reckoning_record_by_hand() -> None:
 
 
 def test_synthetic_trace_is_as_generated(synthetic: Path) -> None:
-    tr = load_trace(_config(synthetic))
+    tr = load_trace(_config(synthetic, assign="interval"))  # one step per odometry interval
     assert tr.meta["sightings_robot"] == 1 and tr.meta["sightings_unknown_barcode"] == 1
     assert len(tr) == 299
     assert tr.true_poses is not None

@@ -49,7 +49,7 @@ def test_rows_sorted_comments_headers_and_unknown_ids(tmp_path: Path) -> None:
     np.testing.assert_array_equal(log.sightings.rows[:, :2], [[0.05, 0], [0.15, 2]])
     assert log.n_landmarks == 3 and log.landmarks is not None
     assert np.isnan(log.landmarks[1]).all()
-    tr = log_to_trace(log)
+    tr = log_to_trace(log, assign="interval")
     assert len(tr) == 4 and tr.n_landmarks == 3
     np.testing.assert_array_equal(tr.obs_offsets, [0, 1, 2, 2, 2])
     np.testing.assert_allclose(tr.controls[:, 1], [0.0, 0.0, 0.1, 0.0])
@@ -68,7 +68,7 @@ def test_a_timing_gap_is_cut_into_median_steps(tmp_path: Path) -> None:
     root = _small(
         tmp_path / "log", **{"odometry.csv": odo, "groundtruth.csv": "0,0,0,0\n2,2,0,0\n"}
     )
-    tr = log_to_trace(clean_log(read_csv_log(root)))
+    tr = log_to_trace(clean_log(read_csv_log(root)), assign="interval")
     assert tr.meta["timing_gaps"] == 1 and tr.meta["gap_substeps"] == 9
     assert tr.meta["longest_gap"] == pytest.approx(1.0)
     np.testing.assert_allclose(tr.dt, 0.1)
@@ -76,7 +76,7 @@ def test_a_timing_gap_is_cut_into_median_steps(tmp_path: Path) -> None:
     assert len(tr) == 16
     # the sighting at 0.35 s still lands in the step that contains it
     np.testing.assert_array_equal(np.diff(tr.obs_offsets)[:5], [1, 1, 0, 0, 0])
-    untouched = log_to_trace(clean_log(read_csv_log(root)), gap_factor=None)
+    untouched = log_to_trace(clean_log(read_csv_log(root)), gap_factor=None, assign="interval")
     assert len(untouched) == 7 and untouched.meta["timing_gaps"] == 0
 
 

@@ -76,7 +76,7 @@ def test_gate_rejects_gross_outliers_and_restores_accuracy(tmp_path: Path) -> No
         rms["plain"].append(run_rms(replay(tr, base, "fastslam2", "rsr", seed)["pose_error"]))
         for key, clip in (("gate", False), ("clip", True)):
             cfg = dataclasses.replace(base, gate=0.999, outlier_inflation=clip)
-            with registered_filter("fastslam2", cfg) as (name, stats):
+            with registered_filter("fastslam2", cfg, tr) as (name, stats):
                 rec = replay(tr, cfg, name, "rsr", seed)
             rms[key].append(run_rms(rec["pose_error"]))
             if not clip:
@@ -103,7 +103,7 @@ def test_gate_counts_go_into_the_record_and_the_name_is_released() -> None:
                "obs_cov": np.diag([0.01, 1e-4]).tolist()},
     )  # fmt: skip
     cfg = ReplayConfig(dataset=".", gate=0.999, particles=10, noise_model=(1.0, 1.0, 1.0, 1.0))
-    with registered_filter("fastslam2", cfg) as (name, stats):
+    with registered_filter("fastslam2", cfg, trace) as (name, stats):
         assert name in filters.available_filters()
         flt = filters.make(name, n_particles=10, seed=0, **trace.filter_params())
         assert isinstance(flt, RobustFilter)

@@ -19,7 +19,7 @@ from grr_env.cli_types import (
     positive_int,
     unit_float,
 )
-from grr_env.replay.log import Limits
+from grr_env.replay.log import DEFAULT_ASSIGNMENT, OBS_ASSIGNMENTS, Limits
 from grr_env.replay.noise import NOISE_MODES, RANGE_MODELS
 from grr_env.replay.report import _q, combined_csv, combined_markdown, combined_rows
 from grr_env.replay.runner import FORMATS, ReplayConfig, RobotReplay, parse_robots, replay_robot
@@ -94,6 +94,12 @@ def register(subparsers: Any) -> None:
         "--downsample", type=positive_int, default=1,
         help="odometry intervals per filter step (default 1; MRCLAM logs at ~67 Hz, "
         "docs/results/mrclam.md uses 10)",
+    )  # fmt: skip
+    p.add_argument(
+        "--assign", choices=OBS_ASSIGNMENTS, default=DEFAULT_ASSIGNMENT,
+        help="exact: cut the steps at the sighting times, so each sighting is fused at its own "
+        f"time (default {DEFAULT_ASSIGNMENT}); interval / nearest: attach it to the step "
+        "containing it / ending nearest to it (up to one step late)",
     )  # fmt: skip
     p.add_argument("--t-start", type=float, default=None,
                    help="window start [s] from the log start (default: the start)")  # fmt: skip
@@ -193,6 +199,7 @@ def build_configs(args: argparse.Namespace) -> list[ReplayConfig]:
             format=args.format,
             robot=robot,
             downsample=args.downsample,
+            assign=args.assign,
             t_start=args.t_start,
             t_end=args.t_end,
             noise=args.noise,

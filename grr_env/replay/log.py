@@ -28,10 +28,20 @@ parsing both formats and the TUM reader share). Then, the same for every format:
    (``meta["gap_substeps"]`` added steps, ``meta["longest_gap"]`` [s]); a cut giving more than
    :data:`MAX_STEPS` steps (a time typo) is a ``ValueError`` naming the odometry row. With
    ground truth only odometry inside its time span is used, so every step time has ground truth.
-   **Sightings** attach to the step whose interval contains them (``assign="interval"``,
-   ``t_i < s <= t_{i+1}``: at most one step late) or to the step ending nearest to them
-   (``"nearest"``); sightings outside the steps are dropped and counted. **Ground truth** is
-   interpolated linearly at the step times, the heading on the circle.
+   **Sightings** are fused at their own time (``assign="exact"``, the default): a step with
+   sightings inside it is cut at each sighting time (within :data:`EXACT_TOLERANCE`), each piece
+   with the time average of the logged commands over it, so a sighting is fused at the pose of
+   its timestamp and the step count grows by about the number of distinct sighting times
+   (``meta["sighting_cuts"]``). Or, on the steps as they are, a sighting attaches to the step
+   whose interval contains it (``"interval"``, ``t_i < s <= t_{i+1}``: up to one step late) or
+   to the step ending nearest to it (``"nearest"``); the lag is reported
+   (``meta["obs_lag_mean"]``, ``meta["obs_lag_max"]`` [s]). A lag is a bearing error of
+   ``omega * lag`` on a turning robot: on MRCLAM Dataset 7 with ``downsample=10`` (steps of
+   ~0.12 s) an RMS of 0.014-0.020 rad, as large as the cameras' own bearing noise
+   (``docs/results/mrclam.md``). Steps then differ in length; a replay gives each step the
+   control covariance ``diag(psd) / dt`` (:class:`grr_env.replay.robust.RobustFilter`).
+   Sightings outside the steps are dropped and counted. **Ground truth** is interpolated
+   linearly at the step times, the heading on the circle.
 """
 
 from __future__ import annotations
@@ -57,7 +67,12 @@ IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
 
 #: Ways of attaching a sighting to a step.
-OBS_ASSIGNMENTS: tuple[str, ...] = ("interval", "nearest")
+OBS_ASSIGNMENTS: tuple[str, ...] = ("exact", "interval", "nearest")
+#: The default of every loader and of ``grr-slam replay`` (module docstring).
+DEFAULT_ASSIGNMENT: str = "exact"
+#: With ``assign="exact"``, a sighting this close [s] to a step boundary is fused at that boundary
+#: instead of cutting a step this short.
+EXACT_TOLERANCE: float = 1e-6
 #: Rejected rows listed (with ``file:line``) in ``meta["rejected_rows"]``; all are counted.
 MAX_LISTED: int = 20
 #: Most filter steps a trace may have after cutting timing gaps (a time typo such as one row at
@@ -486,13 +501,50 @@ def _split_gaps(
     return sub_dt, controls[rep], new_bounds, n_gaps, int(pieces.sum() - dt.shape[0]), longest
 
 
+def _cut_at(
+    dt: FloatArray, controls: FloatArray, bounds: FloatArray, times: FloatArray,
+    t_odo: FloatArray, u_odo: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, int]:  # fmt: skip
+    """Cut the steps ``(dt, controls, bounds)`` at the sighting ``times`` (module docstring).
+
+    A cut step's pieces get the time average of the zero-order-hold commands ``u_odo`` (the
+    odometry rows at ``t_odo``; the last row's command is never applied) over each piece: the
+    integral of the commands is piecewise linear in time, so it is exact at any time. Steps
+    without a sighting inside keep their values. Returns ``(dt, controls, bounds, cuts)``.
+    """
+    inside = times[(times > bounds[0] + EXACT_TOLERANCE) & (times < bounds[-1] - EXACT_TOLERANCE)]
+    cand = np.unique(inside)
+    if cand.size == 0:
+        return dt, controls, bounds, 0
+    j = np.searchsorted(bounds, cand)  # bounds[j-1] < c <= bounds[j]
+    near = np.minimum(np.abs(cand - bounds[j - 1]), np.abs(bounds[j] - cand)) <= EXACT_TOLERANCE
+    cand = cand[~near]
+    if cand.size == 0:
+        return dt, controls, bounds, 0
+    new_bounds = np.union1d(bounds, cand)
+    cum = np.zeros((t_odo.shape[0], 2))
+    cum[1:] = np.cumsum(u_odo[:-1] * np.diff(t_odo)[:, None], axis=0)
+    new_dt = np.diff(new_bounds)
+    step = np.searchsorted(bounds, new_bounds[:-1], side="right") - 1  # old step of each piece
+    new_controls = controls[step].copy()
+    cut = np.zeros(dt.shape[0], dtype=bool)
+    cut[np.searchsorted(bounds, cand) - 1] = True
+    pieces = cut[step]
+    if pieces.any():
+        ends = np.column_stack([new_bounds[:-1][pieces], new_bounds[1:][pieces]])
+        for k in range(2):
+            c = np.interp(ends, t_odo, cum[:, k])
+            new_controls[pieces, k] = (c[:, 1] - c[:, 0]) / new_dt[pieces]
+    return new_dt, new_controls, new_bounds, int(cand.size)
+
+
 def log_to_trace(
     log: Log,
     *,
     t_start: float | None = None,
     t_end: float | None = None,
     downsample: int = 1,
-    assign: str = "interval",
+    assign: str = DEFAULT_ASSIGNMENT,
     control_cov: FloatArray | None = None,
     obs_cov: FloatArray | None = None,
     gap_factor: float | None = 3.0,
@@ -504,7 +556,7 @@ def log_to_trace(
         log: from a format reader, through :func:`clean_log`.
         t_start, t_end: time window [s] relative to the first odometry row (``None``: all).
         downsample: odometry intervals merged into one filter step.
-        assign: ``"interval"`` or ``"nearest"`` (module docstring).
+        assign: ``"exact"``, ``"interval"`` or ``"nearest"`` (module docstring).
         control_cov: ``(2, 2)`` per-step control covariance; default
             :func:`grr_env.replay.noise.default_model`'s at the median step.
         obs_cov: ``(2, 2)`` ``[range m^2, bearing rad^2]``; default the default model's.
@@ -564,11 +616,20 @@ def log_to_trace(
     dt, controls, bounds, n_gaps, n_sub, longest = _split_gaps(
         dt, controls, bounds, gap_factor, step_row
     )
-    n_steps = dt.shape[0]
-
     sig = log.sightings.rows
     t_meas = sig[:, 0]
-    if assign == "interval":  # bounds[i] < s <= bounds[i+1]
+    n_cuts = 0
+    if assign == "exact":
+        dt, controls, bounds, n_cuts = _cut_at(dt, controls, bounds, t_meas, t_odo, used[:, 1:3])
+    n_steps = dt.shape[0]
+    if assign == "exact":  # every sighting is at a step end, or within the tolerance of one
+        in_window = (t_meas > bounds[0] + EXACT_TOLERANCE) & (
+            t_meas <= bounds[-1] + EXACT_TOLERANCE
+        )
+        j = np.clip(np.searchsorted(bounds, t_meas), 1, bounds.shape[0] - 1)
+        earlier = np.abs(t_meas - bounds[j - 1]) < np.abs(bounds[j] - t_meas)
+        step_all = j - 1 - earlier.astype(np.intp)
+    elif assign == "interval":  # bounds[i] < s <= bounds[i+1]
         in_window = (t_meas > bounds[0]) & (t_meas <= bounds[-1])
         step_all = np.searchsorted(bounds, t_meas, side="left") - 1
     else:  # nearest step end bounds[i+1], ties to the earlier one
@@ -615,6 +676,7 @@ def log_to_trace(
         "sightings_kept": int(np.count_nonzero(in_window)),
         "sightings_outside_window": int(np.count_nonzero(~in_window)),
         "obs_assignment": assign,
+        "sighting_cuts": n_cuts,
         "obs_lag_mean": float(np.abs(lag).mean()) if lag.size else 0.0,
         "obs_lag_max": float(np.abs(lag).max()) if lag.size else 0.0,
     }

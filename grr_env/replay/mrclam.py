@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from grr_env.replay.log import (
+    DEFAULT_ASSIGNMENT,
     Limits,
     Log,
     Table,
@@ -223,7 +224,7 @@ def load_mrclam(
     downsample: int = 1,
     control_cov: FloatArray | None = None,
     obs_cov: FloatArray | None = None,
-    assign: str = "interval",
+    assign: str = DEFAULT_ASSIGNMENT,
     limits: Limits | None = None,
     gap_factor: float | None = 3.0,
 ) -> Trace:

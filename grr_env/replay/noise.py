@@ -349,15 +349,19 @@ def log_evidence(
     falls below half, filter seed ``seed`` (common random numbers across models).
     """
     import filters
-    from grr_env.replay.robust import RobustFilter
+    from grr_env.replay.robust import RobustFilter, trace_control_psd
 
     tr = model.apply(trace)
     flt: Any = filters.make(
         filter_name, resampler="systematic", n_particles=particles, seed=seed,
         resample_threshold=0.5, **tr.filter_params(),
     )  # fmt: skip
-    if model.range_proportional:
-        flt = RobustFilter(flt, range_per_metre=model.range_sigma)
+    psd = trace_control_psd(tr)  # steps cut at the sighting times: Q = diag(psd) / dt
+    if model.range_proportional or psd is not None:
+        flt = RobustFilter(
+            flt, range_per_metre=model.range_sigma if model.range_proportional else None,
+            control_psd=psd,
+        )  # fmt: skip
     flt.reset(np.asarray(tr.initial_pose, dtype=np.float64))
     steps = len(tr) if max_steps is None else min(len(tr), int(max_steps))
     total = 0.0

@@ -229,6 +229,15 @@ def data_line(trace: Trace) -> str:
     return "Data: " + "; ".join(parts) + "."
 
 
+def _assignment_text(assign: str, meta: dict[str, Any] | None = None) -> str:
+    """How the sightings were attached to the steps (``--assign``), with the trace's counts."""
+    if assign == "exact":
+        cuts = f", {meta['sighting_cuts']} steps cut" if meta and "sighting_cuts" in meta else ""
+        return f"fused at their own time (`--assign exact`{cuts})"
+    lag = f", mean lag {meta['obs_lag_mean']:.3f} s" if meta and "obs_lag_mean" in meta else ""
+    return f"attached to the step `{assign}`{lag}"
+
+
 def robot_markdown(rr: RobotReplay, analysis: Analysis) -> str:
     """The text of one robot's ``summary.md``: headline, GRR diagnostics, the harness's tables."""
     config, trace = rr.config, rr.trace
@@ -238,7 +247,8 @@ def robot_markdown(rr: RobotReplay, analysis: Analysis) -> str:
         f"# Replay: {m.get('dataset', Path(config.dataset).name)}, {config.label}",
         "",
         f"{t_steps} filter steps over {float(trace.times[t_steps]):.1f} s (downsample "
-        f"{config.downsample}: median step {float(np.median(trace.dt)):.3f} s), "
+        f"{config.downsample}: median step {float(np.median(trace.dt)):.3f} s; sightings "
+        f"{_assignment_text(config.assign, m)}), "
         f"{int(trace.obs_offsets[t_steps])} landmark sightings; {config.particles} particles, "
         f"{resampling_text(config.resample_threshold)}, {config.runs} filter seeds (study seed "
         f"{config.seed}), filters "
@@ -435,7 +445,8 @@ def combined_markdown(
         "",
         f"{cfg0.particles} particles, {resampling_text(cfg0.resample_threshold)}, "
         f"{cfg0.runs} filter seeds per robot (study seed "
-        f"{cfg0.seed}), downsample {cfg0.downsample}, noise `{cfg0.noise}`"
+        f"{cfg0.seed}), downsample {cfg0.downsample}, sightings "
+        f"{_assignment_text(cfg0.assign)}, noise `{cfg0.noise}`"
         + (" (oracle: fitted to ground truth)" if cfg0.noise != "self" else " (from the log alone)")
         + (f", χ² gate {cfg0.gate}" if cfg0.gate is not None else "")
         + (f", window [{cfg0.t_start}, {cfg0.t_end}] s" if cfg0.t_start or cfg0.t_end else "")

@@ -127,11 +127,16 @@ class RobustFilter:
             set to ``diag((range_per_metre * r)^2, bearing var)`` with ``r`` the RMS range of the
             step's sightings (the filter takes one R per step), and the gate uses each
             sighting's own range. ``None``: the filter's R throughout.
+        control_psd: ``(v_psd [(m/s)^2 s], omega_psd [(rad/s)^2 s])`` white-noise densities of
+            the odometry: before each step ``inner.control_cov`` is set to ``diag(psd) / dt``,
+            so steps of any length (timing gaps, cuts at sighting times) get the variance of
+            their own duration. ``None``: the filter's Q throughout.
     """
 
     def __init__(
         self, inner: Any, gate: float | None = None, outlier_inflation: bool = False,
         stats: GateStats | None = None, range_per_metre: float | None = None,
+        control_psd: tuple[float, float] | None = None,
     ) -> None:  # fmt: skip
         self.inner = inner
         self.threshold = chi2_2_quantile(gate) if gate is not None else math.inf
@@ -139,6 +144,13 @@ class RobustFilter:
         self.stats = stats if stats is not None else GateStats(enabled=gate is not None)
         self.range_per_metre = range_per_metre
         self._bearing_var = float(np.asarray(inner.obs_cov)[1, 1])
+        self._psd = None if control_psd is None else np.asarray(control_psd, dtype=np.float64)
+        if self._psd is not None and not (
+            self._psd.shape == (2,) and np.all(np.isfinite(self._psd)) and np.all(self._psd >= 0)
+        ):
+            raise ValueError(
+                f"control_psd must be two finite non-negative densities, got {control_psd!r}"
+            )
         self._belief: Any = None
 
     def __getattr__(self, name: str) -> Any:
@@ -155,8 +167,13 @@ class RobustFilter:
         return self._belief
 
     def step(self, control: ArrayLike, observations: ArrayLike, dt: float) -> None:
-        """Set the step's R, gate ``observations`` against the belief, step the wrapped filter."""
+        """Set the step's Q and R, gate ``observations`` against the belief, step the wrapped
+        filter."""
         obs = np.asarray(observations, dtype=np.float64).reshape(-1, 3)
+        if self._psd is not None:
+            if not (math.isfinite(dt) and dt > 0):
+                raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+            self.inner.control_cov = np.diag(self._psd / float(dt))
         k = self.range_per_metre
         if obs.shape[0] and k is not None:
             rms = float(np.sqrt(np.mean(obs[:, 1] ** 2)))
@@ -194,20 +211,35 @@ class RobustFilter:
 _COUNTER = itertools.count()
 
 
-def filter_factory(config: Any) -> tuple[Callable[..., Any], GateStats]:
-    """``(make, stats)``: a ``filters.make``-like factory applying ``config``'s gate."""
+def filter_factory(config: Any, trace: Any) -> tuple[Callable[..., Any], GateStats]:
+    """``(make, stats)``: a ``filters.make``-like factory applying ``config``'s gate and range
+    noise, and ``trace``'s per-step control covariance when its steps are cut at the sighting
+    times (:func:`trace_control_psd`)."""
     import filters
 
     stats = GateStats(enabled=config.gate is not None)
     per_metre = _range_per_metre(config)
-    if config.gate is None and per_metre is None:
+    psd = trace_control_psd(trace)
+    if config.gate is None and per_metre is None and psd is None:
         return filters.make, stats
 
     def make(name: str, **params: Any) -> Any:
         return RobustFilter(filters.make(name, **params), config.gate,
-                            bool(config.outlier_inflation), stats, per_metre)  # fmt: skip
+                            bool(config.outlier_inflation), stats, per_metre, psd)  # fmt: skip
 
     return make, stats
+
+
+def trace_control_psd(trace: Any) -> tuple[float, float] | None:
+    """The odometry densities ``model["control_psd"]`` of a trace cut at its sighting times
+    (``meta["obs_assignment"] == "exact"``: steps of uneven length, each to get
+    ``diag(psd) / dt``); ``None`` for other traces (their steps share one Q)."""
+    if trace.meta.get("obs_assignment") != "exact":
+        return None
+    psd = trace.model.get("control_psd")
+    if psd is None:
+        raise ValueError("a trace cut at its sighting times needs model['control_psd']")
+    return float(psd[0]), float(psd[1])
 
 
 def _range_per_metre(config: Any) -> float | None:
@@ -220,15 +252,20 @@ def _range_per_metre(config: Any) -> float | None:
 
 
 @contextlib.contextmanager
-def registered_filter(filter_name: str, config: Any) -> Iterator[tuple[str, GateStats]]:
-    """A registry name building ``filter_name`` with ``config``'s gate, while in the block.
+def registered_filter(
+    filter_name: str, config: Any, trace: Any
+) -> Iterator[tuple[str, GateStats]]:
+    """A registry name building ``filter_name`` for replaying ``trace`` with ``config``'s gate
+    (:func:`filter_factory`), while in the block.
 
     Yields ``(name, stats)``: pass ``name`` to code that builds filters by name (the harness's
     :func:`grr_env.study.runner.replay`); ``stats`` counts that filter's gate decisions. Without
     a gate, ``name`` is ``filter_name`` itself.
     """
-    make, stats = filter_factory(config)
-    if config.gate is None and _range_per_metre(config) is None:
+    import filters
+
+    make, stats = filter_factory(config, trace)
+    if make is filters.make:  # nothing to wrap
         yield filter_name, stats
         return
     from filters.registry import register_filter, unregister_filter

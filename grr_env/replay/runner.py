@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from grr_env import metrics
-from grr_env.replay.log import Limits, Log, clean_log, log_to_trace
+from grr_env.replay.log import DEFAULT_ASSIGNMENT, Limits, Log, clean_log, log_to_trace
 from grr_env.replay.noise import (
     NOISE_MODES,
     RANGE_MODELS,
@@ -116,7 +116,8 @@ class ReplayConfig(StudyConfig):
             (:func:`resolve_noise` fills it in; ``None``: not resolved yet).
         calib_steps, calib_particles, calib_sweeps: the self-calibration's budget
             (:func:`grr_env.replay.noise.calibrate_self`).
-        assign: how sightings attach to steps (``"interval"`` or ``"nearest"``).
+        assign: how sightings attach to steps (:data:`grr_env.replay.log.OBS_ASSIGNMENTS`;
+            ``"exact"``, the default, cuts the steps at the sighting times).
         max_speed, max_turn_rate, max_range, arena_margin, strict: :class:`Limits`.
         gap_factor: steps longer than this many median steps are cut (timing gaps).
         gate: χ² probability of the innovation gate (e.g. 0.999), ``None``: no gate.
@@ -136,7 +137,7 @@ class ReplayConfig(StudyConfig):
     calib_steps: int = 1500
     calib_particles: int = 32
     calib_sweeps: int = 2
-    assign: str = "interval"
+    assign: str = DEFAULT_ASSIGNMENT
     max_speed: float = Limits.max_speed
     max_turn_rate: float = Limits.max_turn_rate
     max_range: float = Limits.max_range
@@ -425,7 +426,7 @@ def final_pass(
 
     t_steps = len(trace) if config.max_steps is None else min(len(trace), config.max_steps)
     params = config.params_for(resampler)
-    make, _ = filter_factory(config)
+    make, _ = filter_factory(config, trace)
     flt = make(
         filter_name,
         resampler=resampler,
@@ -511,7 +512,7 @@ def replay_seed(task: SeedTask) -> list[tuple[str, Record]]:
     from grr_env.replay.robust import registered_filter
 
     for filter_name, resampler, key in task.combos:
-        with registered_filter(filter_name, config) as (name, stats):
+        with registered_filter(filter_name, config, trace) as (name, stats):
             rec = replay(trace, config, name, resampler, filter_seed, keep_frame=frame)
         rec["run_index"] = np.asarray(task.run_index)
         rec.update(stats.record())
@@ -529,7 +530,8 @@ def dead_reckoning_record(trace: Trace) -> Record:
 
     * ``pose_mean`` ``(T, 3)``: :func:`grr_env.simulate.dead_reckoning` after each step;
     * ``pose_cov`` ``(T, 3, 3)``: ``P' = Gx P Gx^T + Gu Q Gu^T`` from ``P = 0`` with the
-      trace's control covariance ``Q`` (the filters' own), Jacobians at the dead-reckoned pose;
+      trace's control covariance ``Q`` (the filters' own: ``diag(psd) / dt`` per step on a
+      trace cut at its sighting times), Jacobians at the dead-reckoned pose;
     * map: each landmark at the mean of its sightings so far projected from the dead-reckoned
       pose of the sighting's step, ``p_xy + r (cos(theta + b), sin(theta + b))``;
     * ``pose_error``, ``heading_error``, ``nees``, ``feature_rms``, ``final_feature_errors``,
@@ -544,10 +546,14 @@ def dead_reckoning_record(trace: Trace) -> Record:
     poses = dead_reckoning(trace)
     truth = np.asarray(trace.true_poses, dtype=np.float64)[1:]
     q = np.asarray(trace.model["control_cov"], dtype=np.float64)
+    psd = trace.model.get("control_psd")
+    per_step = psd is not None and trace.meta.get("obs_assignment") == "exact"
     wheelbase = float(trace.model.get("wheelbase", 1.0))
     cov = np.zeros((t_steps, 3, 3))
     p = np.zeros((3, 3))
     for t in range(t_steps):
+        if per_step:  # steps of uneven length: Q = diag(psd) / dt, as the replayed filters
+            q = np.diag(np.asarray(psd, dtype=np.float64) / float(trace.dt[t]))
         gx, gu = jacobians(
             trace.motion_model, poses[t], trace.controls[t], float(trace.dt[t]), wheelbase
         )
