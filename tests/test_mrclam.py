@@ -212,7 +212,8 @@ def test_downsample_averages_controls_over_time(dataset: Path) -> None:
 
 
 def test_time_window(dataset: Path) -> None:
-    tr = load_mrclam(dataset, t_start=0.05, t_end=0.45, assign="interval")  # relative to the first odometry sample
+    # relative to the first odometry sample
+    tr = load_mrclam(dataset, t_start=0.05, t_end=0.45, assign="interval")
     assert tr.meta["start_time"] == pytest.approx(10.1)
     assert tr.meta["end_time"] == pytest.approx(10.4)
     np.testing.assert_allclose(tr.controls, [[1.0, 0.2], [1.5, -0.3]])
@@ -256,7 +257,9 @@ def test_noise_model_in_trace(dataset: Path) -> None:
         params["control_cov"],
         np.diag([noise.ODOMETRY_V_SIGMA**2, noise.ODOMETRY_OMEGA_SIGMA**2]) * 1.0 / 0.15,
     )
-    given = load_mrclam(dataset, assign="interval", control_cov=np.eye(2) * 0.01, obs_cov=np.diag([0.04, 0.001]))
+    given = load_mrclam(
+        dataset, assign="interval", control_cov=np.eye(2) * 0.01, obs_cov=np.diag([0.04, 0.001])
+    )
     np.testing.assert_allclose(given.model["control_cov"], np.eye(2) * 0.01)
     np.testing.assert_allclose(given.model["obs_cov"], np.diag([0.04, 0.001]))
     with pytest.raises(ValueError, match="obs_cov must be symmetric positive definite"):
