@@ -420,9 +420,10 @@ class FastSLAMBase:
 
         Assignable between steps (validated: finite, symmetric, positive semi-definite), e.g. to
         give each step of a log with uneven steps its own ``diag(psd) / dt``
-        (:class:`grr_env.replay.robust.RobustFilter`).
+        (:class:`grr_env.replay.robust.RobustFilter`). Read-only view: assign a new array to
+        change it.
         """
-        return self._control_cov
+        return _readonly(self._control_cov)
 
     @control_cov.setter
     def control_cov(self, value: ArrayLike) -> None:

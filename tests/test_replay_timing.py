@@ -120,3 +120,56 @@ def test_robust_filter_sets_q_from_the_densities_for_each_step() -> None:
     for bad in ((0.1,), (0.1, np.nan), (-1.0, 0.1)):
         with pytest.raises(ValueError, match="control_psd must be two finite non-negative"):
             RobustFilter(inner, control_psd=bad)  # type: ignore[arg-type]
+
+
+# --- cuts in timing gaps, close sightings (found in review) -------------------------------------
+
+
+def _gap_log(tmp_path: Path, sightings: str) -> Path:
+    """Odometry at 0, .1, .2, .3, 2.0, 2.1, 2.2 s (a 1.7-s gap); only the row at 0.2 s moves
+    (1 m/s, 0.5 rad/s), so the log drives 0.1 m and turns 0.05 rad in all."""
+    from tests.test_replay_csv import _small
+
+    odo = "t,v,omega\n0,0,0\n0.1,0,0\n0.2,1,0.5\n0.3,0,0\n2.0,0,0\n2.1,0,0\n2.2,0,0\n"
+    return _small(tmp_path / "log", **{
+        "odometry.csv": odo, "observations.csv": sightings,
+        "groundtruth.csv": "-1,0,0,0\n3,0,0,0\n",
+    })  # fmt: skip
+
+
+@pytest.mark.parametrize("downsample", [1, 2, 3])
+@pytest.mark.parametrize(
+    "sightings", ["t,id,range,bearing\n", "0.25,0,2,0\n", "0.25,0,2,0\n1.3,2,3,0\n2.15,0,2,0\n"]
+)
+def test_exact_keeps_the_logged_motion_with_gaps_and_merged_steps(
+    tmp_path: Path, downsample: int, sightings: str
+) -> None:
+    from grr_env.replay.csv import read_csv_log
+    from grr_env.replay.log import clean_log, log_to_trace
+
+    log = clean_log(read_csv_log(_gap_log(tmp_path, sightings)))
+    tr = log_to_trace(log, downsample=downsample)
+    moved = (tr.controls * tr.dt[:, None]).sum(axis=0)
+    np.testing.assert_allclose(moved, [0.1, 0.05], atol=1e-12)
+    assert (tr.dt > 0).all()
+    assert tr.meta["timing_gaps"] >= (1 if downsample < 3 else 0)  # (3: two steps, no median)
+    # every piece carries the motion logged over it: nothing moves outside [0.2, 0.3] s
+    starts = tr.meta["start_time"] + np.concatenate([[0.0], np.cumsum(tr.dt)[:-1]])
+    ends = starts + tr.dt
+    outside = (ends <= 0.2 + 1e-12) | (starts >= 0.3 - 1e-12)
+    np.testing.assert_allclose(tr.controls[outside], 0.0, atol=1e-12)
+    # and each sighting is fused at the end of a step, at its own time
+    fused_at = ends[np.repeat(np.arange(len(tr)), np.diff(tr.obs_offsets))]
+    t_kept = np.sort(log.sightings.rows[:, 0])
+    np.testing.assert_allclose(fused_at, t_kept[t_kept > starts[0]], atol=1e-9)
+
+
+def test_exact_merges_sightings_closer_than_the_tolerance(tmp_path: Path) -> None:
+    from grr_env.replay.csv import read_csv_log
+    from grr_env.replay.log import clean_log, log_to_trace
+
+    close = f"0.25,0,2,0\n{0.25 + 0.4 * EXACT_TOLERANCE:.10f},2,3,0\n"
+    tr = log_to_trace(clean_log(read_csv_log(_gap_log(tmp_path, close))))
+    assert tr.meta["sighting_cuts"] == 1
+    assert tr.dt.min() > EXACT_TOLERANCE
+    assert tr.obs.shape[0] == 2 and np.diff(tr.obs_offsets).max() == 2  # one step, both fused

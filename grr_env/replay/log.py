@@ -502,39 +502,42 @@ def _split_gaps(
 
 
 def _cut_at(
-    dt: FloatArray, controls: FloatArray, bounds: FloatArray, times: FloatArray,
-    t_odo: FloatArray, u_odo: FloatArray,
-) -> tuple[FloatArray, FloatArray, FloatArray, int]:  # fmt: skip
-    """Cut the steps ``(dt, controls, bounds)`` at the sighting ``times`` (module docstring).
+    bounds: FloatArray, times: FloatArray, t_odo: FloatArray, u_odo: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, int]:
+    """Cut the steps between ``bounds`` at the sighting ``times`` (module docstring).
 
-    A cut step's pieces get the time average of the zero-order-hold commands ``u_odo`` (the
-    odometry rows at ``t_odo``; the last row's command is never applied) over each piece: the
-    integral of the commands is piecewise linear in time, so it is exact at any time. Steps
-    without a sighting inside keep their values. Returns ``(dt, controls, bounds, cuts)``.
+    Cut points closer than :data:`EXACT_TOLERANCE` to a bound or to each other are merged. Every
+    step then gets the time average of the zero-order-hold commands ``u_odo`` (the odometry rows
+    at ``t_odo``; the last row's command is never applied) over itself: the integral of the
+    commands is piecewise linear in time, so this is exact for any piece, and the distance and
+    turn of every merged step are kept. (A step without a cut gets its merged average again, up
+    to rounding; a timing gap's sub-steps, which :func:`_split_gaps` gave the merged step's
+    average, get the motion where it was logged.) Returns ``(dt, controls, bounds, cut points)``.
     """
     inside = times[(times > bounds[0] + EXACT_TOLERANCE) & (times < bounds[-1] - EXACT_TOLERANCE)]
     cand = np.unique(inside)
-    if cand.size == 0:
-        return dt, controls, bounds, 0
-    j = np.searchsorted(bounds, cand)  # bounds[j-1] < c <= bounds[j]
-    near = np.minimum(np.abs(cand - bounds[j - 1]), np.abs(bounds[j] - cand)) <= EXACT_TOLERANCE
-    cand = cand[~near]
-    if cand.size == 0:
-        return dt, controls, bounds, 0
+    if cand.size:
+        keep = np.ones(cand.size, dtype=bool)
+        last = -np.inf
+        for k, c in enumerate(cand):  # a cut within the tolerance of the one before is merged
+            if c - last <= EXACT_TOLERANCE:
+                keep[k] = False
+            else:
+                last = c
+        cand = cand[keep]
+        j = np.searchsorted(bounds, cand)  # bounds[j-1] < c <= bounds[j]
+        near = np.minimum(cand - bounds[j - 1], bounds[j] - cand) <= EXACT_TOLERANCE
+        cand = cand[~near]
     new_bounds = np.union1d(bounds, cand)
-    cum = np.zeros((t_odo.shape[0], 2))
-    cum[1:] = np.cumsum(u_odo[:-1] * np.diff(t_odo)[:, None], axis=0)
     new_dt = np.diff(new_bounds)
-    step = np.searchsorted(bounds, new_bounds[:-1], side="right") - 1  # old step of each piece
-    new_controls = controls[step].copy()
-    cut = np.zeros(dt.shape[0], dtype=bool)
-    cut[np.searchsorted(bounds, cand) - 1] = True
-    pieces = cut[step]
-    if pieces.any():
-        ends = np.column_stack([new_bounds[:-1][pieces], new_bounds[1:][pieces]])
-        for k in range(2):
-            c = np.interp(ends, t_odo, cum[:, k])
-            new_controls[pieces, k] = (c[:, 1] - c[:, 0]) / new_dt[pieces]
+    t0 = float(t_odo[0])  # relative times: a log's epoch times would cost digits in the pieces
+    rel = t_odo - t0
+    cum = np.zeros((t_odo.shape[0], 2))
+    cum[1:] = np.cumsum(u_odo[:-1] * np.diff(rel)[:, None], axis=0)
+    new_controls = np.empty((new_dt.shape[0], 2))
+    for k in range(2):
+        c = np.interp(new_bounds - t0, rel, cum[:, k])
+        new_controls[:, k] = np.diff(c) / new_dt
     return new_dt, new_controls, new_bounds, int(cand.size)
 
 
@@ -557,8 +560,11 @@ def log_to_trace(
         t_start, t_end: time window [s] relative to the first odometry row (``None``: all).
         downsample: odometry intervals merged into one filter step.
         assign: ``"exact"``, ``"interval"`` or ``"nearest"`` (module docstring).
-        control_cov: ``(2, 2)`` per-step control covariance; default
-            :func:`grr_env.replay.noise.default_model`'s at the median step.
+        control_cov: ``(2, 2)`` control covariance of a step of the median length (before any
+            cut at the sighting times); default :func:`grr_env.replay.noise.default_model`'s.
+            Its diagonal times that length is ``model["control_psd"]``, the white-noise
+            densities from which a replay gives each step of an ``"exact"`` trace
+            ``diag(psd) / dt`` (off-diagonal terms are not carried over).
         obs_cov: ``(2, 2)`` ``[range m^2, bearing rad^2]``; default the default model's.
         gap_factor: steps longer than this many median steps are cut (``None``: never).
         noise_source: text for ``model["noise_source"]`` (default: the default model's).
@@ -619,8 +625,9 @@ def log_to_trace(
     sig = log.sightings.rows
     t_meas = sig[:, 0]
     n_cuts = 0
+    step_median = float(np.median(dt))  # the steps' own length, before any cut
     if assign == "exact":
-        dt, controls, bounds, n_cuts = _cut_at(dt, controls, bounds, t_meas, t_odo, used[:, 1:3])
+        dt, controls, bounds, n_cuts = _cut_at(bounds, t_meas, t_odo, used[:, 1:3])
     n_steps = dt.shape[0]
     if assign == "exact":  # every sighting is at a step end, or within the tolerance of one
         in_window = (t_meas > bounds[0] + EXACT_TOLERANCE) & (
@@ -647,7 +654,7 @@ def log_to_trace(
 
     dflt = default_model()
     ccov = (
-        dflt.control_cov(float(np.median(dt)))
+        dflt.control_cov(step_median)
         if control_cov is None
         else as_cov(control_cov, "control_cov")
     )
@@ -655,7 +662,7 @@ def log_to_trace(
     model: dict[str, Any] = {
         "control_cov": ccov.tolist(),
         "obs_cov": ocov.tolist(),
-        "control_psd": (np.diag(ccov) * float(np.median(dt))).tolist(),
+        "control_psd": (np.diag(ccov) * step_median).tolist(),
         "noise_source": noise_source or (dflt.source if control_cov is None else "given"),
     }
     meta: dict[str, Any] = {

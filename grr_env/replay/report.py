@@ -232,7 +232,7 @@ def data_line(trace: Trace) -> str:
 def _assignment_text(assign: str, meta: dict[str, Any] | None = None) -> str:
     """How the sightings were attached to the steps (``--assign``), with the trace's counts."""
     if assign == "exact":
-        cuts = f", {meta['sighting_cuts']} steps cut" if meta and "sighting_cuts" in meta else ""
+        cuts = f", {meta['sighting_cuts']} cut points" if meta and "sighting_cuts" in meta else ""
         return f"fused at their own time (`--assign exact`{cuts})"
     lag = f", mean lag {meta['obs_lag_mean']:.3f} s" if meta and "obs_lag_mean" in meta else ""
     return f"attached to the step `{assign}`{lag}"

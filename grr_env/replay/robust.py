@@ -259,8 +259,9 @@ def registered_filter(
     (:func:`filter_factory`), while in the block.
 
     Yields ``(name, stats)``: pass ``name`` to code that builds filters by name (the harness's
-    :func:`grr_env.study.runner.replay`); ``stats`` counts that filter's gate decisions. Without
-    a gate, ``name`` is ``filter_name`` itself.
+    :func:`grr_env.study.runner.replay`); ``stats`` counts that filter's gate decisions. When
+    nothing needs wrapping (no gate, constant range noise, a trace of even steps), ``name`` is
+    ``filter_name`` itself.
     """
     import filters
 
