@@ -127,6 +127,7 @@ estimate the first produced); the proposal uses every sighting of a landmark map
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -236,6 +237,18 @@ def mark_far_poses(poses: FloatArray) -> FloatArray:
         far = ~(np.abs(poses[:, :2]) <= MAX_COORDINATE).all(axis=1)
         poses[far] = np.nan
     return poses
+
+
+def _diagonal_cov_2x2(value: object) -> FloatArray | None:
+    """``value`` as a float ``(2, 2)`` copy when it is a float64 array with zero off-diagonal
+    and finite non-negative diagonal (a valid covariance, no eigen-decomposition needed);
+    ``None`` for anything else, which :func:`~filters.validation.check_cov` then judges."""
+    if not (isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (2, 2)):
+        return None
+    a, b, c, d = (float(x) for x in value.ravel())
+    if b != 0.0 or c != 0.0 or not (0.0 <= a < math.inf and 0.0 <= d < math.inf):
+        return None
+    return value.copy()
 
 
 def _cholesky(cov: FloatArray) -> FloatArray:
@@ -427,8 +440,13 @@ class FastSLAMBase:
 
     @control_cov.setter
     def control_cov(self, value: ArrayLike) -> None:
-        q = check_cov("control_cov", value)
-        self._chol_q = _cholesky(q + 1e-300 * np.eye(2))
+        q = _diagonal_cov_2x2(value)  # the per-step case, checked in a few scalar tests
+        if q is not None:
+            chol = np.diag(np.sqrt(np.diag(q) + 1e-300))  # what cholesky gives a diagonal
+        else:
+            q = check_cov("control_cov", value)
+            chol = _cholesky(q + 1e-300 * np.eye(2))
+        self._chol_q = chol
         self._control_cov = q
 
     # ------------------------------------------------------------------ state

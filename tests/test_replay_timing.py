@@ -105,7 +105,18 @@ def test_control_cov_assignment_is_validated() -> None:
         f.control_cov = np.array([[np.nan, 0.0], [0.0, 1.0]])
     with pytest.raises(ValueError, match="control_cov must have shape"):
         f.control_cov = np.eye(3)
+    with pytest.raises(ValueError, match="control_cov must be positive semi-definite"):
+        f.control_cov = np.diag([-1e-3, 1.0])
+    with pytest.raises(ValueError, match="control_cov must be finite"):
+        f.control_cov = np.diag([np.inf, 1.0])
     np.testing.assert_array_equal(f.control_cov, np.eye(2) * 0.01)  # unchanged
+    with pytest.raises(ValueError, match="read-only"):
+        f.control_cov[0, 0] = 5.0  # a view: Q and its Cholesky factor cannot drift apart
+    # a correlated Q and a non-float64 one take the general check, and are kept
+    f.control_cov = [[0.04, 0.01], [0.01, 0.09]]
+    np.testing.assert_array_equal(f.control_cov, [[0.04, 0.01], [0.01, 0.09]])
+    f.control_cov = np.diag([0.5, 0.25]).astype(np.float32)
+    np.testing.assert_array_equal(f.control_cov, np.diag([0.5, 0.25]))
 
 
 def test_robust_filter_sets_q_from_the_densities_for_each_step() -> None:

@@ -20,11 +20,14 @@ does not depend on how the log is cut into steps) and the range/bearing standard
     evaluation one filter run with fixed common random numbers (one seed) so the objective is a
     deterministic function of ``theta``. Cost: ``1 + sweeps * 4 * iterations`` filter runs over a
     subsample — the first ``max_steps`` steps (default 1,500) of the trace — with
-    ``particles`` (default 32) FastSLAM 2.0 particles and systematic resampling when the ESS falls
-    below half (lower-variance evidence than resampling every step); default 1 + 2 * 4 * 8 = 65
-    runs of 1,500 steps, about 100k filter steps (``benchmarks/bench_replay.py`` measures it
-    against a plain replay). Precision: golden-section stops when the bracket is below
-    ``xtol`` (default 0.1) in natural-log units, ±5 % in sigma.
+    ``particles`` (default :data:`CALIB_PARTICLES`, 128) FastSLAM 2.0 particles and systematic
+    resampling when the ESS falls below half (lower-variance evidence than resampling every
+    step); about 81 runs of 1,500 steps (``benchmarks/bench_replay.py`` measures it against a
+    plain replay). The particle count sets the Monte Carlo error of the evidence, and with it how
+    far the estimate moves with the calibration's seed: on MRCLAM Dataset 7, four calibration
+    seeds gave pooled replay errors 0.61-0.88 m with 32 particles and 0.71-0.79 m with 128, at
+    the same mean (``docs/results/mrclam.md``, round 20). Precision: golden-section stops when
+    the bracket is below ``xtol`` (default 0.1) in natural-log units, ±5 % in sigma.
 ``vicon`` — :func:`fit_vicon`, an **oracle**: robust residuals of the commands and sightings
     against the ground truth of the replayed robot. Only possible where ground truth exists; a
     result with it is not a result a user without motion capture could get.
@@ -86,6 +89,8 @@ _MAD_TO_SIGMA: float = 1.4826
 RANGE_MODELS: tuple[str, ...] = ("proportional", "constant")
 #: Self-calibration bracket of the range sigma per metre when range-proportional.
 PROPORTIONAL_RANGE: tuple[float, float] = (1e-3, 0.3)
+#: Particles of the self-calibration's filter runs (module docstring: its Monte Carlo error).
+CALIB_PARTICLES: int = 128
 #: Noise sources of ``--noise`` (module docstring).
 NOISE_MODES: tuple[str, ...] = ("self", "vicon", "default")
 #: Parameters of a :class:`NoiseModel`, in the order of the self-calibration's coordinates.
@@ -338,7 +343,7 @@ def log_evidence(
     model: NoiseModel,
     *,
     max_steps: int | None = None,
-    particles: int = 32,
+    particles: int = CALIB_PARTICLES,
     seed: int = 0,
     filter_name: str = "fastslam2",
 ) -> float:
@@ -381,7 +386,7 @@ def calibrate_self(
     trace: Trace,
     *,
     max_steps: int = 1500,
-    particles: int = 32,
+    particles: int = CALIB_PARTICLES,
     sweeps: int = 2,
     seed: int = 0,
     xtol: float = 0.1,

@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 from grr_env import metrics
 from grr_env.replay.log import DEFAULT_ASSIGNMENT, Limits, Log, clean_log, log_to_trace
 from grr_env.replay.noise import (
+    CALIB_PARTICLES,
     NOISE_MODES,
     RANGE_MODELS,
     NoiseModel,
@@ -135,7 +136,7 @@ class ReplayConfig(StudyConfig):
     noise: str = "self"
     noise_model: tuple[float, float, float, float] | None = None
     calib_steps: int = 1500
-    calib_particles: int = 32
+    calib_particles: int = CALIB_PARTICLES
     calib_sweeps: int = 2
     assign: str = DEFAULT_ASSIGNMENT
     max_speed: float = Limits.max_speed
