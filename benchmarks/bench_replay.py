@@ -10,7 +10,8 @@ range; :func:`grr_env.study.runner.replay` with its per-step bookkeeping) — me
 ``--repeats`` seeds after a warm-up run — and the wall time of
 :func:`grr_env.replay.noise.calibrate_self` with its defaults, as ``grr-slam replay`` runs it
 (:func:`grr_env.replay.runner.resolve_noise`, no cache; 81 filter runs over the first 1,500
-steps, 32 particles), as a multiple of the plain replay. The dataset is found as the CLI finds it
+steps, 128 particles, after a short warm-up of the compiled kernels), as a multiple of the
+plain replay. The dataset is found as the CLI finds it
 (``--dataset``, ``$GRR_SLAM_DATA/MRCLAM_Dataset7``, ``../shared/data/mrclam/MRCLAM_Dataset7``).
 """
 
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from grr_env.replay.mrclam import find_dataset
+from grr_env.replay.noise import calibrate_self
 from grr_env.replay.robust import registered_filter
 from grr_env.replay.runner import ReplayConfig, base_trace, load_trace, resolve_noise
 from grr_env.study.runner import replay
@@ -40,7 +42,7 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for robot in (int(r) for r in args.robots.split(",")):
         base = ReplayConfig(dataset=str(root), robot=robot, downsample=10, particles=50)
-        base_trace(base)  # read the log before the clock starts
+        calibrate_self(base_trace(base), max_steps=20, sweeps=1)  # read the log, warm the kernels
         t0 = time.perf_counter()
         cfg = resolve_noise(base)  # the self-calibration, as the replay makes it (no cache)
         cal = time.perf_counter() - t0

@@ -240,10 +240,10 @@ def mark_far_poses(poses: FloatArray) -> FloatArray:
 
 
 def _diagonal_cov_2x2(value: object) -> FloatArray | None:
-    """``value`` as a float ``(2, 2)`` copy when it is a float64 array with zero off-diagonal
+    """``value`` as a float ``(2, 2)`` copy when it is a plain float64 array with zero off-diagonal
     and finite non-negative diagonal (a valid covariance, no eigen-decomposition needed);
     ``None`` for anything else, which :func:`~filters.validation.check_cov` then judges."""
-    if not (isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (2, 2)):
+    if not (type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (2, 2)):
         return None
     a, b, c, d = (float(x) for x in value.ravel())
     if b != 0.0 or c != 0.0 or not (0.0 <= a < math.inf and 0.0 <= d < math.inf):

@@ -184,3 +184,24 @@ def test_exact_merges_sightings_closer_than_the_tolerance(tmp_path: Path) -> Non
     assert tr.meta["sighting_cuts"] == 1
     assert tr.dt.min() > EXACT_TOLERANCE
     assert tr.obs.shape[0] == 2 and np.diff(tr.obs_offsets).max() == 2  # one step, both fused
+
+
+def test_exact_fuses_every_sighting_within_the_tolerance(tmp_path: Path) -> None:
+    """Two sightings just after a bound, 0.5 and 1.4 tolerances from it: the first is fused at
+    the bound, the second gets a cut of its own (merging first dropped both cuts)."""
+    from grr_env.replay.csv import read_csv_log
+    from grr_env.replay.log import clean_log, log_to_trace
+
+    t1, t2 = 0.1 + 0.5 * EXACT_TOLERANCE, 0.1 + 1.4 * EXACT_TOLERANCE
+    log = clean_log(read_csv_log(_gap_log(tmp_path, f"{t1:.10f},0,2,0\n{t2:.10f},2,3,0\n")))
+    tr = log_to_trace(log)
+    assert tr.meta["sighting_cuts"] == 1
+    assert tr.meta["obs_lag_max"] <= EXACT_TOLERANCE
+
+
+@pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")  # np.matrix
+def test_control_cov_takes_array_subclasses_through_the_general_check() -> None:
+    f = _fs("fastslam1", np.eye(2) * 0.01)
+    f.control_cov = np.matrix(np.diag([1.0, 2.0]))
+    assert type(f.control_cov) is np.ndarray
+    np.testing.assert_array_equal(f.control_cov, np.diag([1.0, 2.0]))

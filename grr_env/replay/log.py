@@ -517,17 +517,17 @@ def _cut_at(
     inside = times[(times > bounds[0] + EXACT_TOLERANCE) & (times < bounds[-1] - EXACT_TOLERANCE)]
     cand = np.unique(inside)
     if cand.size:
+        j = np.searchsorted(bounds, cand)  # bounds[j-1] < c <= bounds[j]
+        near = np.minimum(cand - bounds[j - 1], bounds[j] - cand) <= EXACT_TOLERANCE
+        cand = cand[~near]  # first: a sighting near a bound is fused there
         keep = np.ones(cand.size, dtype=bool)
         last = -np.inf
-        for k, c in enumerate(cand):  # a cut within the tolerance of the one before is merged
+        for k, c in enumerate(cand):  # then a cut within the tolerance of the one before merges
             if c - last <= EXACT_TOLERANCE:
                 keep[k] = False
             else:
                 last = c
         cand = cand[keep]
-        j = np.searchsorted(bounds, cand)  # bounds[j-1] < c <= bounds[j]
-        near = np.minimum(cand - bounds[j - 1], bounds[j] - cand) <= EXACT_TOLERANCE
-        cand = cand[~near]
     new_bounds = np.union1d(bounds, cand)
     new_dt = np.diff(new_bounds)
     t0 = float(t_odo[0])  # relative times: a log's epoch times would cost digits in the pieces
